@@ -93,7 +93,9 @@ class BoatPose:
 def make_wave_motion(sea_state: int, rng: np.random.Generator) -> WaveMotion:
     """Random-phase wave response for a sea state; deterministic for a given generator."""
     if not 0 <= sea_state < len(SIGNIFICANT_WAVE_HEIGHT_M):
-        raise ValueError(f"sea_state must be 0..{len(SIGNIFICANT_WAVE_HEIGHT_M) - 1}, got {sea_state}")
+        raise ValueError(
+            f"sea_state must be 0..{len(SIGNIFICANT_WAVE_HEIGHT_M) - 1}, got {sea_state}"
+        )
     hs = SIGNIFICANT_WAVE_HEIGHT_M[sea_state]
     weights = np.array([0.6, 0.3, 0.1])
     # A 7 m hull follows about half the wave height; roll/pitch grow with the wave slope.
@@ -121,7 +123,9 @@ def wave_rates(waves: WaveMotion, t_s: float) -> float:
     return float(waves.heave_amp_m @ (waves.omega_rad_s[0] * c))
 
 
-def initial_boat(params: BoatParams, north_m: float, east_m: float, heading_rad: float) -> BoatState:
+def initial_boat(
+    params: BoatParams, north_m: float, east_m: float, heading_rad: float
+) -> BoatState:
     turn = params.turn_rate_rad_s if params.motion == BoatMotion.CIRCLE else 0.0
     speed = 0.0 if params.motion == BoatMotion.STATIC else params.speed_m_s
     return BoatState(north_m, east_m, float(wrap_angle(heading_rad)), speed, turn)
@@ -140,8 +144,13 @@ def step_boat(
     mid = state.heading_rad + 0.5 * turn * dt_s
     north = state.north_m + state.speed_m_s * np.cos(mid) * dt_s
     east = state.east_m + state.speed_m_s * np.sin(mid) * dt_s
-    return replace(state, north_m=float(north), east_m=float(east), heading_rad=heading,
-                   turn_rate_rad_s=float(turn))
+    return replace(
+        state,
+        north_m=float(north),
+        east_m=float(east),
+        heading_rad=heading,
+        turn_rate_rad_s=float(turn),
+    )
 
 
 def boat_pose(state: BoatState, waves: WaveMotion, t_s: float) -> BoatPose:
@@ -156,19 +165,23 @@ def boat_pose(state: BoatState, waves: WaveMotion, t_s: float) -> BoatPose:
     return BoatPose(state.north_m, state.east_m, state.heading_rad, heave, roll, pitch, vel)
 
 
-def boat_to_ned(pose: BoatPose, points_boat_m: FloatArray, height_m: float | FloatArray
-                ) -> FloatArray:
+def boat_to_ned(
+    pose: BoatPose, points_boat_m: FloatArray, height_m: float | FloatArray
+) -> FloatArray:
     """World NED positions of points given in the boat frame (x fwd, y stbd) at a height above
     the waterline. Roll and pitch are small, so the deck tilt is applied as a height change."""
     pts = np.asarray(points_boat_m, dtype=np.float64)
     x, y = pts[..., 0], pts[..., 1]
     c, s = np.cos(pose.heading_rad), np.sin(pose.heading_rad)
-    up = np.asarray(height_m) + pose.heave_m + y * np.sin(pose.roll_rad) - x * np.sin(pose.pitch_rad)
+    up = (
+        np.asarray(height_m) + pose.heave_m + y * np.sin(pose.roll_rad) - x * np.sin(pose.pitch_rad)
+    )
     return np.stack([pose.north_m + c * x - s * y, pose.east_m + s * x + c * y, -up], axis=-1)
 
 
-def ned_to_boat(pose: BoatPose, north_m: FloatArray | float, east_m: FloatArray | float
-                ) -> FloatArray:
+def ned_to_boat(
+    pose: BoatPose, north_m: FloatArray | float, east_m: FloatArray | float
+) -> FloatArray:
     """Horizontal boat-frame coordinates (x fwd, y stbd) of world points."""
     dn = np.asarray(north_m) - pose.north_m
     de = np.asarray(east_m) - pose.east_m
@@ -179,7 +192,9 @@ def ned_to_boat(pose: BoatPose, north_m: FloatArray | float, east_m: FloatArray 
 def deck_height_at(params: BoatParams, pose: BoatPose, x_m: float, y_m: float) -> float:
     """Height (m, up from the mean water level) of the deck at boat-frame point (x, y)."""
     return (
-        params.deck_height_m + pose.heave_m + y_m * np.sin(pose.roll_rad)
+        params.deck_height_m
+        + pose.heave_m
+        + y_m * np.sin(pose.roll_rad)
         - x_m * np.sin(pose.pitch_rad)
     )
 
@@ -204,8 +219,13 @@ def hull_outline(params: BoatParams) -> FloatArray:
     half_l, half_w = params.hull_length_m / 2, params.hull_width_m / 2
     bow_start = half_l - params.hull_width_m * 0.6
     return np.array(
-        [[-half_l, -half_w], [bow_start, -half_w], [half_l, 0.0], [bow_start, half_w],
-         [-half_l, half_w]]
+        [
+            [-half_l, -half_w],
+            [bow_start, -half_w],
+            [half_l, 0.0],
+            [bow_start, half_w],
+            [-half_l, half_w],
+        ]
     )
 
 

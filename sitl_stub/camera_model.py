@@ -56,15 +56,15 @@ class CameraPose:
     cam_to_ned: FloatArray
 
 
-def camera_pose(pos_m: FloatArray, roll_rad: float, pitch_rad: float, yaw_rad: float
-                ) -> CameraPose:
+def camera_pose(pos_m: FloatArray, roll_rad: float, pitch_rad: float, yaw_rad: float) -> CameraPose:
     """The camera sits at the vehicle's centre of mass (its offset is small against altitude)."""
     r = body_to_ned(float(roll_rad), float(pitch_rad), float(yaw_rad)) @ CAM_TO_BODY
     return CameraPose(np.asarray(pos_m, dtype=np.float64), r)
 
 
-def project(cam: CameraParams, pose: CameraPose, points_ned_m: FloatArray
-            ) -> tuple[FloatArray, NDArray[np.bool_]]:
+def project(
+    cam: CameraParams, pose: CameraPose, points_ned_m: FloatArray
+) -> tuple[FloatArray, NDArray[np.bool_]]:
     """Pixel coordinates (u, v) of NED points, shape (..., 2), and whether each is in front."""
     rel = np.asarray(points_ned_m, dtype=np.float64) - pose.pos_m
     pc = rel @ pose.cam_to_ned  # NED -> camera: R^T applied to row vectors
@@ -79,25 +79,28 @@ def project(cam: CameraParams, pose: CameraPose, points_ned_m: FloatArray
 def in_image(cam: CameraParams, uv: FloatArray, margin_px: float = 0.0) -> NDArray[np.bool_]:
     u, v = uv[..., 0], uv[..., 1]
     return (
-        (u >= -margin_px) & (u < cam.width_px + margin_px)
-        & (v >= -margin_px) & (v < cam.height_px + margin_px)
+        (u >= -margin_px)
+        & (u < cam.width_px + margin_px)
+        & (v >= -margin_px)
+        & (v < cam.height_px + margin_px)
     )
 
 
-def pixel_rays_ned(cam: CameraParams, pose: CameraPose, u: FloatArray, v: FloatArray
-                   ) -> FloatArray:
+def pixel_rays_ned(cam: CameraParams, pose: CameraPose, u: FloatArray, v: FloatArray) -> FloatArray:
     """Unit direction in NED of the ray through each pixel (u, v), shape (..., 3)."""
     d = np.stack(
-        [(np.asarray(u) - cam.cx) / cam.focal_px, (np.asarray(v) - cam.cy) / cam.focal_px,
-         np.ones_like(np.asarray(u, dtype=np.float64))],
+        [
+            (np.asarray(u) - cam.cx) / cam.focal_px,
+            (np.asarray(v) - cam.cy) / cam.focal_px,
+            np.ones_like(np.asarray(u, dtype=np.float64)),
+        ],
         axis=-1,
     )
     d = d @ pose.cam_to_ned.T
     return d / np.linalg.norm(d, axis=-1, keepdims=True)
 
 
-def ground_homography(cam: CameraParams, pose: CameraPose, plane_down_m: float = 0.0
-                      ) -> FloatArray:
+def ground_homography(cam: CameraParams, pose: CameraPose, plane_down_m: float = 0.0) -> FloatArray:
     """3x3 homography from horizontal-plane coordinates (north, east, 1) at depth
     ``plane_down_m`` to homogeneous pixels. Valid while the plane is below the camera."""
     r_t = pose.cam_to_ned.T

@@ -29,9 +29,9 @@ class VehicleParams:
     """Physical and controller limits of the simulated multirotor."""
 
     tau_s: float = 0.25
-    """Velocity response time constant (MAVSDK_FACTS: 3 s at 2 m/s moved 5.46 m, i.e. about 0.25 s)."""
+    """Velocity response time constant (MAVSDK_FACTS: 3 s at 2 m/s moved 5.46 m: about 0.25 s)."""
     max_tilt_rad: float = np.deg2rad(35.0)
-    """Attitude limit of the thrust vector (PX4 MPC_TILTMAX_AIR); it bounds horizontal acceleration."""
+    """Tilt limit of the thrust vector (PX4 MPC_TILTMAX_AIR); it bounds horizontal acceleration."""
     max_accel_up_m_s2: float = 4.0
     """Vertical acceleration limit either way."""
     max_speed_h_m_s: float = 12.0
@@ -133,7 +133,7 @@ def step_vehicle(
     params: VehicleParams,
     state: VehicleState,
     vel_cmd_m_s: FloatArray,
-    yaw_cmd_rad: FloatArray | None,
+    yaw_cmd_rad: FloatArray | float | None,
     wind_m_s: FloatArray,
     dt_s: float,
     *,
@@ -193,8 +193,9 @@ def body_to_ned(roll_rad: float, pitch_rad: float, yaw_rad: float) -> FloatArray
     )
 
 
-def hold_on_surface(state: VehicleState, surface_pos_m: FloatArray, surface_vel_m_s: FloatArray
-                    ) -> VehicleState:
+def hold_on_surface(
+    state: VehicleState, surface_pos_m: FloatArray, surface_vel_m_s: FloatArray
+) -> VehicleState:
     """The vehicle resting on a surface: it moves with it and is level with it (roll/pitch 0)."""
     return replace(
         state,

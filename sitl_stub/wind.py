@@ -15,7 +15,7 @@ FloatArray = NDArray[np.float64]
 class WindParams:
     speed_m_s: float = 0.0
     from_deg: float = 0.0
-    """Meteorological convention: the direction the wind blows *from*, degrees clockwise from north."""
+    """Meteorological convention: where the wind blows *from*, degrees clockwise from north."""
     gust_sigma_m_s: float = 0.0
     """Standard deviation of the gust component on each horizontal axis."""
     gust_tau_s: float = 4.0
@@ -38,8 +38,9 @@ def initial_wind() -> WindState:
     return WindState(np.zeros(3), np.zeros(3))
 
 
-def step_wind(params: WindParams, state: WindState, dt_s: float, rng: np.random.Generator
-              ) -> WindState:
+def step_wind(
+    params: WindParams, state: WindState, dt_s: float, rng: np.random.Generator
+) -> WindState:
     a = min(1.0, dt_s / params.gust_tau_s)
     noise = rng.normal(size=3) * np.array([1.0, 1.0, 0.0])
     gust = state.gust_m_s - a * state.gust_m_s + params.gust_sigma_m_s * np.sqrt(2 * a) * noise

@@ -94,8 +94,13 @@ class TrackPoint:
 class World:
     """Stateful shell over the pure step functions: one world, one seed, one clock."""
 
-    def __init__(self, params: WorldParams, vehicle: VehicleState, boat: BoatState,
-                 track_period_s: float = 0.1) -> None:
+    def __init__(
+        self,
+        params: WorldParams,
+        vehicle: VehicleState,
+        boat: BoatState,
+        track_period_s: float = 0.1,
+    ) -> None:
         self.params = params
         self.rng = np.random.default_rng(params.seed)
         self.waves = boat_mod.make_wave_motion(params.boat.sea_state, self.rng)
@@ -150,8 +155,9 @@ class World:
         return self.altitude_m() - self.surface_below()[1]
 
     # -- stepping ----------------------------------------------------------------------------
-    def step(self, dt_s: float, vel_cmd_ned_m_s: FloatArray, yaw_cmd_rad: float | None,
-             motors_on: bool) -> None:
+    def step(
+        self, dt_s: float, vel_cmd_ned_m_s: FloatArray, yaw_cmd_rad: float | None, motors_on: bool
+    ) -> None:
         """Advance the world by ``dt_s`` with the vehicle's controller following a velocity."""
         p = self.params
         self.boat = boat_mod.step_boat(p.boat, self.boat, dt_s, self.rng)
@@ -167,8 +173,15 @@ class World:
             if resting:
                 self.contact = Contact.AIR
             if self.contact == Contact.AIR:
-                self.vehicle = step_vehicle(p.vehicle, self.vehicle, cmd, yaw_cmd_rad,
-                                            self.wind_velocity(), dt_s, motors_on=motors_on)
+                self.vehicle = step_vehicle(
+                    p.vehicle,
+                    self.vehicle,
+                    cmd,
+                    yaw_cmd_rad,
+                    self.wind_velocity(),
+                    dt_s,
+                    motors_on=motors_on,
+                )
                 self._resolve_contact()
         tilt = float(np.arccos(np.cos(self.vehicle.roll_rad) * np.cos(self.vehicle.pitch_rad)))
         self.max_tilt_rad = max(self.max_tilt_rad, tilt)
@@ -210,17 +223,23 @@ class World:
         if self.contact == Contact.BOAT and self._contact_offset is not None:
             pose = self.boat_pose()
             ne = boat_mod.boat_to_ned(pose, self._contact_offset, 0.0)
-            self.vehicle = replace(self.vehicle,
-                                   pos_m=np.array([ne[0], ne[1], self.vehicle.pos_m[2]]))
+            self.vehicle = replace(
+                self.vehicle, pos_m=np.array([ne[0], ne[1], self.vehicle.pos_m[2]])
+            )
             vel = pose.vel_ned_m_s
         _, h = self.surface_below()
         self.vehicle = hold_on_surface(self.vehicle, self._feet_at(h), vel)
 
     def _record_track(self) -> None:
         v = self.vehicle.pos_m
-        self.track.append(TrackPoint(
-            round(self.t_s, 3), (float(v[0]), float(v[1]), float(v[2])),
-            (self.boat.north_m, self.boat.east_m), float(np.rad2deg(self.boat.heading_rad))))
+        self.track.append(
+            TrackPoint(
+                round(self.t_s, 3),
+                (float(v[0]), float(v[1]), float(v[2])),
+                (self.boat.north_m, self.boat.east_m),
+                float(np.rad2deg(self.boat.heading_rad)),
+            )
+        )
         self._next_track_s = self.t_s + self._track_period_s
 
     # -- camera ------------------------------------------------------------------------------

@@ -1,0 +1,216 @@
+"""Scenario files for the stub: the world, the initial state, autopilot parameters and faults.
+
+A scenario is YAML validated by pydantic; unknown keys are errors, and every error names the key,
+the bad value and what was expected. Command-line options override the file. Example::
+
+    seed: 7
+    boat: {north_m: 4.0, east_m: -2.0, heading_deg: 30, motion: straight, speed_m_s: 0.5}
+    sea: {state: 2}
+    wind: {speed_m_s: 3.0, from_deg: 270, gust_sigma_m_s: 0.5}
+    camera: {fps: 30, hfov_deg: 90}
+    params: {MIS_TAKEOFF_ALT: 8.0, COM_OF_LOSS_T: 1.0}
+    faults:
+      - {at_s: 40, kind: camera_blackout, duration_s: 3}
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+from pathlib import Path
+from typing import Annotated, Any
+
+import yaml
+from pydantic import BaseModel, ConfigDict, Field, ValidationError
+
+from sitl_stub.boat import BoatMotion, BoatParams, BoatState, initial_boat
+from sitl_stub.camera_model import CameraParams
+from sitl_stub.vehicle import VehicleParams, VehicleState, initial_vehicle
+from sitl_stub.wind import WindParams
+from sitl_stub.world import PadParams, World, WorldParams
+
+NonNeg = Annotated[float, Field(ge=0.0, allow_inf_nan=False)]
+Pos = Annotated[float, Field(gt=0.0, allow_inf_nan=False)]
+Finite = Annotated[float, Field(allow_inf_nan=False)]
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+class FaultKind(enum.StrEnum):
+    CAMERA_BLACKOUT = "camera_blackout"
+    """No frames are served for ``duration_s``."""
+    FRAME_DELAY = "frame_delay"
+    """Frames are served ``value`` seconds late (their capture timestamps stay true)."""
+    LINK_LOSS = "link_loss"
+    """Each MAVLink packet, either way, is dropped with probability ``value``."""
+    LINK_LATENCY = "link_latency"
+    """Each MAVLink packet, either way, is delayed by ``value`` seconds."""
+    LINK_CUT = "link_cut"
+    """Nothing passes either way for ``duration_s``."""
+    PILOT_MODE = "pilot_mode"
+    """The pilot switches the flight mode to ``mode`` (e.g. POSCTL) as if from the RC."""
+    BATTERY_DRAIN = "battery_drain"
+    """The battery loses ``value`` (fraction of capacity) at once."""
+    POSITION_LOSS = "position_loss"
+    """The estimator reports no valid position for ``duration_s``."""
+    WIND_GUST = "wind_gust"
+    """A gust of ``value`` m/s from ``from_deg`` hits the vehicle and decays."""
+
+
+class Fault(_Strict):
+    at_s: NonNeg
+    kind: FaultKind
+    duration_s: NonNeg = 0.0
+    value: Finite = 0.0
+    mode: str = ""
+    from_deg: Finite = 0.0
+
+
+class BoatConfig(_Strict):
+    north_m: Finite = 6.0
+    east_m: Finite = 3.0
+    heading_deg: Finite = 30.0
+    motion: BoatMotion = BoatMotion.STATIC
+    speed_m_s: Annotated[float, Field(ge=0.0, le=10.0, allow_inf_nan=False)] = 0.0
+    turn_rate_deg_s: Annotated[float, Field(ge=-30.0, le=30.0, allow_inf_nan=False)] = 0.0
+    hull_length_m: Pos = 7.0
+    hull_width_m: Pos = 2.4
+    deck_length_m: Pos = 2.6
+    deck_width_m: Pos = 2.0
+    deck_height_m: NonNeg = 0.8
+
+
+class SeaConfig(_Strict):
+    state: Annotated[int, Field(ge=0, le=5)] = 1
+    """Douglas sea state 0..5."""
+
+
+class WindConfig(_Strict):
+    speed_m_s: Annotated[float, Field(ge=0.0, le=25.0, allow_inf_nan=False)] = 0.0
+    from_deg: Finite = 0.0
+    gust_sigma_m_s: Annotated[float, Field(ge=0.0, le=10.0, allow_inf_nan=False)] = 0.0
+
+
+class CameraConfig(_Strict):
+    width_px: Annotated[int, Field(ge=64, le=4096)] = 640
+    height_px: Annotated[int, Field(ge=48, le=4096)] = 480
+    hfov_deg: Annotated[float, Field(gt=10.0, lt=170.0)] = 90.0
+    fps: Annotated[float, Field(gt=0.0, le=120.0)] = 30.0
+    enabled: bool = True
+    jpeg_quality: Annotated[int, Field(ge=10, le=100)] = 85
+    """Quality of the JPEG frames on the stream (the stream's own compression)."""
+    noise_sigma: Annotated[float, Field(ge=0.0, le=50.0)] = 2.0
+
+
+class VehicleConfig(_Strict):
+    north_m: Finite = 0.0
+    east_m: Finite = 0.0
+    yaw_deg: Finite = 0.0
+    tau_s: Annotated[float, Field(gt=0.01, le=5.0)] = 0.25
+    battery_capacity_wh: Pos = 80.0
+
+
+class PadConfig(_Strict):
+    height_m: NonNeg = 1.0
+    size_m: Pos = 2.0
+
+
+class Scenario(_Strict):
+    seed: Annotated[int, Field(ge=0)] = 0
+    vehicle: VehicleConfig = VehicleConfig()
+    boat: BoatConfig = BoatConfig()
+    sea: SeaConfig = SeaConfig()
+    wind: WindConfig = WindConfig()
+    camera: CameraConfig = CameraConfig()
+    pad: PadConfig = PadConfig()
+    params: dict[str, float] = Field(default_factory=dict)
+    """Autopilot parameter overrides by name (e.g. MIS_TAKEOFF_ALT, COM_OF_LOSS_T)."""
+    faults: list[Fault] = Field(default_factory=list)
+    time_limit_s: Annotated[float, Field(gt=0.0)] = 900.0
+    """The stub writes its outcome and exits after this much simulated time."""
+
+
+class ScenarioError(ValueError):
+    """A scenario file or option is invalid; the message names the key and the value."""
+
+
+def _describe(err: ValidationError) -> str:
+    lines = []
+    for e in err.errors():
+        key = ".".join(str(p) for p in e["loc"]) or "(top level)"
+        lines.append(f"{key}: {e['msg']} (got {e.get('input')!r})")
+    return "; ".join(lines)
+
+
+def load_scenario(path: Path | None, overrides: dict[str, Any] | None = None) -> Scenario:
+    """Read and validate a scenario; ``overrides`` are dotted CLI keys (``boat.north_m``)."""
+    data: dict[str, Any] = {}
+    if path is not None:
+        try:
+            loaded = yaml.safe_load(path.read_text())
+        except (OSError, yaml.YAMLError) as e:
+            raise ScenarioError(f"cannot read scenario {path}: {e}") from e
+        if loaded is not None and not isinstance(loaded, dict):
+            raise ScenarioError(f"scenario {path}: expected a mapping at the top level")
+        data = loaded or {}
+    for dotted, value in (overrides or {}).items():
+        node = data
+        *parents, leaf = dotted.split(".")
+        for p in parents:
+            node = node.setdefault(p, {})
+        node[leaf] = value
+    try:
+        return Scenario.model_validate(data)
+    except ValidationError as e:
+        where = f"scenario {path}" if path else "scenario"
+        raise ScenarioError(f"{where}: {_describe(e)}") from e
+
+
+def world_params(s: Scenario) -> WorldParams:
+    b = s.boat
+    boat = BoatParams(
+        hull_length_m=b.hull_length_m,
+        hull_width_m=b.hull_width_m,
+        deck_length_m=b.deck_length_m,
+        deck_width_m=b.deck_width_m,
+        deck_height_m=b.deck_height_m,
+        motion=b.motion,
+        speed_m_s=b.speed_m_s,
+        turn_rate_rad_s=math.radians(b.turn_rate_deg_s),
+        sea_state=s.sea.state,
+    )
+    return WorldParams(
+        vehicle=VehicleParams(
+            tau_s=s.vehicle.tau_s, battery_capacity_wh=s.vehicle.battery_capacity_wh
+        ),
+        boat=boat,
+        wind=WindParams(
+            speed_m_s=s.wind.speed_m_s,
+            from_deg=s.wind.from_deg,
+            gust_sigma_m_s=s.wind.gust_sigma_m_s,
+        ),
+        camera=CameraParams(
+            width_px=s.camera.width_px, height_px=s.camera.height_px, hfov_deg=s.camera.hfov_deg
+        ),
+        pad=PadParams(
+            north_m=s.vehicle.north_m,
+            east_m=s.vehicle.east_m,
+            height_m=s.pad.height_m,
+            size_m=s.pad.size_m,
+        ),
+        seed=s.seed,
+    )
+
+
+def build_world(s: Scenario) -> World:
+    """The world a scenario describes: the vehicle at rest on the launch pad, the boat placed."""
+    params = world_params(s)
+    vehicle: VehicleState = initial_vehicle(
+        (s.vehicle.north_m, s.vehicle.east_m, -s.pad.height_m), math.radians(s.vehicle.yaw_deg)
+    )
+    boat: BoatState = initial_boat(
+        params.boat, s.boat.north_m, s.boat.east_m, math.radians(s.boat.heading_deg)
+    )
+    return World(params, vehicle, boat)
