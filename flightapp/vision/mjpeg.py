@@ -96,7 +96,11 @@ async def mjpeg_frames(url: str, *, timeout_s: float = 5.0) -> AsyncIterator[Fra
             truth = json.loads(headers["x-truth"]) if "x-truth" in headers else None
             sim_t = float(headers["x-sim-time-s"]) if "x-sim-time-s" in headers else None
             yield Frame(
-                np.asarray(image, dtype=np.uint8), seq, float(headers.get("x-capture-monotonic-s", arrived)), truth, sim_t
+                np.asarray(image, dtype=np.uint8),
+                seq,
+                float(headers.get("x-capture-monotonic-s", arrived)),
+                truth,
+                sim_t,
             )
     finally:
         writer.close()

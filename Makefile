@@ -1,0 +1,45 @@
+# Two commands on a fresh machine: `make demo` (a landing against the stub, summary and plot)
+# and `make test` (lint, types, every test). Each creates the virtual environment it needs.
+PYTHON ?= python3
+VENV   ?= .venv
+BIN    := $(VENV)/bin
+STAMP  := $(VENV)/.installed-dev
+
+.PHONY: demo test lint types pytest docker-check bench clean
+
+$(STAMP): pyproject.toml
+	$(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install --quiet --upgrade pip
+	$(BIN)/python -m pip install --quiet -e '.[dev]'
+	touch $@
+
+demo: $(STAMP)
+	$(BIN)/python scripts/demo_flight.py --out out/demo
+
+lint: $(STAMP)
+	$(BIN)/ruff check .
+	$(BIN)/ruff format --check .
+	$(BIN)/hadolint Dockerfile
+
+types: $(STAMP)
+	$(BIN)/mypy
+
+pytest: $(STAMP)
+	$(BIN)/pytest
+
+test: lint types pytest
+
+# The Docker image's install steps, exercised without a Docker engine: a runtime-only venv
+# (no torch, no pymavlink) must install and start the entrypoint.
+docker-check:
+	rm -rf build/runtime-venv
+	$(PYTHON) -m venv build/runtime-venv
+	build/runtime-venv/bin/python -m pip install --quiet --no-cache-dir .
+	build/runtime-venv/bin/flightapp --version
+	! build/runtime-venv/bin/python -c "import torch" 2>/dev/null
+
+bench: $(STAMP)
+	$(BIN)/python benchmarks/bench_render.py
+
+clean:
+	rm -rf $(VENV) build out .pytest_cache .mypy_cache .ruff_cache
