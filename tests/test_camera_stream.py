@@ -108,7 +108,7 @@ def test_stream_carries_images_sequence_numbers_stamps_and_truth(
 
 def test_opencv_opens_the_stream_as_plain_mjpeg(service: tuple[CameraService, Ticker]) -> None:
     cam, _ = service
-    cap = cv2.VideoCapture(cam.url)
+    cap = cv2.VideoCapture(cam.url, cv2.CAP_FFMPEG, [cv2.CAP_PROP_OPEN_TIMEOUT_MSEC, 10_000])
     try:
         assert cap.isOpened()
         ok, image = cap.read()
@@ -180,6 +180,7 @@ def test_fault_endpoint_validates_and_forwards(service: tuple[CameraService, Tic
     with pytest.raises(urllib.error.HTTPError) as e:
         urllib.request.urlopen(urllib.request.Request(base + "/fault", data=bad), timeout=5)
     assert e.value.code == 400
+    e.value.close()
 
 
 def test_recording_writes_a_readable_video(scenario: Scenario, tmp_path: Path) -> None:
