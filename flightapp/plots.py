@@ -50,8 +50,7 @@ def plot_flight(
     if pixel_error:
         et, ed = zip(*pixel_error, strict=True)
         err.plot(et, ed)
-    err.set(xlabel="time (s)", ylabel="boat offset from image centre (px)",
-            title="pixel error")
+    err.set(xlabel="time (s)", ylabel="boat offset from image centre (px)", title="pixel error")
     for ax in axes:
         ax.grid(alpha=0.3)
     if title:

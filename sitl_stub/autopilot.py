@@ -1,0 +1,349 @@
+"""PX4-like flight modes and failsafes on the shared World: pure logic, no I/O, no wall clock.
+
+The autopilot turns its mode into a velocity command and a heading for ``World.step``; the world's
+sim time is its only clock. The MAVLink side calls the ``request_*`` methods and reads the state.
+
+Modes (arrows are what moves the autopilot between them by itself)::
+
+    disarmed ──arm──► (current mode, usually AUTO_LOITER "Hold")
+    AUTO_TAKEOFF ──within NAV_MC_ALT_RAD of MIS_TAKEOFF_ALT──► AUTO_LOITER
+    OFFBOARD ──no setpoint for COM_OF_LOSS_T──► COM_OBL_RC_ACT (POSCTL/ALTCTL/MANUAL, RTL, LAND,
+                                                 AUTO_LOITER, terminate, disarm)
+    any, airborne ──no GCS/companion heartbeat for COM_DL_LOSS_T (NAV_DLL_ACT ≠ 0)──► NAV_DLL_ACT
+    OFFBOARD/AUTO_* ──position estimate lost──► AUTO_LAND (blind: no horizontal control)
+    AUTO_RTL: CLIMB ─► RETURN ─► DESCEND ─► LAND (one mode, four phases)
+    armed, landed ──COM_DISARM_LAND (after a flight) / COM_DISARM_PRFLT (before)──► disarmed
+
+POSCTL/ALTCTL/MANUAL/ACRO/STABILIZED are RC modes; the stub has no RC, so they behave as centred
+sticks in POSCTL: hold the position where they were entered (blind when there is no position).
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from sitl_stub import guidance
+from sitl_stub.failsafes import FailsafeInputs, FailsafeMonitor, Trigger
+from sitl_stub.guidance import OffboardTarget
+from sitl_stub.modes import ACTION_MODES, FailsafeAction, FlightMode, LandedState
+from sitl_stub.params import ParamTable
+from sitl_stub.rtl import Rtl
+from sitl_stub.world import LIFTOFF_CLIMB_M_S, Contact, World
+
+FloatArray = NDArray[np.float64]
+
+OFFBOARD_ENTRY_FRESH_S = 0.5
+"""DO_SET_MODE OFFBOARD is refused unless a setpoint arrived this recently (MAVSDK_FACTS §3)."""
+MIN_ARM_BATTERY_FRAC = 0.10
+"""PX4 refuses to arm below its critical battery level."""
+
+
+class Severity(enum.IntEnum):
+    """MAV_SEVERITY of the STATUSTEXT an event becomes."""
+
+    CRITICAL = 2
+    WARNING = 4
+    NOTICE = 5
+    INFO = 6
+
+
+@dataclass(frozen=True)
+class Event:
+    """Something the operator should hear about (a STATUSTEXT, a line in the event log)."""
+
+    t_s: float
+    kind: str
+    text: str
+    severity: Severity = Severity.INFO
+    mode: str = ""
+
+
+@dataclass(frozen=True)
+class Verdict:
+    """A command's outcome: accepted, or refused with the reason (sent as STATUSTEXT)."""
+
+    ok: bool
+    reason: str = ""
+
+
+ACCEPTED = Verdict(True)
+
+
+class Autopilot:
+    """One vehicle's flight controller: mode, arming, failsafes, home, stepping the world."""
+
+    def __init__(self, world: World, params: ParamTable, warmup_s: float = 1.0) -> None:
+        self.world = world
+        self.params = params
+        self.warmup_s = warmup_s
+        self.armed = False
+        self.mode = FlightMode.AUTO_LOITER
+        self.revision = 0
+        """Bumped on every arm/mode change, so the link can send a HEARTBEAT at once."""
+        self.ekf_origin_ned_m = world.vehicle.pos_m.copy()
+        self.home_ned_m = world.vehicle.pos_m.copy()
+        self.home_revision = 0
+        """Bumped when home moves (on arming), so the link can send HOME_POSITION at once."""
+        self.events: list[Event] = []
+        self.setpoint: OffboardTarget | None = None
+        self.setpoint_t_s = -math.inf
+        self.gcs_heartbeat_t_s: float | None = None
+        self.position_lost_until_s = 0.0
+        self.cruise_override_m_s: float | None = None
+        """DO_CHANGE_SPEED: horizontal speed in auto modes instead of MPC_XY_CRUISE."""
+        self._target = world.vehicle.pos_m.copy()
+        self.rtl = Rtl(params)
+        self._took_off = False
+        self._landed_t_s: float | None = None
+        self.failsafes = FailsafeMonitor(params)
+        self._cmd = np.zeros(3)
+
+    # -- queries --------------------------------------------------------------------------
+    @property
+    def t_s(self) -> float:
+        return self.world.t_s
+
+    def position_ok(self) -> bool:
+        return self.t_s >= self.warmup_s and self.t_s >= self.position_lost_until_s
+
+    def arm_refusal(self) -> str | None:
+        """Why arming would be refused now (None: it would be accepted)."""
+        if self.t_s < self.warmup_s:
+            return "GPS not ready (estimator warming up)"
+        if not self.position_ok():
+            return "no valid global position"
+        if float(self.world.vehicle.battery_frac) < MIN_ARM_BATTERY_FRAC:
+            return "battery too low"
+        if self.world.contact == Contact.WATER:
+            return "vehicle in the water"
+        if not self.armed and self.world.contact == Contact.AIR:
+            return "vehicle not on the ground"
+        return None
+
+    def landed(self) -> bool:
+        return self.world.contact != Contact.AIR
+
+    def landed_state(self) -> LandedState:
+        if not self.armed or (self.landed() and self._cmd[2] > -LIFTOFF_CLIMB_M_S):
+            return LandedState.ON_GROUND
+        if self.mode == FlightMode.AUTO_TAKEOFF:
+            return LandedState.TAKEOFF
+        descending = self.rtl.descending
+        if self.mode == FlightMode.AUTO_LAND or (self.mode == FlightMode.AUTO_RTL and descending):
+            return LandedState.LANDING
+        return LandedState.IN_AIR
+
+    def height_above_home_m(self) -> float:
+        return float(self.home_ned_m[2] - self.world.vehicle.pos_m[2])
+
+    def take_events(self) -> list[Event]:
+        out, self.events = self.events, []
+        return out
+
+    # -- commands ----------------------------------------------------------------------------
+    def request_arm(self, force: bool = False) -> Verdict:
+        """``force`` (p2 = 21196) skips the pre-arm checks, as PX4 does."""
+        if self.armed:
+            return ACCEPTED
+        reason = self.arm_refusal()
+        if reason is not None and not force:
+            return self._refuse(f"Arming denied: {reason}")
+        self.armed, self._took_off = True, False
+        self._landed_t_s = self.t_s
+        self.home_ned_m = self.world.vehicle.pos_m.copy()
+        self.home_revision += 1
+        self._enter(self.mode, "armed")
+        self._emit("armed", "Armed", Severity.INFO)
+        return ACCEPTED
+
+    def request_disarm(self, force: bool = False, reason: str = "disarm command") -> Verdict:
+        if not self.armed:
+            return ACCEPTED
+        if not force and not self.landed():
+            return self._refuse("Disarming denied: not landed")
+        self.armed = False
+        self.revision += 1
+        self._emit("disarmed", f"Disarmed ({reason})", Severity.INFO)
+        return ACCEPTED
+
+    def request_takeoff(self, alt_amsl_m: float = math.nan) -> Verdict:
+        if not self.armed:
+            return self._refuse("Takeoff denied: disarmed")
+        if not self.position_ok():
+            return self._refuse("Takeoff denied: no valid position")
+        alt_above_home = float(self.params.get("MIS_TAKEOFF_ALT"))
+        if math.isfinite(alt_amsl_m):  # PX4 NAV_TAKEOFF p7 is AMSL; MAVSDK sends NaN
+            origin = self.world.params.origin_alt_m
+            alt_above_home = alt_amsl_m - origin + float(self.home_ned_m[2])
+        pos = self.world.vehicle.pos_m
+        self._enter(FlightMode.AUTO_TAKEOFF, "takeoff command")
+        self._target = np.array([pos[0], pos[1], self.home_ned_m[2] - alt_above_home])
+        return ACCEPTED
+
+    def request_land(self) -> Verdict:
+        if not self.armed:
+            return self._refuse("Land denied: disarmed")
+        self._enter(FlightMode.AUTO_LAND, "land command")
+        return ACCEPTED
+
+    def request_mode(self, mode: FlightMode, source: str = "command") -> Verdict:
+        """DO_SET_MODE (``source="command"``) or the pilot's RC switch (``source="rc"``)."""
+        if mode == self.mode:
+            return ACCEPTED
+        if mode == FlightMode.OFFBOARD:
+            if self.t_s - self.setpoint_t_s > OFFBOARD_ENTRY_FRESH_S:
+                return self._refuse("Switching to Offboard denied: no setpoints")
+            if not self.position_ok():
+                return self._refuse("Switching to Offboard denied: no valid position")
+        if mode in (FlightMode.AUTO_MISSION, FlightMode.AUTO_READY):
+            return self._refuse(f"Switching to {mode.name} denied: no mission")
+        if mode == FlightMode.AUTO_TAKEOFF:
+            return self.request_takeoff()
+        if mode in (FlightMode.AUTO_LAND, FlightMode.AUTO_RTL) and not self.armed:
+            return self._refuse(f"Switching to {mode.name} denied: disarmed")
+        self._enter(mode, "pilot (RC)" if source == "rc" else "mode command")
+        return ACCEPTED
+
+    def request_reposition(self, north_m: float, east_m: float, down_m: float) -> Verdict:
+        """DO_REPOSITION: Hold at a world NED point (NaN down keeps the current height)."""
+        if not self.armed or self.landed():
+            return self._refuse("Reposition denied: not flying")
+        if not math.isfinite(down_m):
+            down_m = float(self.world.vehicle.pos_m[2])
+        self._enter(FlightMode.AUTO_LOITER, "reposition command")
+        self._target = np.array([north_m, east_m, down_m])
+        return ACCEPTED
+
+    def offboard_setpoint(self, sp: OffboardTarget) -> None:
+        self.setpoint, self.setpoint_t_s = sp, self.t_s
+
+    def gcs_heartbeat(self) -> None:
+        self.gcs_heartbeat_t_s = self.t_s
+        if self.failsafes.gcs_heard():
+            self._emit("datalink", "Data link regained", Severity.INFO)
+
+    def lose_position(self, duration_s: float) -> None:
+        self.position_lost_until_s = max(self.position_lost_until_s, self.t_s + duration_s)
+        self._emit("fault", f"Position estimate lost for {duration_s:.1f} s", Severity.CRITICAL)
+
+    # -- stepping ----------------------------------------------------------------------------
+    def step(self, dt_s: float) -> None:
+        self._check_failsafes()
+        cmd, yaw = self._command(dt_s)
+        self._cmd = cmd
+        was_air = self.world.contact == Contact.AIR
+        self.world.step(dt_s, cmd, yaw, motors_on=self.armed)
+        self._after_step(was_air)
+
+    def _command(self, dt_s: float) -> tuple[FloatArray, float | None]:
+        pos = self.world.vehicle.pos_m
+        lim = guidance.limits_from(self.params)
+        blind = not self.position_ok()
+        if not self.armed:
+            return np.zeros(3), None
+        if self.mode == FlightMode.OFFBOARD and self.setpoint is not None:
+            return guidance.offboard(
+                pos, float(self.world.vehicle.yaw_rad), self.setpoint, lim, dt_s
+            )
+        if self.mode == FlightMode.AUTO_TAKEOFF:
+            return guidance.climb_to(pos, self._target, self.params.get("MPC_TKO_SPEED"), lim), None
+        if self.mode == FlightMode.AUTO_LAND:
+            height = self.world.height_above_surface_m()
+            profile = guidance.land_profile_from(self.params)
+            return guidance.land(pos, self._target[:2], height, profile, lim, blind=blind), None
+        if self.mode == FlightMode.AUTO_RTL:
+            height = self.world.height_above_surface_m()
+            cruise = self.cruise_override_m_s
+            return self.rtl.command(pos, self.home_ned_m, height, cruise, blind), None
+        return guidance.hold(pos, self._target, lim, blind=blind), None
+
+    # -- progress and failsafes ----------------------------------------------------------------
+    def _after_step(self, was_air: bool) -> None:
+        if self.armed and was_air and self.landed():
+            self._landed_t_s = self.t_s
+            where = self.world.contact.value
+            sev = Severity.CRITICAL if self.world.contact == Contact.WATER else Severity.INFO
+            self._emit("landed", f"Landing detected ({where})", sev)
+        elif self.armed and not was_air and not self.landed():
+            self._took_off, self._landed_t_s = True, None
+            self._emit("takeoff", "Takeoff detected", Severity.INFO)
+        self._advance_mode()
+        self._auto_disarm()
+
+    def _advance_mode(self) -> None:
+        alt_rad = self.params.get("NAV_MC_ALT_RAD")
+        pos = self.world.vehicle.pos_m
+        if self.mode == FlightMode.AUTO_TAKEOFF and pos[2] - self._target[2] < alt_rad:
+            target = self._target.copy()
+            self._enter(FlightMode.AUTO_LOITER, "takeoff complete")
+            self._target = target  # PX4 loiters at the takeoff altitude, not where it switched
+        if self.mode == FlightMode.AUTO_RTL:
+            text = self.rtl.advance(pos, self.home_ned_m)
+            if text is not None:
+                self._emit("rtl", text, Severity.INFO)
+
+    def _auto_disarm(self) -> None:
+        if not self.armed or not self.landed() or self._landed_t_s is None:
+            return
+        if self._cmd[2] < -LIFTOFF_CLIMB_M_S and self.world.contact != Contact.WATER:
+            self._landed_t_s = self.t_s  # commanded to climb: not "landed" for the detector
+            return
+        delay = self.params.get("COM_DISARM_LAND" if self._took_off else "COM_DISARM_PRFLT")
+        if delay >= 0 and self.t_s - self._landed_t_s >= delay:
+            self.request_disarm(
+                reason="auto disarm after landing" if self._took_off else "auto disarm: no takeoff"
+            )
+
+    def _check_failsafes(self) -> None:
+        inputs = FailsafeInputs(
+            self.t_s,
+            self.armed,
+            self.landed(),
+            self.mode,
+            self.setpoint_t_s,
+            self.position_ok(),
+            self.gcs_heartbeat_t_s,
+            float(self.world.vehicle.battery_frac),
+        )
+        for trigger in self.failsafes.check(inputs):
+            self._failsafe(trigger)
+
+    def _failsafe(self, trigger: Trigger) -> None:
+        action, why = trigger.action, trigger.why
+        if action == FailsafeAction.NONE:
+            self._emit("warning", why, Severity.WARNING)
+        elif action in (FailsafeAction.TERMINATE, FailsafeAction.DISARM):
+            self._emit("failsafe", f"Failsafe: {why}, {action.value}", Severity.CRITICAL)
+            self.request_disarm(force=True, reason=f"failsafe {action.value}")
+        else:
+            mode = ACTION_MODES[action]
+            text = f"Failsafe: {why}, switching to {mode.name}"
+            self._emit("failsafe", text, Severity.CRITICAL, mode)
+            self._enter(mode, f"failsafe: {why}")
+
+    # -- helpers -----------------------------------------------------------------------------
+    def _enter(self, mode: FlightMode, why: str) -> None:
+        """Switch mode and set its targets from where the vehicle is now."""
+        pos = self.world.vehicle.pos_m.copy()
+        changed = mode != self.mode
+        self.mode = mode
+        self._target = pos
+        if mode == FlightMode.AUTO_RTL:
+            self.rtl.enter(pos, self.home_ned_m)
+        self.revision += 1
+        if changed:
+            self._emit("mode", f"Mode {mode.name} ({why})", Severity.INFO, mode)
+
+    def _refuse(self, text: str) -> Verdict:
+        self._emit("refused", text, Severity.CRITICAL)
+        return Verdict(False, text)
+
+    def _emit(
+        self, kind: str, text: str, severity: Severity, mode: FlightMode | None = None
+    ) -> None:
+        self.events.append(Event(self.t_s, kind, text, severity, (mode or self.mode).name))

@@ -1,0 +1,56 @@
+"""Shared fixtures: stub subprocesses that are always ended, with their log shown on failure."""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterator
+from pathlib import Path
+from typing import Any
+
+import pytest
+from stubproc import StubProcess, start_stub
+
+
+@pytest.hookimpl(wrapper=True)
+def pytest_runtest_makereport(item: pytest.Item, call: pytest.CallInfo[None]) -> Any:
+    """Keep each phase's report on the item, so fixtures can tell whether the test failed."""
+    report = yield
+    setattr(item, f"rep_{report.when}", report)
+    return report
+
+
+StubFactory = Callable[..., StubProcess]
+
+
+@pytest.fixture
+def stub_factory(request: pytest.FixtureRequest, tmp_path: Path) -> Iterator[StubFactory]:
+    """``stub_factory(*cli_args, warmup_s=, sets={key: yaml})`` starts a stub for this test.
+
+    At teardown every stub is stopped by its handle (SIGTERM, then SIGKILL); a stub that was
+    flown (``flight`` marker) and is still armed at the end fails the test, ArduPilot-autotest
+    style; a failed test prints each stub's log.
+    """
+    stubs: list[StubProcess] = []
+
+    def start(*args: str, **kwargs: Any) -> StubProcess:
+        stub = start_stub(tmp_path / f"stub{len(stubs)}", *args, **kwargs)
+        stubs.append(stub)
+        return stub
+
+    yield start
+    problems = []
+    is_flight = request.node.get_closest_marker("flight") is not None
+    for stub in stubs:
+        code = stub.stop()
+        if code != 0:
+            problems.append(f"stub sysid {stub.sysid} exited with {code}")
+        elif stub.final_outcome is None:
+            problems.append(f"stub sysid {stub.sysid} wrote no outcome")
+        elif is_flight and stub.final_outcome.get("armed"):
+            problems.append(f"stub sysid {stub.sysid}: the vehicle was left ARMED")
+    call_report = getattr(request.node, "rep_call", None)
+    if problems or (call_report is not None and call_report.failed):
+        for stub in stubs:
+            print(f"---- stub sysid {stub.sysid} port {stub.port} log ----")
+            print(stub.log_text()[-20000:])
+    if problems:
+        pytest.fail("; ".join(problems))

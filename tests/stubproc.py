@@ -1,0 +1,159 @@
+"""Start ``python -m sitl_stub`` as a subprocess for a test, read its ground truth, always end it.
+
+Each stub gets a free UDP port (never 14540/14550: another vehicle on the host could be there and
+MAVSDK would merge it into our System) and a system id no other stub in this run uses. The stub
+sends to the port (``udpout``); the test's MAVSDK listens on it with ``udpin://``.
+"""
+
+from __future__ import annotations
+
+import itertools
+import json
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+RESERVED_PORTS = frozenset({14540, 14550, 14580, 18570})
+START_TIMEOUT_S = 15.0
+SNAPSHOT_TIMEOUT_S = 5.0
+STOP_TIMEOUT_S = 5.0
+
+_sysids = itertools.count(2 + os.getpid() % 200)
+
+
+class StubError(RuntimeError):
+    """The stub did not start, answer or stop as it should; the message carries its log."""
+
+
+def free_udp_port() -> int:
+    while True:
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+            s.bind(("127.0.0.1", 0))
+            port = int(s.getsockname()[1])
+        if port not in RESERVED_PORTS:
+            return port
+
+
+def next_sysid() -> int:
+    """1..255 are valid; 1 (every PX4's default) and 245/255 (ground stations) are avoided."""
+    return 2 + (next(_sysids) - 2) % 240
+
+
+@dataclass
+class StubProcess:
+    proc: subprocess.Popen[bytes]
+    port: int
+    sysid: int
+    workdir: Path
+    ready_line: str = ""
+    final_outcome: dict[str, Any] | None = field(default=None, repr=False)
+
+    @property
+    def outcome_path(self) -> Path:
+        return self.workdir / "outcome.json"
+
+    @property
+    def log_path(self) -> Path:
+        return self.workdir / "stub.log"
+
+    @property
+    def events_path(self) -> Path:
+        return self.workdir / "events.jsonl"
+
+    def log_text(self) -> str:
+        return self.log_path.read_text(errors="replace") if self.log_path.exists() else ""
+
+    def snapshot(self, timeout_s: float = SNAPSHOT_TIMEOUT_S) -> dict[str, Any]:
+        """The stub's ground truth now: it writes its outcome record on SIGUSR1."""
+        self.outcome_path.unlink(missing_ok=True)
+        self.proc.send_signal(signal.SIGUSR1)
+        deadline = time.monotonic() + timeout_s
+        while not self.outcome_path.exists():
+            if self.proc.poll() is not None:
+                raise StubError(f"stub exited ({self.proc.returncode}):\n{self.log_text()}")
+            if time.monotonic() > deadline:
+                raise StubError(f"no outcome within {timeout_s} s of SIGUSR1")
+            time.sleep(0.005)
+        return dict(json.loads(self.outcome_path.read_text()))
+
+    def events(self) -> list[dict[str, Any]]:
+        if not self.events_path.exists():
+            return []
+        return [json.loads(line) for line in self.events_path.read_text().splitlines() if line]
+
+    def stop(self, timeout_s: float = STOP_TIMEOUT_S) -> int:
+        """SIGTERM, wait, SIGKILL if it hangs; returns the exit code. Reads the final outcome."""
+        if self.proc.poll() is None:
+            self.proc.terminate()
+            try:
+                self.proc.wait(timeout=timeout_s)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.wait(timeout=timeout_s)
+        if self.outcome_path.exists():
+            self.final_outcome = json.loads(self.outcome_path.read_text())
+        return self.proc.returncode
+
+
+def start_stub(
+    workdir: Path, *extra: str, warmup_s: float = 0.2, sets: dict[str, str] | None = None
+) -> StubProcess:
+    """Start a stub (no camera) and wait for its ready line."""
+    workdir.mkdir(parents=True, exist_ok=True)
+    port, sysid = free_udp_port(), next_sysid()
+    cmd = [
+        sys.executable,
+        "-m",
+        "sitl_stub",
+        "--no-camera",
+        "--mavlink",
+        f"udpout:127.0.0.1:{port}",
+        "--sysid",
+        str(sysid),
+        "--warmup-s",
+        str(warmup_s),
+        "--outcome",
+        str(workdir / "outcome.json"),
+        "--log-json",
+        str(workdir / "events.jsonl"),
+        "--log-level",
+        "DEBUG",
+    ]
+    for key, value in (sets or {}).items():
+        cmd += ["--set", f"{key}={value}"]
+    cmd += list(extra)
+    out = (workdir / "stdout.txt").open("wb")
+    err = (workdir / "stub.log").open("wb")
+    try:
+        proc = subprocess.Popen(cmd, stdout=out, stderr=err, stdin=subprocess.DEVNULL)
+    finally:
+        out.close()
+        err.close()
+    stub = StubProcess(proc, port, sysid, workdir)
+    try:
+        stub.ready_line = _wait_ready(stub)
+    except BaseException:
+        stub.stop()
+        raise
+    return stub
+
+
+def _wait_ready(stub: StubProcess) -> str:
+    stdout = stub.workdir / "stdout.txt"
+    deadline = time.monotonic() + START_TIMEOUT_S
+    while time.monotonic() < deadline:
+        for line in stdout.read_text(errors="replace").splitlines():
+            if line.startswith("sitl_stub ready"):
+                return line
+        if stub.proc.poll() is not None:
+            raise StubError(
+                f"stub exited ({stub.proc.returncode}) before ready:\n{stub.log_text()}"
+            )
+        time.sleep(0.02)
+    raise StubError(f"stub not ready within {START_TIMEOUT_S} s:\n{stub.log_text()}")

@@ -1,0 +1,254 @@
+"""The stub's flight modes and failsafes, stepped on the world's clock: no sockets, no wall time."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from sitl_stub.autopilot import Autopilot
+from sitl_stub.guidance import OffboardTarget
+from sitl_stub.modes import FlightMode, LandedState
+from sitl_stub.params import ParamTable
+from sitl_stub.scenario import Scenario, build_world
+from sitl_stub.world import Contact
+
+DT_S = 0.01
+WARMUP_S = 0.5
+
+
+def make_autopilot(**params: float) -> Autopilot:
+    table = ParamTable()
+    table.apply_overrides(params)
+    return Autopilot(build_world(Scenario()), table, warmup_s=WARMUP_S)
+
+
+def run(ap: Autopilot, seconds: float, setpoint: OffboardTarget | None = None) -> None:
+    """Step the world; with ``setpoint``, stream it at 20 Hz as MAVSDK does."""
+    next_sp = ap.t_s
+    for _ in range(round(seconds / DT_S)):
+        if setpoint is not None and ap.t_s >= next_sp - 1e-9:
+            ap.offboard_setpoint(setpoint)
+            next_sp += 0.05
+        ap.step(DT_S)
+
+
+def velocity(n: float, e: float, d: float, yaw_deg: float | None = None) -> OffboardTarget:
+    yaw = None if yaw_deg is None else math.radians(yaw_deg)
+    return OffboardTarget(None, (n, e, d), yaw, None, body_frame=False)
+
+
+def airborne(**params: float) -> Autopilot:
+    """Armed, taken off to MIS_TAKEOFF_ALT and holding."""
+    ap = make_autopilot(**params)
+    run(ap, WARMUP_S + 0.01)
+    assert ap.request_arm().ok
+    assert ap.request_takeoff().ok
+    run(ap, 6.0)
+    assert ap.mode == FlightMode.AUTO_LOITER
+    return ap
+
+
+def pos(ap: Autopilot) -> np.ndarray:
+    return ap.world.vehicle.pos_m.copy()
+
+
+def test_arming_is_refused_while_the_estimator_warms_up() -> None:
+    ap = make_autopilot()
+    verdict = ap.request_arm()
+    assert not verdict.ok and "GPS" in verdict.reason
+    assert not ap.armed
+    assert any(e.kind == "refused" for e in ap.take_events())
+    run(ap, WARMUP_S + 0.01)
+    assert ap.request_arm().ok and ap.armed
+
+
+def test_arming_is_refused_during_position_loss_and_with_a_low_battery() -> None:
+    ap = make_autopilot()
+    run(ap, WARMUP_S + 0.01)
+    ap.lose_position(2.0)
+    assert not ap.request_arm().ok
+    run(ap, 2.1)
+    ap.world.vehicle = replace(ap.world.vehicle, battery_frac=np.asarray(0.05))
+    verdict = ap.request_arm()
+    assert not verdict.ok and "battery" in verdict.reason
+    assert not ap.armed
+
+
+def test_takeoff_climbs_to_mis_takeoff_alt_then_holds() -> None:
+    ap = make_autopilot(MIS_TAKEOFF_ALT=4.0)
+    run(ap, WARMUP_S + 0.01)
+    assert not ap.request_takeoff().ok  # disarmed
+    assert ap.request_arm().ok and ap.request_takeoff().ok
+    run(ap, 0.5)
+    assert ap.landed_state() == LandedState.TAKEOFF
+    run(ap, 6.0)
+    assert ap.mode == FlightMode.AUTO_LOITER
+    assert ap.height_above_home_m() == pytest.approx(4.0, abs=0.1)
+    assert ap.landed_state() == LandedState.IN_AIR
+    start = pos(ap)
+    run(ap, 3.0)
+    assert np.linalg.norm(pos(ap) - start) < 0.1
+
+
+def test_offboard_needs_streaming_setpoints_then_follows_velocity() -> None:
+    ap = airborne()
+    assert not ap.request_mode(FlightMode.OFFBOARD).ok  # no setpoints yet
+    ap.offboard_setpoint(velocity(0, 0, 0))
+    assert ap.request_mode(FlightMode.OFFBOARD).ok
+    start = pos(ap)
+    run(ap, 3.0, velocity(1.0, 0.0, 0.0, yaw_deg=90.0))
+    moved = pos(ap) - start
+    assert 2.3 < moved[0] < 3.5 and abs(moved[1]) < 0.2
+    assert math.degrees(float(ap.world.vehicle.yaw_rad)) == pytest.approx(90.0, abs=1.0)
+
+
+def test_body_frame_velocity_moves_along_the_heading() -> None:
+    ap = airborne()
+    ap.offboard_setpoint(velocity(0, 0, 0, yaw_deg=90.0))
+    assert ap.request_mode(FlightMode.OFFBOARD).ok
+    run(ap, 2.5, velocity(0, 0, 0, yaw_deg=90.0))
+    start = pos(ap)
+    run(ap, 3.0, OffboardTarget(None, (1.0, 0.0, 0.0), None, 0.0, body_frame=True))
+    moved = pos(ap) - start
+    assert 2.3 < moved[1] < 3.5 and abs(moved[0]) < 0.2  # heading 90° = east
+
+
+@pytest.mark.parametrize(
+    ("action", "mode"),
+    [
+        (5, FlightMode.AUTO_LOITER),
+        (4, FlightMode.AUTO_LAND),
+        (0, FlightMode.POSCTL),
+        (3, FlightMode.AUTO_RTL),
+    ],
+)
+def test_offboard_loss_triggers_com_obl_rc_act(action: int, mode: FlightMode) -> None:
+    ap = airborne(COM_OBL_RC_ACT=action, COM_OF_LOSS_T=1.0)
+    ap.offboard_setpoint(velocity(0, 0, 0))
+    assert ap.request_mode(FlightMode.OFFBOARD).ok
+    run(ap, 1.0, velocity(0.5, 0, 0))
+    ap.take_events()
+    run(ap, 0.95)
+    assert ap.mode == FlightMode.OFFBOARD
+    run(ap, 0.2)
+    assert ap.mode == mode
+    assert any(e.kind == "failsafe" for e in ap.take_events())
+
+
+def test_offboard_loss_with_disarm_action_stops_the_motors() -> None:
+    ap = airborne(COM_OBL_RC_ACT=7)
+    ap.offboard_setpoint(velocity(0, 0, 0))
+    assert ap.request_mode(FlightMode.OFFBOARD).ok
+    run(ap, 1.5)
+    assert not ap.armed
+
+
+def test_land_touches_down_then_auto_disarms_after_com_disarm_land() -> None:
+    ap = airborne(MIS_TAKEOFF_ALT=3.0, COM_DISARM_LAND=2.0)
+    assert ap.request_land().ok
+    run(ap, 0.5)
+    assert ap.landed_state() == LandedState.LANDING
+    t0 = ap.t_s
+    while ap.world.contact == Contact.AIR and ap.t_s < t0 + 10.0:
+        ap.step(DT_S)
+    touchdown_s = ap.t_s
+    assert ap.world.contact == Contact.PAD and ap.armed
+    assert ap.world.touchdowns[-1].impact_speed_m_s == pytest.approx(0.7, abs=0.15)
+    run(ap, 1.9)
+    assert ap.armed and ap.landed_state() == LandedState.ON_GROUND
+    run(ap, 0.2)
+    assert not ap.armed and ap.t_s - touchdown_s >= 2.0
+
+
+def test_land_does_not_follow_a_drift() -> None:
+    ap = airborne()
+    assert ap.request_land().ok
+    start = pos(ap)
+    run(ap, 2.0)
+    assert np.linalg.norm((pos(ap) - start)[:2]) < 0.05
+
+
+def test_rtl_climbs_returns_home_and_lands() -> None:
+    ap = airborne(RTL_RETURN_ALT=6.0, RTL_DESCEND_ALT=4.0)
+    ap.offboard_setpoint(velocity(0, 0, 0))
+    assert ap.request_mode(FlightMode.OFFBOARD).ok
+    run(ap, 4.0, velocity(0.0, -2.0, 0.0))  # away from the boat, to the west
+    assert ap.request_mode(FlightMode.AUTO_RTL).ok
+    max_h = 0.0
+    for _ in range(3000):
+        ap.step(DT_S)
+        max_h = max(max_h, ap.height_above_home_m())
+        if not ap.armed:
+            break
+    assert max_h == pytest.approx(6.0, abs=0.3)
+    assert not ap.armed
+    assert ap.world.touchdowns[-1].surface == Contact.PAD
+    assert np.hypot(*(pos(ap) - ap.home_ned_m)[:2]) < 0.6
+
+
+def test_pilot_mode_switch_takes_effect_and_holds() -> None:
+    ap = airborne()
+    ap.offboard_setpoint(velocity(0, 0, 0))
+    assert ap.request_mode(FlightMode.OFFBOARD).ok
+    rev = ap.revision
+    assert ap.request_mode(FlightMode.from_name("POSCTL"), source="rc").ok
+    assert ap.mode == FlightMode.POSCTL and ap.revision > rev
+    start = pos(ap)
+    run(ap, 2.0, velocity(1.0, 0, 0))  # setpoints keep coming but the pilot has control
+    assert np.linalg.norm(pos(ap) - start) < 0.1
+
+
+def test_position_loss_in_flight_lands_blind() -> None:
+    ap = airborne()
+    ap.lose_position(30.0)
+    run(ap, 0.05)
+    assert ap.mode == FlightMode.AUTO_LAND
+
+
+def test_disarm_is_refused_in_the_air_unless_forced() -> None:
+    ap = airborne()
+    assert not ap.request_disarm().ok and ap.armed
+    assert ap.request_disarm(force=True).ok and not ap.armed
+
+
+def test_arming_without_a_takeoff_disarms_after_com_disarm_prflt() -> None:
+    ap = make_autopilot(COM_DISARM_PRFLT=3.0)
+    run(ap, WARMUP_S + 0.01)
+    assert ap.request_arm().ok
+    run(ap, 2.9)
+    assert ap.armed
+    run(ap, 0.2)
+    assert not ap.armed
+
+
+def test_data_link_loss_triggers_nav_dll_act_once_per_outage() -> None:
+    ap = airborne(NAV_DLL_ACT=2, COM_DL_LOSS_T=5)  # 2 = Return
+    ap.gcs_heartbeat()
+    run(ap, 4.9)
+    assert ap.mode == FlightMode.AUTO_LOITER
+    run(ap, 0.2)
+    assert ap.mode == FlightMode.AUTO_RTL
+    assert ap.request_mode(FlightMode.AUTO_LOITER).ok  # the operator takes over again
+    run(ap, 1.0)
+    assert ap.mode == FlightMode.AUTO_LOITER  # still no heartbeat, but it fired already
+    ap.gcs_heartbeat()
+    assert any(e.text == "Data link regained" for e in ap.take_events())
+
+
+def test_data_link_loss_is_ignored_when_nav_dll_act_is_disabled() -> None:
+    ap = airborne()  # NAV_DLL_ACT 0, the PX4 default
+    ap.gcs_heartbeat()
+    run(ap, 11.0)
+    assert ap.mode == FlightMode.AUTO_LOITER
+
+
+def test_arming_sets_home_where_the_vehicle_is() -> None:
+    ap = make_autopilot()
+    run(ap, WARMUP_S + 0.01)
+    rev = ap.home_revision
+    assert ap.request_arm().ok
+    assert ap.home_revision == rev + 1
+    assert np.allclose(ap.home_ned_m, pos(ap))
