@@ -33,6 +33,7 @@ from mavsdk.asyncio.plugins.telemetry import LandedState, TelemetryAsync
 
 from flightapp.plots import plot_flight
 from flightapp.vision.frames import Frame
+from flightapp.vision.geometry import level_offset
 from flightapp.vision.mjpeg import mjpeg_frames
 
 SEARCH_ALT_M = 10.0
@@ -40,8 +41,10 @@ DESCENT_M_S = 0.5
 KP_PER_S = 0.6
 """Horizontal speed per metre of offset (m/s per m)."""
 MAX_SPEED_M_S = 1.0
-CONE_PX = 60.0
-"""Descend only while the boat is within this many pixels of the image centre."""
+CONE_M_PER_M = 0.15
+"""Descend only while the boat is within this horizontal offset per metre of height."""
+FOCAL_PX = 320.0
+"""640 px wide with a 90 degree field of view: the stub's default camera."""
 TICK_S = 0.05
 
 
@@ -155,16 +158,26 @@ async def track(
             continue
         dx, dy, h = truth["dx"], truth["dy"], max(truth["h"], 0.3)
         errors.append((time.monotonic() - t0, math.hypot(dx, dy)))
-        f_px = 320.0  # 640 px wide, 90 degree field of view
-        fwd, right = -dy * h / f_px, dx * h / f_px
-        scale = min(1.0, MAX_SPEED_M_S / max(1e-6, KP_PER_S * math.hypot(fwd, right)))
-        down = DESCENT_M_S if math.hypot(dx, dy) < CONE_PX else 0.0
+        att = await tel.attitude_euler()
+        # Undo the camera's tilt: accelerating tilts the vehicle and moves the boat in the image.
+        fwd, right = level_offset(
+            dx, dy, FOCAL_PX, math.radians(att.roll_deg), math.radians(att.pitch_deg)
+        )
+        fwd, right = fwd * h, right * h
+        speed = KP_PER_S * math.hypot(fwd, right)
+        scale = min(1.0, MAX_SPEED_M_S / speed) if speed > 0 else 0.0
+        down = DESCENT_M_S if math.hypot(fwd, right) < CONE_M_PER_M * h else 0.0
         await offboard.set_velocity_body(
             VelocityBodyYawspeed(KP_PER_S * fwd * scale, KP_PER_S * right * scale, down, 0.0)
         )
     await offboard.stop()
     await action.return_to_launch()
-    return "gave up after 180 s: returning to launch"
+
+    async def disarmed() -> bool:
+        return not await tel.armed()
+
+    await wait_for("the return to launch to end", disarmed, 120.0)
+    return "gave up after 180 s: returned to launch"
 
 
 def stop_stub(proc: subprocess.Popen[str]) -> None:
