@@ -18,7 +18,7 @@ import numpy as np
 from sitl_stub.autopilot import Autopilot
 from sitl_stub.link import UdpLink
 from sitl_stub.modes import FlightMode
-from sitl_stub.scenario import Fault, FaultKind, Scenario, ScenarioError
+from sitl_stub.scenario import Fault, FaultKind
 
 log = logging.getLogger("sitl_stub.faults")
 
@@ -27,23 +27,6 @@ CAMERA_KINDS = frozenset({FaultKind.CAMERA_BLACKOUT, FaultKind.FRAME_DELAY})
 
 class CameraFaults(Protocol):
     def apply_fault(self, fault: Fault) -> None: ...
-
-
-def validate_faults(scenario: Scenario) -> None:
-    """Catch what pydantic cannot: an unknown pilot mode, a probability outside 0..1."""
-    for i, f in enumerate(scenario.faults):
-        where = f"faults.{i}"
-        if f.kind == FaultKind.PILOT_MODE:
-            try:
-                FlightMode.from_name(f.mode)
-            except ValueError as e:
-                raise ScenarioError(f"scenario: {where}.mode: {e}") from None
-        if f.kind == FaultKind.LINK_LOSS and not 0.0 <= f.value <= 1.0:
-            raise ScenarioError(
-                f"scenario: {where}.value: a loss probability in 0..1 (got {f.value!r})"
-            )
-        if f.kind in (FaultKind.LINK_LATENCY, FaultKind.BATTERY_DRAIN) and f.value < 0:
-            raise ScenarioError(f"scenario: {where}.value: must be >= 0 (got {f.value!r})")
 
 
 def _until(now_s: float, duration_s: float) -> float:

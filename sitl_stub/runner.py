@@ -25,7 +25,7 @@ from typing import Any, Protocol
 
 from sitl_stub.autopilot import Autopilot, Event, Severity
 from sitl_stub.eventlog import EventLog
-from sitl_stub.faults import FaultInjector, validate_faults
+from sitl_stub.faults import FaultInjector
 from sitl_stub.link import Endpoint, UdpLink
 from sitl_stub.mavlink_vehicle import MavlinkVehicle
 from sitl_stub.outcome import outcome_record, write_outcome
@@ -79,7 +79,6 @@ class Runner:
     def __init__(
         self, scenario: Scenario, options: RunOptions, clock: Callable[[], float] = time.monotonic
     ) -> None:
-        validate_faults(scenario)
         params = ParamTable()
         try:
             params.apply_overrides(scenario.params)

@@ -21,10 +21,11 @@ from pathlib import Path
 from typing import Annotated, Any
 
 import yaml
-from pydantic import BaseModel, ConfigDict, Field, ValidationError
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
 from sitl_stub.boat import BoatMotion, BoatParams, BoatState, initial_boat
 from sitl_stub.camera_model import CameraParams
+from sitl_stub.modes import FlightMode
 from sitl_stub.vehicle import VehicleParams, VehicleState, initial_vehicle
 from sitl_stub.wind import WindParams
 from sitl_stub.world import PadParams, World, WorldParams
@@ -66,6 +67,26 @@ class Fault(_Strict):
     value: Finite = 0.0
     mode: str = ""
     from_deg: Finite = 0.0
+
+    @model_validator(mode="after")
+    def _check_kind_specific(self) -> Fault:
+        """What the field types cannot say: checked for scenario files and HTTP requests alike."""
+        if self.kind == FaultKind.PILOT_MODE:
+            FlightMode.from_name(self.mode)  # raises ValueError naming the known modes
+        if self.kind == FaultKind.LINK_LOSS and not 0.0 <= self.value <= 1.0:
+            raise ValueError(f"value: a loss probability in 0..1 (got {self.value!r})")
+        if (
+            self.kind
+            in (
+                FaultKind.LINK_LATENCY,
+                FaultKind.BATTERY_DRAIN,
+                FaultKind.FRAME_DELAY,
+                FaultKind.WIND_GUST,
+            )
+            and self.value < 0
+        ):
+            raise ValueError(f"value: must be >= 0 for {self.kind.value} (got {self.value!r})")
+        return self
 
 
 class BoatConfig(_Strict):
@@ -140,7 +161,9 @@ def _describe(err: ValidationError) -> str:
     lines = []
     for e in err.errors():
         key = ".".join(str(p) for p in e["loc"]) or "(top level)"
-        lines.append(f"{key}: {e['msg']} (got {e.get('input')!r})")
+        msg = str(e["msg"]).removeprefix("Value error, ")
+        got = "" if e["type"] == "value_error" else f" (got {e.get('input')!r})"
+        lines.append(f"{key}: {msg}{got}")
     return "; ".join(lines)
 
 

@@ -176,11 +176,13 @@ def test_fault_endpoint_validates_and_forwards(service: tuple[CameraService, Tic
     with urllib.request.urlopen(urllib.request.Request(base + "/fault", data=body), timeout=5):
         pass
     assert got and got[0].kind == FaultKind.WIND_GUST
-    bad = json.dumps({"at_s": 0, "kind": "meteor"}).encode()
-    with pytest.raises(urllib.error.HTTPError) as e:
-        urllib.request.urlopen(urllib.request.Request(base + "/fault", data=bad), timeout=5)
-    assert e.value.code == 400
-    e.value.close()
+    for bad in ({"at_s": 0, "kind": "meteor"}, {"at_s": 0, "kind": "pilot_mode", "mode": "SPORT"}):
+        body = json.dumps(bad).encode()
+        with pytest.raises(urllib.error.HTTPError) as e:
+            urllib.request.urlopen(urllib.request.Request(base + "/fault", data=body), timeout=5)
+        assert e.value.code == 400
+        e.value.close()
+    assert len(got) == 1, "a rejected fault is not forwarded"
 
 
 def test_recording_writes_a_readable_video(scenario: Scenario, tmp_path: Path) -> None:

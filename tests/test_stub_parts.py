@@ -26,7 +26,7 @@ from sitl_stub.streams import StreamSchedule
         (["--set", "params.NO_SUCH_PARAM=1"], "NO_SUCH_PARAM"),
         (["--set", "params.COM_OBL_RC_ACT=9"], "COM_OBL_RC_ACT"),
         (["--set", "faults=[{at_s: 1, kind: pilot_mode, mode: SPORT}]"], "SPORT"),
-        (["--set", "faults=[{at_s: 1, kind: link_loss, value: 2}]"], "faults.0.value"),
+        (["--set", "faults=[{at_s: 1, kind: link_loss, value: 2}]"], "faults.0: value"),
         (["--mavlink", "tcp:127.0.0.1:5760"], "tcp"),
         (["--sysid", "0"], "--sysid"),
     ],
