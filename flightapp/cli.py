@@ -38,17 +38,21 @@ def build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument("--version", action="version", version=f"flightapp {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
-    sim = sub.add_parser(
+    sub.add_parser(
         "sim",
         help="run the MAVLink vehicle stub with its rendered camera (see `flightapp sim -h`)",
         add_help=False,
     )
-    sim.add_argument("rest", nargs=argparse.REMAINDER)
     return parser
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
+    argv = list(sys.argv[1:] if argv is None else argv)
+    parser = build_parser()
+    args, rest = parser.parse_known_args(argv)
     if args.command == "sim":
-        return _sim(args.rest)
+        # Everything after `sim` belongs to the stub's own parser (it prints its own -h).
+        return _sim(argv[argv.index("sim") + 1 :])
+    if rest:
+        parser.error(f"unrecognized arguments: {' '.join(rest)}")
     raise AssertionError(f"unhandled command {args.command!r}")
