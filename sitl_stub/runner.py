@@ -102,12 +102,9 @@ class Runner:
         self._outcome_requested = False
 
     # -- set-up ----------------------------------------------------------------------------------
-    def _make_camera(self) -> Camera | None:
-        try:
-            from sitl_stub.camera_server import CameraService
-        except ImportError as e:
-            log.error("camera disabled: %s", e)
-            return None
+    def _make_camera(self) -> Camera:
+        from sitl_stub.camera_server import CameraService  # OpenCV only when a camera is wanted
+
         o = self.options
         cam = CameraService(
             self.scenario,
