@@ -1,0 +1,37 @@
+"""The README's main job keeps working: the scripted landing lands on the deck, judged on the
+stub's ground truth, and leaves a summary, a plot and a video."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+@pytest.mark.flight
+@pytest.mark.timeout(240)
+def test_scripted_landing_touches_down_on_the_deck_and_disarms(tmp_path: Path) -> None:
+    proc = subprocess.Popen(
+        [sys.executable, str(ROOT / "scripts" / "demo_flight.py"), "--out", str(tmp_path)],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+    )
+    try:
+        out, _ = proc.communicate(timeout=220)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert proc.returncode == 0, out
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert summary["outcome"] == "touchdown_deck"
+    assert summary["armed_at_end"] is False
+    assert summary["touchdown_error_m"] < 0.3
+    assert (tmp_path / "flight.png").stat().st_size > 10_000
+    assert (tmp_path / "camera.mp4").stat().st_size > 10_000
