@@ -4,6 +4,8 @@ stub's ground truth, and leaves a summary, a plot and a video."""
 from __future__ import annotations
 
 import json
+import os
+import signal
 import subprocess
 import sys
 from pathlib import Path
@@ -26,7 +28,8 @@ def test_scripted_landing_touches_down_on_the_deck_and_disarms(tmp_path: Path) -
         out, _ = proc.communicate(timeout=220)
     finally:
         if proc.poll() is None:
-            proc.kill()
+            # Its own session: killing the group also ends the stub the script started.
+            os.killpg(proc.pid, signal.SIGKILL)
             proc.wait()
     assert proc.returncode == 0, out
     summary = json.loads((tmp_path / "summary.json").read_text())
