@@ -1,0 +1,359 @@
+"""The vehicle adapter: the only module that imports ``mavsdk`` (4.x, the native asyncio binding).
+
+``MavsdkVehicle`` is an async context manager. It connects, sets the telemetry rates it needs,
+keeps one long-lived subscription per stream feeding a ``TelemetryCache``, and offers the few
+actions the mission uses, each with a timeout and a named error. Offboard is entered only after a
+setpoint is streaming, and every mode change is confirmed in telemetry.
+
+All MAVSDK unit and frame conversions live here: velocities go out in the body frame (forward,
+right, down: the camera's frame and the paper's actions); yaw is held with a zero yaw rate.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import logging
+import math
+import time
+from collections.abc import AsyncIterator, Awaitable, Callable
+from dataclasses import dataclass
+from typing import Any, Protocol, TypeVar
+
+from mavsdk import log_subscribe
+from mavsdk.asyncio import Configuration, Mavsdk, MavsdkConnectionError, System
+from mavsdk.asyncio.plugins.action import ActionAsync, ActionError
+from mavsdk.asyncio.plugins.offboard import OffboardAsync, OffboardError, VelocityBodyYawspeed
+from mavsdk.asyncio.plugins.param import ParamAsync, ParamError
+from mavsdk.asyncio.plugins.telemetry import TelemetryAsync, TelemetryError
+
+from flightapp.errors import CommandFailed, ConnectTimeout, VehicleError, WaitTimeout
+from flightapp.telemetry import (
+    Attitude,
+    Battery,
+    Health,
+    PositionNed,
+    Stamped,
+    TelemetryCache,
+    finite_or_none,
+)
+
+log = logging.getLogger("flightapp.vehicle")
+
+T = TypeVar("T")
+
+RATES_HZ = {
+    "position_velocity_ned": 20.0,
+    "position": 10.0,
+    "attitude_euler": 20.0,
+    "distance_sensor": 10.0,
+    "health": 1.0,
+    "battery": 1.0,
+    "home": 0.5,
+}
+"""Set explicitly: ArduPilot streams nothing until asked (MAVSDK_FACTS §7); landed state is set
+after the Action plugin exists, because creating it forces the rate to 1 Hz (§2)."""
+LANDED_STATE_HZ = 5.0
+OFFBOARD_PRESTREAM_S = 0.3
+"""Setpoints stream this long before the switch: PX4 refuses OFFBOARD without a recent one."""
+MODE_CONFIRM_S = 3.0
+"""MAVSDK's own watchdog stops the setpoint stream if the mode is not seen within 3 s."""
+
+FAILSAFE_PARAMS = {
+    "px4": {
+        "COM_OF_LOSS_T": float,
+        "COM_OBL_RC_ACT": int,
+        "COM_RCL_EXCEPT": int,
+        "NAV_DLL_ACT": int,
+    },
+    "ardupilot": {"FS_GCS_ENABLE": int, "GUID_TIMEOUT": float},
+}
+
+
+class Clock(Protocol):
+    def __call__(self) -> float: ...
+
+
+@dataclass(frozen=True)
+class VehicleSettings:
+    url: str
+    """MAVSDK connection URL: udpin://0.0.0.0:14540, udpout://HOST:PORT, serial:///dev/ttyAMA0:921600."""
+    system_id: int = 1
+    component_id: int = 195
+    """MAV_COMP_ID_ONBOARD_COMPUTER: a companion computer, not a ground station."""
+    autopilot: str = "px4"
+    connect_timeout_s: float = 30.0
+    command_timeout_s: float = 5.0
+
+
+class MavsdkVehicle:
+    """One autopilot over MAVSDK. Use ``async with MavsdkVehicle(settings) as v:``."""
+
+    def __init__(self, settings: VehicleSettings, clock: Clock = time.monotonic) -> None:
+        self.settings = settings
+        self.cache = TelemetryCache()
+        self._clock = clock
+        self._mavsdk: Mavsdk | None = None
+        self._system: System | None = None
+        self._tasks: list[asyncio.Task[None]] = []
+        self.action: ActionAsync
+        self.offboard: OffboardAsync
+        self.telemetry: TelemetryAsync
+        self.param: ParamAsync
+
+    # -- lifetime -------------------------------------------------------------------------------
+    async def __aenter__(self) -> MavsdkVehicle:
+        log_subscribe(_forward_mavsdk_log)
+        s = self.settings
+        cfg = Configuration.create_manual(s.system_id, s.component_id, True)
+        self._mavsdk = Mavsdk(cfg)
+        await self._mavsdk.__aenter__()
+        try:
+            await self._connect()
+        except BaseException:
+            await self._close()
+            raise
+        return self
+
+    async def __aexit__(self, *exc: object) -> None:
+        await self._close()
+
+    async def _connect(self) -> None:
+        assert self._mavsdk is not None
+        s = self.settings
+        try:
+            await self._mavsdk.add_any_connection(s.url)
+        except MavsdkConnectionError as e:
+            raise VehicleError(f"cannot open connection {s.url!r}: {e}") from e
+        system = await self._mavsdk.first_autopilot(timeout_s=s.connect_timeout_s)
+        if system is None:
+            raise ConnectTimeout(f"no autopilot on {s.url} within {s.connect_timeout_s:g} s")
+        self._system = system
+        self.action, self.offboard = ActionAsync(system), OffboardAsync(system)
+        self.telemetry, self.param = TelemetryAsync(system), ParamAsync(system)
+        await self._set_rates()
+        # The connection-state stream does not replay: found means connected until it says not.
+        self.cache.connected = Stamped(True, self._clock())
+        self._start_subscriptions(system)
+        log.info("connected to the autopilot on %s", s.url)
+
+    async def _set_rates(self) -> None:
+        rates = {**RATES_HZ, "landed_state": LANDED_STATE_HZ}
+        for name, hz in rates.items():
+            try:
+                await getattr(self.telemetry, f"set_rate_{name}")(hz)
+            except TelemetryError as e:
+                log.warning("the autopilot refused %s at %g Hz: %s", name, hz, e)
+
+    async def _close(self) -> None:
+        for t in self._tasks:
+            t.cancel()
+        if self._tasks:
+            await asyncio.gather(*self._tasks, return_exceptions=True)
+        self._tasks.clear()
+        if self._mavsdk is not None:
+            m, self._mavsdk = self._mavsdk, None
+            await m.__aexit__(None, None, None)
+
+    # -- telemetry ------------------------------------------------------------------------------
+    def _start_subscriptions(self, system: System) -> None:
+        tel, c = self.telemetry, self.cache
+        feeds: list[tuple[str, Callable[[], AsyncIterator[Any]], Callable[[Any, float], None]]] = [
+            ("position_velocity_ned", tel.subscribe_position_velocity_ned, c_position(c)),
+            (
+                "position",
+                tel.subscribe_position,
+                c_setter(c, "relative_alt_m", lambda p: p.relative_altitude_m),
+            ),
+            (
+                "distance_sensor",
+                tel.subscribe_distance_sensor,
+                c_setter(c, "rangefinder_m", lambda d: d.current_distance_m),
+            ),
+            (
+                "attitude",
+                tel.subscribe_attitude_euler,
+                c_setter(c, "attitude", lambda a: Attitude(a.roll_deg, a.pitch_deg, a.yaw_deg)),
+            ),
+            (
+                "landed_state",
+                tel.subscribe_landed_state,
+                c_setter(c, "landed_state", lambda s: s.name),
+            ),
+            ("in_air", tel.subscribe_in_air, c_setter(c, "in_air", bool)),
+            ("armed", tel.subscribe_armed, c_setter(c, "armed", bool)),
+            (
+                "flight_mode",
+                tel.subscribe_flight_mode,
+                c_setter(c, "flight_mode", lambda m: m.name),
+            ),
+            (
+                "health",
+                tel.subscribe_health,
+                c_setter(
+                    c,
+                    "health",
+                    lambda h: Health(
+                        bool(h.is_armable),
+                        bool(h.is_global_position_ok),
+                        bool(h.is_local_position_ok),
+                        bool(h.is_home_position_ok),
+                    ),
+                ),
+            ),
+            (
+                "battery",
+                tel.subscribe_battery,
+                c_setter(
+                    c,
+                    "battery",
+                    lambda b: Battery(_frac(b.remaining_percent), finite_or_none(b.voltage_v)),
+                ),
+            ),
+            ("connected", system.is_connected_state, c_setter(c, "connected", bool)),
+            ("status_text", tel.subscribe_status_text, c_status(c)),
+        ]
+        for name, subscribe, sink in feeds:
+            self._tasks.append(
+                asyncio.create_task(self._feed(name, subscribe, sink), name=f"telemetry-{name}")
+            )
+
+    async def _feed(
+        self,
+        name: str,
+        subscribe: Callable[[], AsyncIterator[Any]],
+        sink: Callable[[Any, float], None],
+    ) -> None:
+        try:
+            async for value in subscribe():
+                sink(value, self._clock())
+        except asyncio.CancelledError:
+            raise
+        except Exception:  # a broken stream must be visible, not silently stale
+            log.exception("telemetry stream %s ended", name)
+
+    # -- actions --------------------------------------------------------------------------------
+    async def _command(self, what: str, call: Callable[[], Awaitable[T]]) -> T:
+        try:
+            return await asyncio.wait_for(call(), self.settings.command_timeout_s)
+        except (ActionError, OffboardError, ParamError) as e:
+            raise CommandFailed(f"{what}: {e}") from e
+        except TimeoutError as e:
+            raise CommandFailed(
+                f"{what}: no answer in {self.settings.command_timeout_s:g} s"
+            ) from e
+
+    async def arm(self) -> None:
+        await self._command("arm", self.action.arm)
+        await self.wait_until("armed", lambda c: bool(c.armed and c.armed.value), 3.0)
+
+    async def disarm(self) -> None:
+        await self._command("disarm", self.action.disarm)
+        await self.wait_until("disarmed", lambda c: bool(c.armed and not c.armed.value), 3.0)
+
+    async def takeoff(self, altitude_m: float) -> None:
+        await self._command(
+            "set takeoff altitude", lambda: self.action.set_takeoff_altitude(altitude_m)
+        )
+        await self._command("takeoff", self.action.takeoff)
+
+    async def hold(self) -> None:
+        await self._command("hold", self.action.hold)
+
+    async def return_to_launch(self) -> None:
+        await self._command("return to launch", self.action.return_to_launch)
+
+    async def land(self) -> None:
+        await self._command("land", self.action.land)
+
+    async def send_velocity(self, forward_m_s: float, right_m_s: float, down_m_s: float) -> None:
+        """One body-frame velocity setpoint (MAVSDK resends the last one at 20 Hz by itself)."""
+        if not all(math.isfinite(v) for v in (forward_m_s, right_m_s, down_m_s)):
+            raise ValueError("a velocity setpoint must be finite")
+        sp = VelocityBodyYawspeed(forward_m_s, right_m_s, down_m_s, 0.0)
+        await self._command("velocity setpoint", lambda: self.offboard.set_velocity_body(sp))
+
+    async def start_offboard(self) -> None:
+        """Stream a zero setpoint, switch to offboard, and confirm the mode in telemetry."""
+        await self.send_velocity(0.0, 0.0, 0.0)
+        await asyncio.sleep(OFFBOARD_PRESTREAM_S)
+        await self._command("start offboard", self.offboard.start)
+        await self.wait_until(
+            "offboard mode",
+            lambda c: bool(c.flight_mode and c.flight_mode.value == "OFFBOARD"),
+            MODE_CONFIRM_S,
+        )
+
+    async def stop_offboard(self) -> None:
+        """Leave offboard to the autopilot's hold (MAVSDK stops its setpoint stream)."""
+        await self._command("stop offboard", self.offboard.stop)
+
+    async def offboard_active(self) -> bool:
+        return bool(await self.offboard.is_active())
+
+    async def read_failsafe_params(self) -> dict[str, float | int | None]:
+        """The autopilot's own failsafe settings (None where it does not know the name)."""
+        wanted = FAILSAFE_PARAMS.get(self.settings.autopilot, {})
+
+        async def read(name: str, kind: type) -> float | int | None:
+            get = self.param.get_param_int if kind is int else self.param.get_param_float
+            try:
+                return await asyncio.wait_for(get(name), 5.0)  # MAVSDK times out after 3 s
+            except (ParamError, TimeoutError) as e:
+                log.warning("cannot read parameter %s: %s", name, e)
+                return None
+
+        values = await asyncio.gather(*(read(n, k) for n, k in wanted.items()))
+        return dict(zip(wanted, values, strict=True))
+
+    async def wait_until(
+        self,
+        what: str,
+        check: Callable[[TelemetryCache], bool],
+        timeout_s: float,
+        period_s: float = 0.02,
+    ) -> None:
+        """Wait for a condition on the telemetry cache, or raise ``WaitTimeout``."""
+        deadline = self._clock() + timeout_s
+        while not check(self.cache):
+            if self._clock() >= deadline:
+                raise WaitTimeout(f"{what}: not within {timeout_s:g} s")
+            await asyncio.sleep(period_s)
+
+
+def _frac(percent: float) -> float | None:
+    """MAVSDK 4 reports remaining_percent in 0..100."""
+    p = finite_or_none(percent)
+    return None if p is None else max(0.0, min(1.0, p / 100.0))
+
+
+def c_setter(
+    cache: TelemetryCache, attr: str, convert: Callable[[Any], Any]
+) -> Callable[[Any, float], None]:
+    def sink(value: Any, t_s: float) -> None:
+        setattr(cache, attr, Stamped(convert(value), t_s))
+
+    return sink
+
+
+def c_position(cache: TelemetryCache) -> Callable[[Any, float], None]:
+    def sink(pv: Any, t_s: float) -> None:
+        p, v = pv.position, pv.velocity
+        cache.position = Stamped(
+            PositionNed(p.north_m, p.east_m, p.down_m, v.north_m_s, v.east_m_s, v.down_m_s), t_s
+        )
+
+    return sink
+
+
+def c_status(cache: TelemetryCache) -> Callable[[Any, float], None]:
+    def sink(st: Any, t_s: float) -> None:
+        cache.status_texts.append(Stamped(f"{st.type.name}: {st.text}", t_s))
+        log.info("autopilot says %s: %s", st.type.name, st.text)
+
+    return sink
+
+
+def _forward_mavsdk_log(level: Any, message: str, file: str, line: int) -> bool:
+    """MAVSDK's C++ log goes to our logger instead of stdout."""
+    log.debug("mavsdk %s: %s", getattr(level, "name", level), message)
+    return True

@@ -1,0 +1,102 @@
+"""flightapp's MAVSDK adapter against the stub: the telemetry cache fills, actions work with
+named errors, offboard is entered only with a confirmed mode; judged on the stub's ground truth."""
+
+from __future__ import annotations
+
+import asyncio
+
+import pytest
+from conftest import StubFactory
+from stubproc import free_udp_port
+
+from flightapp.errors import CommandFailed, ConnectTimeout, VehicleError
+from flightapp.telemetry import TelemetryCache
+from flightapp.vehicle import MavsdkVehicle, VehicleSettings
+
+pytestmark = [pytest.mark.flight, pytest.mark.timeout(120)]
+
+
+def settings(port: int, **kw: object) -> VehicleSettings:
+    return VehicleSettings(url=f"udpin://127.0.0.1:{port}", connect_timeout_s=10.0, **kw)  # type: ignore[arg-type]
+
+
+def healthy(c: TelemetryCache) -> bool:
+    return bool(c.health and c.health.value.armable and c.health.value.home_ok)
+
+
+async def test_a_flight_through_the_adapter(stub_factory: StubFactory) -> None:
+    stub = stub_factory()
+    async with MavsdkVehicle(settings(stub.port)) as v:
+        await v.wait_until("health", healthy, 10.0)
+        c = v.cache
+        await v.wait_until(
+            "the fast streams",
+            lambda c: (
+                c.position is not None
+                and c.attitude is not None
+                and c.rangefinder_m is not None
+                and c.battery is not None
+            ),
+            5.0,
+        )
+        assert c.flight_mode is not None and c.armed is not None and not c.armed.value
+        assert c.connected is not None and c.connected.value
+        assert c.battery is not None and c.battery.value.remaining_frac == pytest.approx(1.0, 0.05)
+        params = await v.read_failsafe_params()
+        assert params["COM_OF_LOSS_T"] == pytest.approx(1.0)
+        assert params["COM_OBL_RC_ACT"] == 0 and params["NAV_DLL_ACT"] == 0
+
+        await v.arm()
+        await v.takeoff(3.0)
+        await v.wait_until(
+            "3 m", lambda c: bool(c.relative_alt_m and c.relative_alt_m.value > 2.7), 15.0
+        )
+        start = stub.snapshot()["vehicle_ned_m"]
+        await v.start_offboard()
+        assert c.flight_mode is not None and c.flight_mode.value == "OFFBOARD"
+        await v.send_velocity(1.0, 0.0, 0.0)  # yaw 0: forward is north
+        await asyncio.sleep(2.0)
+        await v.send_velocity(0.0, 0.0, 0.0)
+        await asyncio.sleep(1.0)
+        moved = stub.snapshot()["vehicle_ned_m"]
+        assert 1.4 < moved[0] - start[0] < 2.6, "about 1 m/s for 2 s, less the lag"
+        assert abs(moved[1] - start[1]) < 0.2
+        await v.send_velocity(-1.0, 0.0, 0.0)  # and back over the pad: landing north is water
+        await asyncio.sleep(2.0)
+        await v.send_velocity(0.0, 0.0, 0.0)
+        await asyncio.sleep(1.0)
+
+        await v.stop_offboard()
+        await v.wait_until(
+            "hold", lambda c: bool(c.flight_mode and c.flight_mode.value == "HOLD"), 3.0
+        )
+        await v.land()
+        await v.wait_until(
+            "disarmed after landing", lambda c: bool(c.armed and not c.armed.value), 30.0
+        )
+    assert stub.snapshot()["outcome"] == "touchdown_pad"
+
+
+async def test_offboard_is_refused_cleanly_when_disarmed_on_the_ground(
+    stub_factory: StubFactory,
+) -> None:
+    stub = stub_factory()
+    async with MavsdkVehicle(settings(stub.port)) as v:
+        await v.wait_until("health", healthy, 10.0)
+        with pytest.raises(CommandFailed, match="takeoff"):
+            await v.takeoff(3.0)  # not armed: the stub denies it, as PX4 does
+
+
+async def test_no_autopilot_is_a_named_timeout() -> None:
+    port = free_udp_port()
+    with pytest.raises(ConnectTimeout, match=str(port)):
+        async with MavsdkVehicle(
+            VehicleSettings(url=f"udpin://127.0.0.1:{port}", connect_timeout_s=1.5)
+        ):
+            pass
+
+
+async def test_a_malformed_url_names_itself() -> None:
+    with pytest.raises(VehicleError, match="bogus"):
+        async with MavsdkVehicle(VehicleSettings(url="bogus://nowhere", connect_timeout_s=1.0)):
+            pass
