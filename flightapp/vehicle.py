@@ -5,8 +5,9 @@ keeps one long-lived subscription per stream feeding a ``TelemetryCache``, and o
 actions the mission uses, each with a timeout and a named error. Offboard is entered only after a
 setpoint is streaming, and every mode change is confirmed in telemetry.
 
-All MAVSDK unit and frame conversions live here: velocities go out in the body frame (forward,
-right, down: the camera's frame and the paper's actions); yaw is held with a zero yaw rate.
+All MAVSDK unit and frame conversions live here: velocities go out in NED with an absolute
+heading (``set_velocity_ned`` uses the yaw: ArduPilot would turn north on a 0), see
+``flightapp.safety.types`` for why NED.
 """
 
 from __future__ import annotations
@@ -22,11 +23,12 @@ from typing import Any, Protocol, TypeVar
 from mavsdk import log_subscribe
 from mavsdk.asyncio import Configuration, Mavsdk, MavsdkConnectionError, System
 from mavsdk.asyncio.plugins.action import ActionAsync, ActionError
-from mavsdk.asyncio.plugins.offboard import OffboardAsync, OffboardError, VelocityBodyYawspeed
+from mavsdk.asyncio.plugins.offboard import OffboardAsync, OffboardError, VelocityNedYaw
 from mavsdk.asyncio.plugins.param import ParamAsync, ParamError
 from mavsdk.asyncio.plugins.telemetry import TelemetryAsync, TelemetryError
 
 from flightapp.errors import CommandFailed, ConnectTimeout, VehicleError, WaitTimeout
+from flightapp.safety.types import VelocitySetpoint
 from flightapp.telemetry import (
     Attitude,
     Battery,
@@ -265,16 +267,21 @@ class MavsdkVehicle:
     async def land(self) -> None:
         await self._command("land", self.action.land)
 
-    async def send_velocity(self, forward_m_s: float, right_m_s: float, down_m_s: float) -> None:
-        """One body-frame velocity setpoint (MAVSDK resends the last one at 20 Hz by itself)."""
-        if not all(math.isfinite(v) for v in (forward_m_s, right_m_s, down_m_s)):
-            raise ValueError("a velocity setpoint must be finite")
-        sp = VelocityBodyYawspeed(forward_m_s, right_m_s, down_m_s, 0.0)
-        await self._command("velocity setpoint", lambda: self.offboard.set_velocity_body(sp))
+    async def send_velocity(self, sp: VelocitySetpoint) -> None:
+        """One NED velocity setpoint with an absolute heading (MAVSDK resends the last one at
+        20 Hz by itself). No heading given: hold the current one (0 would turn ArduPilot north)."""
+        yaw = sp.yaw_deg
+        if yaw is None:
+            att = self.cache.attitude
+            yaw = att.value.yaw_deg if att is not None else math.nan
+        if not (sp.is_finite() and math.isfinite(yaw)):
+            raise ValueError(f"refusing a non-finite velocity setpoint {sp} (yaw {yaw})")
+        ned = VelocityNedYaw(sp.north_m_s, sp.east_m_s, sp.down_m_s, yaw)
+        await self._command("velocity setpoint", lambda: self.offboard.set_velocity_ned(ned))
 
     async def start_offboard(self) -> None:
         """Stream a zero setpoint, switch to offboard, and confirm the mode in telemetry."""
-        await self.send_velocity(0.0, 0.0, 0.0)
+        await self.send_velocity(VelocitySetpoint.zero())
         await asyncio.sleep(OFFBOARD_PRESTREAM_S)
         await self._command("start offboard", self.offboard.start)
         await self.wait_until(

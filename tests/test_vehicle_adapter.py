@@ -10,6 +10,7 @@ from conftest import StubFactory
 from stubproc import free_udp_port
 
 from flightapp.errors import CommandFailed, ConnectTimeout, VehicleError
+from flightapp.safety.types import VelocitySetpoint
 from flightapp.telemetry import TelemetryCache
 from flightapp.vehicle import MavsdkVehicle, VehicleSettings
 
@@ -54,16 +55,18 @@ async def test_a_flight_through_the_adapter(stub_factory: StubFactory) -> None:
         start = stub.snapshot()["vehicle_ned_m"]
         await v.start_offboard()
         assert c.flight_mode is not None and c.flight_mode.value == "OFFBOARD"
-        await v.send_velocity(1.0, 0.0, 0.0)  # yaw 0: forward is north
+        await v.send_velocity(VelocitySetpoint(1.0, 0.0, 0.0))
         await asyncio.sleep(2.0)
-        await v.send_velocity(0.0, 0.0, 0.0)
+        await v.send_velocity(VelocitySetpoint.zero())
         await asyncio.sleep(1.0)
         moved = stub.snapshot()["vehicle_ned_m"]
         assert 1.4 < moved[0] - start[0] < 2.6, "about 1 m/s for 2 s, less the lag"
         assert abs(moved[1] - start[1]) < 0.2
-        await v.send_velocity(-1.0, 0.0, 0.0)  # and back over the pad: landing north is water
+        await v.send_velocity(
+            VelocitySetpoint(-1.0, 0.0, 0.0)
+        )  # and back over the pad: landing north is water
         await asyncio.sleep(2.0)
-        await v.send_velocity(0.0, 0.0, 0.0)
+        await v.send_velocity(VelocitySetpoint.zero())
         await asyncio.sleep(1.0)
 
         await v.stop_offboard()
