@@ -1,0 +1,354 @@
+"""The supervisor: every rule on every tick, in one priority order; the last stage before the
+vehicle. Pure apart from its state machines' state; time comes from the injected clock.
+
+Each tick every machine is updated first (so timers stay true even while a higher rule rules),
+then the first rule with an opinion decides::
+
+     1 pilot       RELEASE                  a mode we did not ask for (latched)
+     2 touchdown   DISARM / RELEASE / HOLD  on the deck; disarmed by someone else; landed elsewhere
+     3 link        HOLD / STOP              lost / telemetry stale
+     4 nan_guard   STOP / HOLD              NaN/inf in the proposal this tick / repeatedly
+     5 estimator   HOLD|RETURN / STOP       unhealthy for the grace period / within it
+     6 battery     RETURN / LAND            low or critical; critical over the deck lands
+     7 geofence    RETURN|HOLD              the measured motion would stop outside the fence
+     8 camera      CLIMB_SEARCH / HOLD→RETURN   blind / dead
+     9 target      STOP / CLIMB_SEARCH / HOLD→RETURN   lost / re-acquiring / attempts exhausted
+    10 setpoint    STOP                     nothing proposed (and no rule above flies its own;
+                                            in the final descent the supervisor carries on down)
+    11 nominal     CONTINUE                 the proposal, within the speed limits, the descent
+                                            gate (cone, fresh detection) and the fence clamp
+
+After the walk:
+
+- Handover latch: once a decision hands the vehicle to the autopilot (HOLD, RETURN, LAND), no
+  later decision commands offboard again; they can only escalate HOLD → RETURN → LAND. RELEASE
+  and DISARM pass the latch. One supervisor per flight.
+- Over the deck (target FINAL), HOLD and RETURN become LAND: hovering (or leaving) 0.6 m above a
+  moving deck puts the vehicle over the water; the autopilot's land puts it on the deck.
+
+Phases: GROUND judges only arming/touchdown; TAKEOFF adds link, estimator, battery and geofence
+(handovers only: there is no offboard stream to stop); ACQUIRE/DESCEND/TOUCHDOWN apply everything.
+After a handover the vehicle counts as airborne whatever phase is reported.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Collection
+from dataclasses import dataclass, replace
+from typing import Any
+
+from flightapp.safety.config import SafetyConfig
+from flightapp.safety.geofence import FenceState, Geofence
+from flightapp.safety.guard import GuardState, SetpointGuard, SetpointWatchdog, WatchdogState
+from flightapp.safety.inputs import TickInputs, clean_inputs
+from flightapp.safety.pilot import PilotOverride, PilotState
+from flightapp.safety.target import TargetState, TargetTracker
+from flightapp.safety.touchdown import TouchdownMonitor, TouchdownState
+from flightapp.safety.types import (
+    Clock,
+    Phase,
+    Rule,
+    SafetyAction,
+    SafetyDecision,
+    VehicleSnapshot,
+    VelocitySetpoint,
+    Verdict,
+    normalize_modes,
+)
+from flightapp.safety.watchdogs import (
+    BatteryLevel,
+    BatteryMonitor,
+    CameraState,
+    CameraWatchdog,
+    EstimatorMonitor,
+    EstimatorState,
+    LinkState,
+    LinkWatchdog,
+)
+from flightapp.vision.detection import Detection
+
+CLIMB_GAIN_PER_S = 1.0
+"""Climb speed per metre still to go: the climb slows over the last metre instead of overshooting
+the search altitude."""
+
+A = SafetyAction
+
+HANDOVER_MODES = {A.HOLD: "HOLD", A.RETURN: "RETURN_TO_LAUNCH", A.LAND: "LAND"}
+"""MAVSDK FlightMode names our own handovers show as (ArduPilot BRAKE and LOITER are "HOLD"):
+accepted by the pilot rule from the moment we hand over, whatever the mission still expects."""
+
+
+@dataclass(frozen=True)
+class SupervisorStatus:
+    """Every machine's state, for the per-tick flight log."""
+
+    target: TargetState
+    attempt: int
+    link: LinkState
+    camera: CameraState
+    estimator: EstimatorState
+    battery: BatteryLevel
+    fence: FenceState
+    guard: GuardState
+    watchdog: WatchdogState
+    pilot: PilotState
+    touchdown: TouchdownState
+    nan_total: int
+    watchdog_trips: int
+    latched: SafetyAction | None
+
+    def as_dict(self) -> dict[str, Any]:
+        return {k: (v.value if hasattr(v, "value") else v) for k, v in self.__dict__.items()}
+
+
+class Supervisor:
+    def __init__(self, config: SafetyConfig, clock: Clock) -> None:
+        self.config = config
+        self._clock = clock
+        self._pilot = PilotOverride(config)
+        self._touchdown = TouchdownMonitor(config)
+        self._link = LinkWatchdog(config)
+        self._guard = SetpointGuard(config)
+        self._estimator = EstimatorMonitor(config)
+        self._battery = BatteryMonitor(config)
+        self._fence = Geofence(config)
+        self._camera = CameraWatchdog(config)
+        self._target = TargetTracker(config)
+        self._watchdog = SetpointWatchdog(config)
+        self._latched: SafetyDecision | None = None
+        self._last_snapshot: VehicleSnapshot | None = None
+        self._yaw_deg: float | None = None
+        self._handover_modes: frozenset[str] = frozenset()
+        self._last_final: VelocitySetpoint | None = None
+        """The last proposal flown in the final descent: what a blind final descent keeps."""
+
+    @property
+    def attempt(self) -> int:
+        """The current landing attempt (1-based; 0 before the first descent)."""
+        return self._target.attempt
+
+    def decide(
+        self,
+        snapshot: VehicleSnapshot,
+        proposed: VelocitySetpoint | None,
+        detection_age_s: float | None,
+        frame_age_s: float | None,
+        expected_mode: str | Collection[str],
+        phase: Phase | str,
+        detection: Detection | None = None,
+    ) -> SafetyDecision:
+        """This tick's decision. ``detection_age_s``: age of the newest frame in which the boat
+        was found; ``frame_age_s``: age of the newest frame at all (None: none yet);
+        ``expected_mode``: the mode(s) the mission has asked for; ``detection``: the newest
+        detection, for the descent cone (without it the cone is not enforced).
+        Raises ValueError only for a phase name that does not exist (a programming error)."""
+        now = self._clock()
+        phase = Phase(phase)
+        max_age = self.config.max_frame_age_s
+        inp = clean_inputs(
+            now, snapshot, proposed, detection_age_s, frame_age_s, detection, max_age
+        )
+        self._last_snapshot = snapshot
+        fence_verdict = self._update(inp, snapshot, phase, normalize_modes(expected_mode))
+        decision = self._arbitrate(inp, phase, self._verdicts(inp, phase, fence_verdict))
+        self._watchdog.feed(now, decision.setpoint)
+        if decision.setpoint is not None:
+            self._yaw_deg = decision.setpoint.yaw_deg
+        return decision
+
+    def setpoint_watchdog(self) -> SafetyDecision | None:
+        """Poll from a timer independent of the control loop (≥ 20 Hz). A STOP to send at once if
+        the loop has not decided for ``setpoint_timeout_s`` while streaming, else None."""
+        found = self._watchdog.check(self._clock())
+        if found is None:
+            return None
+        verdict, zero = found
+        return SafetyDecision(A.STOP, zero, verdict.reason, Rule.WATCHDOG)
+
+    def on_shutdown(self) -> SafetyDecision:
+        """The safe state for Ctrl-C / SIGTERM: over the deck LAND, in the air ``shutdown_action``
+        (never weaker than a handover already made), on the ground DISARM; latched."""
+        terminal = self._terminal_verdict()
+        if terminal is not None:
+            return _decision(terminal, None)
+        snap = self._last_snapshot
+        if snap is not None and (not snap.armed or snap.landed):
+            where = "not armed" if not snap.armed else "armed on the ground"
+            return SafetyDecision(A.DISARM, None, f"shutdown: {where}: disarm", Rule.SHUTDOWN)
+        if self._target.over_deck:
+            verdict = Verdict(Rule.SHUTDOWN, A.LAND, "shutdown over the deck: landing")
+        elif snap is None:
+            verdict = Verdict(Rule.SHUTDOWN, A.HOLD, "shutdown before any telemetry: holding")
+        else:
+            action = self.config.shutdown_action
+            verdict = Verdict(Rule.SHUTDOWN, action, f"shutdown in the air: {action.name}")
+        return self._hand_over(verdict)
+
+    def status(self) -> SupervisorStatus:
+        return SupervisorStatus(
+            target=self._target.state,
+            attempt=self._target.attempt,
+            link=self._link.state,
+            camera=self._camera.state,
+            estimator=self._estimator.state,
+            battery=self._battery.level,
+            fence=self._fence.state,
+            guard=self._guard.state,
+            watchdog=self._watchdog.state,
+            pilot=self._pilot.state,
+            touchdown=self._touchdown.state,
+            nan_total=self._guard.total_bad,
+            watchdog_trips=self._watchdog.trips,
+            latched=None if self._latched is None else self._latched.action,
+        )
+
+    # ── one tick ──────────────────────────────────────────────────────────────────────────
+
+    def _airborne(self, phase: Phase) -> bool:
+        """Past the ground phase; a vehicle we have handed over is flying whatever the mission
+        now reports (it may call its own state "aborted" → GROUND)."""
+        return phase != Phase.GROUND or self._latched is not None
+
+    def _commanding(self, phase: Phase) -> bool:
+        return phase.offboard and self._latched is None
+
+    def _update(
+        self, inp: TickInputs, snap: VehicleSnapshot, phase: Phase, expected: frozenset[str]
+    ) -> Verdict | None:
+        now = inp.now
+        expected |= self._handover_modes
+        self._pilot.update(now, snap.flight_mode, expected, snap.armed and self._airborne(phase))
+        in_cone = inp.offset_frac is None or inp.offset_frac <= self.config.descent_cone_frac
+        self._target.update(now, phase, inp.fresh, in_cone, inp.height_m, inp.altitude_m)
+        self._touchdown.update(now, snap.armed, snap.landed, self._target.over_deck, phase.offboard)
+        self._link.update(snap.link_ok, inp.telemetry_age_s, inp.heartbeat_age_s)
+        self._guard.update(now, inp.proposed, self._commanding(phase))
+        self._estimator.update(now, snap.position_ok, snap.home_ok, inp.pose_finite)
+        self._battery.update(now, inp.battery_frac, inp.battery_v)
+        self._camera.update(now, phase.offboard, inp.frame_age_s)
+        return self._fence.check(inp.position, inp.velocity)
+
+    def _verdicts(
+        self, inp: TickInputs, phase: Phase, fence: Verdict | None
+    ) -> list[Verdict | None]:
+        """Every rule's opinion in priority order (None: silent, or not applicable here)."""
+        airborne, offboard = self._airborne(phase), phase.offboard
+        escalating = offboard or self._latched is not None  # HOLD → RETURN after a give-up
+        over_deck = self._target.over_deck
+        return [
+            self._pilot.verdict(),
+            self._touchdown.verdict(),
+            self._link.verdict() if airborne else None,
+            self._guard.verdict() if offboard else None,
+            self._estimator.verdict(inp.now) if airborne else None,
+            self._battery.verdict(over_deck) if airborne else None,
+            fence if airborne else None,
+            self._camera.verdict(inp.now) if escalating and not over_deck else None,
+            self._target.verdict(inp.now) if escalating else None,
+            self._guard.missing_verdict() if offboard and not over_deck else None,
+        ]
+
+    def _arbitrate(
+        self, inp: TickInputs, phase: Phase, verdicts: list[Verdict | None]
+    ) -> SafetyDecision:
+        commanding = self._commanding(phase)
+        for verdict in verdicts:
+            if verdict is None:
+                continue
+            if verdict.action in (A.RELEASE, A.DISARM):
+                return _decision(verdict, None)
+            if verdict.action.hands_over:
+                return self._hand_over(verdict)
+            if commanding:
+                return self._offboard(verdict, inp)
+        if self._latched is not None:
+            return self._latched
+        if not commanding:
+            why = "the autopilot flies" if phase == Phase.TAKEOFF else "nothing to command"
+            return SafetyDecision(A.CONTINUE, None, f"{phase.value}: {why}", Rule.NOMINAL)
+        return self._continue(inp, phase)
+
+    def _terminal_verdict(self) -> Verdict | None:
+        for verdict in (self._pilot.verdict(), self._touchdown.verdict()):
+            if verdict is not None and verdict.action in (A.RELEASE, A.DISARM):
+                return verdict
+        return None
+
+    def _hand_over(self, verdict: Verdict) -> SafetyDecision:
+        if self._target.over_deck and verdict.action in (A.HOLD, A.RETURN):
+            verdict = Verdict(
+                verdict.rule,
+                A.LAND,
+                f"{verdict.reason}; over the deck in the final descent: landing instead",
+            )
+        latched = self._latched
+        if latched is not None and latched.action.severity >= verdict.action.severity:
+            return latched
+        self._latched = _decision(verdict, None)
+        self._handover_modes |= {HANDOVER_MODES[verdict.action]}
+        return self._latched
+
+    def _yaw(self, inp: TickInputs) -> float | None:
+        p = inp.proposed
+        if p is not None and p.is_finite() and p.yaw_deg is not None:
+            return p.yaw_deg
+        return self._yaw_deg if self._yaw_deg is not None else inp.heading_deg
+
+    def _offboard(self, verdict: Verdict, inp: TickInputs) -> SafetyDecision:
+        yaw = self._yaw(inp)
+        if verdict.action != A.CLIMB_SEARCH:  # STOP (CONTINUE never comes from a rule)
+            return SafetyDecision(A.STOP, VelocitySetpoint.zero(yaw), verdict.reason, verdict.rule)
+        up = 0.0
+        if inp.altitude_m is not None:
+            to_go = self.config.search_altitude_m - inp.altitude_m
+            up = min(max(to_go * CLIMB_GAIN_PER_S, 0.0), self.config.climb_speed_m_s)
+        climb, note = self._fence.clamp(VelocitySetpoint(0.0, 0.0, -up, yaw), inp.position, False)
+        reason = verdict.reason if note is None else f"{verdict.reason}; {note}"
+        return SafetyDecision(A.CLIMB_SEARCH, climb, reason, verdict.rule)
+
+    def _continue(self, inp: TickInputs, phase: Phase) -> SafetyDecision:
+        sp, yaw = inp.proposed, self._yaw(inp)
+        notes: list[tuple[Rule, str]] = []
+        if sp is None and self._target.over_deck:
+            sp = self._blind_final_descent(yaw)
+            notes.append((Rule.TARGET, "final descent with nothing proposed: carrying on down"))
+        elif sp is None:  # unreachable: the setpoint rule stops a missing proposal first
+            return SafetyDecision(A.STOP, VelocitySetpoint.zero(yaw), "no proposal", Rule.SETPOINT)
+        elif self._target.over_deck:
+            self._last_final = sp
+        if sp.yaw_deg is None and yaw is not None:
+            sp = replace(sp, yaw_deg=yaw)
+        sp, note = self._guard.limit(sp)
+        if note is not None:
+            notes.append((Rule.LIMITS, note))
+        if phase.landing and not self._target.descent_allowed and sp.down_m_s > 0.0:
+            sp = replace(sp, down_m_s=0.0)
+            notes.append((Rule.TARGET, f"descent paused: {self._pause_reason(inp)}"))
+        if not self._target.over_deck:
+            floor = not self._target.boat_below
+            sp, note = self._fence.clamp(sp, inp.position, floor)
+            if note is not None:
+                notes.append((Rule.GEOFENCE, note))
+        if not notes:
+            why = f"{phase.value}: all checks pass ({self._target.describe()})"
+            return SafetyDecision(A.CONTINUE, sp, why, Rule.NOMINAL)
+        return SafetyDecision(A.CONTINUE, sp, "; ".join(n for _, n in notes), notes[0][0])
+
+    def _blind_final_descent(self, yaw: float | None) -> VelocitySetpoint:
+        """Keep the last final-descent horizontal velocity (it was tracking the deck) and go on
+        down at no less than ``final_blind_descent_m_s``."""
+        last = self._last_final or VelocitySetpoint.zero(yaw)
+        down = max(last.down_m_s, self.config.final_blind_descent_m_s)
+        return VelocitySetpoint(last.north_m_s, last.east_m_s, down, yaw)
+
+    def _pause_reason(self, inp: TickInputs) -> str:
+        if not inp.fresh:
+            return f"no detection in the last {self.config.max_frame_age_s:g} s"
+        return (
+            f"boat off-centre ({inp.offset_frac or 0.0:.2f} of the half-image "
+            f"> cone {self.config.descent_cone_frac:g})"
+        )
+
+
+def _decision(verdict: Verdict, setpoint: VelocitySetpoint | None) -> SafetyDecision:
+    return SafetyDecision(verdict.action, setpoint, verdict.reason, verdict.rule)

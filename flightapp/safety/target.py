@@ -1,0 +1,201 @@
+"""Lost target and landing attempts: the paper's "episodes", made safe for a real boat.
+
+A detection is *fresh* if its frame is at most ``max_frame_age_s`` old; older ones are not used.
+Each loss of the boat during the descent ends an attempt; the next one starts from a stop and a
+climb toward the search altitude (the active-perception step: higher, the view is wider)::
+
+      phase ACQUIRE                      phase DESCEND / TOUCHDOWN
+    ┌───────────┐  mission starts     ┌──────────┐ fresh, in the cone, height ≤ final ┌───────┐
+    │ SEARCHING │────descending──────►│ TRACKING │───────────────────────────────────►│ FINAL │
+    └───────────┘                     └──────────┘◄──── height > final + hysteresis ──└───────┘
+      │ acquire_timeout_s               │   ▲   no fresh detection for lost_timeout_s:
+      │                                 │   │   the attempt ends (attempt += 1)
+      │                                 ▼   │ fresh for reacquire_confirm_s
+      │                           ┌───────────┐ lost_stop_s ┌──────────┐
+      │                           │ LOST_STOP │────────────►│ CLIMBING │ (toward search alt)
+      │                           └───────────┘             └──────────┘
+      │   the last attempt lost, or search_wait_s at the search altitude with no boat │
+      ▼                                                                               ▼
+    ┌─────────┐ HOLD for give_up_hold_s, then RETURN (never land on water)
+    │ GIVE_UP │◄──────────────────────────────────────────────────────────────────────┘
+    └─────────┘ terminal
+
+FINAL is ArduPilot's PLND_ALT_MIN: below ``final_descent_height_m`` over the deck the deck fills
+the view, so losing sight (or the camera) does not abort; the descent goes on. FINAL is also what
+"over the deck" means for the rest of the supervisor (where LAND and DISARM are allowed).
+
+In TRACKING the descent is allowed only with a fresh detection inside the descent cone; otherwise
+the setpoint's descent is removed (horizontal motion stays with the controller).
+"""
+
+from __future__ import annotations
+
+from enum import StrEnum
+
+from flightapp.safety.config import SafetyConfig
+from flightapp.safety.types import Phase, Rule, SafetyAction, Verdict
+
+FINAL_EXIT_HYSTERESIS_M = 0.3
+"""FINAL ends only this far above ``final_descent_height_m``: a wave under the rangefinder must
+not toggle it."""
+SEARCH_ALT_TOLERANCE_M = 0.3
+"""Counts as "at the search altitude" this close below it (altitude noise, see MAVSDK_FACTS §7)."""
+
+
+class TargetState(StrEnum):
+    IDLE = "idle"
+    SEARCHING = "searching"
+    TRACKING = "tracking"
+    LOST_STOP = "lost_stop"
+    CLIMBING = "climbing"
+    FINAL = "final"
+    GIVE_UP = "give_up"
+
+
+class TargetTracker:
+    def __init__(self, config: SafetyConfig) -> None:
+        self.config = config
+        self.state = TargetState.IDLE
+        self.attempt = 0
+        """The current attempt, 1-based; 0 until the first descent."""
+        self._since = 0.0
+        self._last_seen: float | None = None
+        self._fresh_since: float | None = None
+        self._at_altitude_since: float | None = None
+        self._descent_allowed = False
+        self._why = ""
+
+    @property
+    def over_deck(self) -> bool:
+        return self.state == TargetState.FINAL
+
+    @property
+    def descent_allowed(self) -> bool:
+        """May this tick's setpoint descend? (Searching: yes, under the floor clamp.)"""
+        return self._descent_allowed
+
+    @property
+    def boat_below(self) -> bool:
+        """The boat is under us: the altitude floor is lifted."""
+        return self.state == TargetState.FINAL or (
+            self.state == TargetState.TRACKING and self._descent_allowed
+        )
+
+    def update(
+        self,
+        now: float,
+        phase: Phase,
+        fresh: bool,
+        in_cone: bool,
+        height_m: float | None,
+        altitude_m: float | None,
+    ) -> None:
+        """Advance one tick. ``in_cone``: the boat's offset is inside the descent cone (or not
+        known, when the mission passes no detection)."""
+        c = self.config
+        if fresh:
+            self._last_seen = now
+            self._fresh_since = now if self._fresh_since is None else self._fresh_since
+        else:
+            self._fresh_since = None
+        confirmed = self._fresh_since is not None and now - self._fresh_since >= (
+            c.reacquire_confirm_s
+        )
+        self._descent_allowed = phase == Phase.ACQUIRE or self.state == TargetState.FINAL
+        if self.state == TargetState.GIVE_UP:
+            return
+        if not phase.offboard:
+            if self.state != TargetState.IDLE:
+                self._enter(now, TargetState.IDLE, f"phase {phase.value}: not tracking")
+            return
+        if phase == Phase.ACQUIRE:
+            self._update_searching(now)
+            return
+        if self.state in (TargetState.IDLE, TargetState.SEARCHING):
+            self.attempt = max(self.attempt, 1)
+            self._last_seen = now
+            self._enter(now, TargetState.TRACKING, f"descent begins (attempt {self.attempt})")
+        limit = c.final_descent_height_m + FINAL_EXIT_HYSTERESIS_M
+        if self.state == TargetState.FINAL and height_m is not None and height_m > limit:
+            self._enter(now, TargetState.TRACKING, f"height {height_m:.2f} m > {limit:.2f} m")
+        if self.state in (TargetState.LOST_STOP, TargetState.CLIMBING):
+            self._update_reacquire(now, confirmed, altitude_m)
+        if self.state == TargetState.TRACKING:
+            self._update_tracking(now, fresh, in_cone, height_m)
+        elif self.state == TargetState.FINAL:
+            self._descent_allowed = True
+
+    def _update_searching(self, now: float) -> None:
+        if self.state != TargetState.SEARCHING:
+            self._enter(now, TargetState.SEARCHING, "searching for the boat")
+        elif now - self._since > self.config.acquire_timeout_s:
+            self._enter(
+                now,
+                TargetState.GIVE_UP,
+                f"boat not found in {self.config.acquire_timeout_s:g} s of search",
+            )
+
+    def _update_tracking(
+        self, now: float, fresh: bool, in_cone: bool, height_m: float | None
+    ) -> None:
+        c = self.config
+        unseen_s = now - (now if self._last_seen is None else self._last_seen)
+        if fresh and in_cone and height_m is not None and height_m <= c.final_descent_height_m:
+            self._descent_allowed = True
+            self._enter(now, TargetState.FINAL, f"over the deck at {height_m:.2f} m")
+        elif unseen_s > c.lost_timeout_s:
+            self._lose(now, f"boat not seen for {unseen_s:.2f} s (> {c.lost_timeout_s:g} s)")
+        else:
+            self._descent_allowed = fresh and in_cone
+
+    def _lose(self, now: float, why: str) -> None:
+        n = self.config.max_attempts
+        if self.attempt >= n:
+            self._enter(
+                now, TargetState.GIVE_UP, f"{why}: attempt {self.attempt} of {n} was the last"
+            )
+            return
+        self.attempt += 1
+        self._enter(now, TargetState.LOST_STOP, f"{why}: attempt {self.attempt} of {n} begins")
+
+    def _update_reacquire(self, now: float, confirmed: bool, altitude_m: float | None) -> None:
+        c = self.config
+        if confirmed:
+            self._last_seen = now
+            self._enter(now, TargetState.TRACKING, f"boat re-acquired (attempt {self.attempt})")
+            return
+        if self.state == TargetState.LOST_STOP:
+            if now - self._since >= c.lost_stop_s:
+                self._enter(now, TargetState.CLIMBING, "stopped; climbing to widen the view")
+            return
+        if altitude_m is None or altitude_m < c.search_altitude_m - SEARCH_ALT_TOLERANCE_M:
+            self._at_altitude_since = None
+            return
+        if self._at_altitude_since is None:
+            self._at_altitude_since = now
+        elif now - self._at_altitude_since >= c.search_wait_s:
+            self._enter(
+                now,
+                TargetState.GIVE_UP,
+                f"no boat after {c.search_wait_s:g} s at the search altitude",
+            )
+
+    def _enter(self, now: float, state: TargetState, why: str) -> None:
+        self.state, self._since, self._why = state, now, why
+        self._at_altitude_since = None
+
+    def verdict(self, now: float) -> Verdict | None:
+        """STOP / CLIMB_SEARCH / HOLD→RETURN, or None (carry on; see ``descent_allowed``)."""
+        s = self.state
+        if s == TargetState.LOST_STOP:
+            return Verdict(Rule.TARGET, SafetyAction.STOP, f"lost target: {self._why}; stopping")
+        if s == TargetState.CLIMBING:
+            return Verdict(Rule.TARGET, SafetyAction.CLIMB_SEARCH, f"lost target: {self._why}")
+        if s == TargetState.GIVE_UP:
+            if now - self._since < self.config.give_up_hold_s:
+                return Verdict(Rule.TARGET, SafetyAction.HOLD, f"giving up: {self._why}; holding")
+            return Verdict(Rule.TARGET, SafetyAction.RETURN, f"giving up: {self._why}; returning")
+        return None
+
+    def describe(self) -> str:
+        return f"{self.state.value}, attempt {self.attempt}/{self.config.max_attempts}"

@@ -1,0 +1,188 @@
+"""Lost target and attempts, the paper's episodes: stop, climb to widen the view, re-acquire,
+descend again; at most ten attempts, then hold and return (never land on the water); below the
+final-descent height, losing sight does not abort."""
+
+from __future__ import annotations
+
+import pytest
+
+from flightapp.safety.config import SafetyConfig
+from flightapp.safety.target import TargetState
+from flightapp.safety.testing import Harness, centred_detection
+from flightapp.safety.types import Phase, Rule, SafetyAction, VelocitySetpoint
+
+A = SafetyAction
+
+
+def descending(**kwargs: object) -> Harness:
+    """Tracking a centred boat 5 m above the water, descending at 0.3 m/s."""
+    h = Harness(detection=centred_detection(), **kwargs)  # type: ignore[arg-type]
+    h.run(0.5)
+    assert h.last.action == A.CONTINUE and h.supervisor.attempt == 1
+    return h
+
+
+def lose_the_boat(h: Harness) -> None:
+    h.detection_age_s, h.detection = None, None
+
+
+def see_the_boat(h: Harness) -> None:
+    h.detection_age_s, h.detection = 0.05, centred_detection()
+
+
+def test_a_lost_boat_stops_then_climbs_then_is_reacquired_and_the_descent_resumes() -> None:
+    h = descending(fly=True)
+    lose_the_boat(h)
+    d = h.tick()
+    assert d.action == A.CONTINUE and d.setpoint is not None
+    assert d.setpoint.down_m_s == 0.0, "a moment without the boat: no descent, not yet a loss"
+    assert "descent paused" in d.reason
+
+    t_lost = h.clock()
+    d = h.run_until(lambda d: d.action != A.CONTINUE, timeout_s=2.0)
+    assert d.action == A.STOP and d.rule == Rule.TARGET
+    assert h.clock() - t_lost == pytest.approx(1.0, abs=0.06), "lost after lost_timeout_s"
+    assert h.supervisor.attempt == 2 and "attempt 2 of 10 begins" in d.reason
+
+    d = h.run_until(lambda d: d.action != A.STOP, timeout_s=1.0)
+    assert d.action == A.CLIMB_SEARCH and d.setpoint is not None
+    assert (d.setpoint.north_m_s, d.setpoint.east_m_s) == (0.0, 0.0), "no horizontal motion"
+    assert d.setpoint.down_m_s < 0.0, "climbing"
+    h.run(10.0)
+    altitude = -h.snapshot.position_ned_m[2]
+    assert altitude == pytest.approx(10.0, abs=0.35), "climbed to the search altitude"
+    assert h.last.action == A.CLIMB_SEARCH
+
+    see_the_boat(h)
+    d = h.run_until(lambda d: d.action == A.CONTINUE, timeout_s=1.0)
+    assert d.setpoint is not None and d.setpoint.down_m_s == 0.3, "descending again"
+    assert h.supervisor.status().target == TargetState.TRACKING
+    assert h.supervisor.attempt == 2
+
+
+def test_one_glint_during_the_climb_does_not_restart_the_descent() -> None:
+    h = descending()
+    lose_the_boat(h)
+    h.run_until(lambda d: d.action == A.CLIMB_SEARCH, timeout_s=3.0)
+    see_the_boat(h)
+    h.tick()
+    lose_the_boat(h)
+    h.run(1.0)
+    assert h.last.action == A.CLIMB_SEARCH, "re-acquiring needs reacquire_confirm_s of sightings"
+
+
+def test_a_detection_older_than_the_frame_age_limit_is_not_used() -> None:
+    h = descending()
+    h.detection_age_s = 0.35  # > max_frame_age_s 0.3: the frame is stale
+    d = h.tick()
+    assert d.setpoint is not None and d.setpoint.down_m_s == 0.0
+    d = h.run_until(lambda d: d.action == A.STOP, timeout_s=1.5)
+    assert "boat not seen" in d.reason
+
+
+def test_the_descent_pauses_while_the_boat_is_far_off_centre() -> None:
+    h = descending()
+    h.detection = centred_detection(offset_frac=0.6)
+    d = h.tick()
+    assert d.action == A.CONTINUE and d.setpoint is not None and d.setpoint.down_m_s == 0.0
+    assert d.rule == Rule.TARGET and "off-centre (0.60" in d.reason
+    h.detection = centred_detection(offset_frac=0.2)
+    d = h.tick()
+    assert d.setpoint is not None and d.setpoint.down_m_s == 0.3
+
+
+def test_after_the_last_attempt_it_holds_then_returns_and_never_lands() -> None:
+    h = descending(config=SafetyConfig(max_attempts=3))
+    actions: list[SafetyAction] = []
+    for attempt in (1, 2, 3):
+        assert h.supervisor.attempt == attempt
+        lose_the_boat(h)
+        h.run_until(lambda d: d.action != A.CONTINUE, timeout_s=2.0)
+        actions.append(h.last.action)
+        if attempt < 3:
+            h.run_until(lambda d: d.action == A.CLIMB_SEARCH, timeout_s=1.0)
+            see_the_boat(h)
+            h.run_until(lambda d: d.action == A.CONTINUE, timeout_s=1.0)
+    assert actions == [A.STOP, A.STOP, A.HOLD], "the third loss gives up"
+    assert "attempt 3 of 3 was the last" in h.last.reason
+    t_gave_up = h.clock()
+    see_the_boat(h)  # too late: giving up is final
+    d = h.run_until(lambda d: d.action != A.HOLD, timeout_s=3.0)
+    assert d.action == A.RETURN and d.rule == Rule.TARGET
+    assert h.clock() - t_gave_up == pytest.approx(2.0, abs=0.06), "HOLD for give_up_hold_s first"
+    h.run(5.0)
+    assert {d.action for d in h.decisions[-100:]} == {A.RETURN}
+    assert A.LAND not in {d.action for d in h.decisions}
+
+
+def test_ten_attempts_by_default() -> None:
+    h = descending()
+    for _ in range(9):
+        lose_the_boat(h)
+        h.run_until(lambda d: d.action == A.CLIMB_SEARCH, timeout_s=3.0)
+        see_the_boat(h)
+        h.run_until(lambda d: d.action == A.CONTINUE, timeout_s=1.0)
+    assert h.supervisor.attempt == 10
+    lose_the_boat(h)
+    d = h.run_until(lambda d: d.action != A.CONTINUE, timeout_s=2.0)
+    assert d.action == A.HOLD and "attempt 10 of 10 was the last" in d.reason
+
+
+def test_below_the_final_descent_height_losing_sight_does_not_abort() -> None:
+    h = Harness(detection=centred_detection(), fly=True)
+    h.vehicle(position_ned_m=(0.0, 0.0, -1.2), height_m=1.2)
+    h.run_until(lambda d: h.supervisor.status().target == TargetState.FINAL, timeout_s=3.0)
+    assert h.snapshot.height_m is not None and h.snapshot.height_m <= 0.6
+    lose_the_boat(h)
+    h.frame_age_s = None  # even the camera going dark
+    h.run(1.5)
+    assert {d.action for d in h.decisions[-30:]} == {A.CONTINUE}
+    assert all(d.setpoint is not None and d.setpoint.down_m_s == 0.3 for d in h.decisions[-30:])
+
+
+def test_no_boat_at_the_search_altitude_gives_up() -> None:
+    h = descending()
+    lose_the_boat(h)
+    h.run_until(lambda d: d.action == A.CLIMB_SEARCH, timeout_s=3.0)
+    h.vehicle(position_ned_m=(0.0, 0.0, -10.0))
+    d = h.run_until(lambda d: d.action == A.HOLD, timeout_s=10.5)
+    assert "no boat after 10 s at the search altitude" in d.reason
+
+
+def test_a_search_that_finds_nothing_gives_up_and_a_search_after_a_loss_keeps_the_count() -> None:
+    h = Harness(phase=Phase.ACQUIRE, proposed=VelocitySetpoint(1.0, 0.0, 0.0), detection_age_s=None)
+    h.vehicle(position_ned_m=(0.0, 0.0, -10.0))
+    d = h.run_until(lambda d: d.action != A.CONTINUE, timeout_s=121.0)
+    assert d.action == A.HOLD and "not found in 120 s" in d.reason
+
+    h = descending()
+    lose_the_boat(h)
+    h.run_until(lambda d: d.action == A.CLIMB_SEARCH, timeout_s=3.0)
+    h.phase, h.proposed = Phase.ACQUIRE, VelocitySetpoint(1.0, 0.0, 0.0)  # the mission searches
+    assert h.tick().action == A.CONTINUE
+    see_the_boat(h)
+    h.phase, h.proposed = Phase.DESCEND, VelocitySetpoint(0.0, 0.0, 0.3)
+    assert h.tick().action == A.CONTINUE and h.supervisor.attempt == 2
+
+
+def test_a_mission_that_proposes_nothing_while_the_boat_is_lost_still_gets_the_climb() -> None:
+    h = descending(fly=True)
+    lose_the_boat(h)
+    h.proposed = None  # the mission has nothing to steer on without the boat
+    d = h.tick()
+    assert d.action == A.STOP and d.rule == Rule.SETPOINT, "a dropout: stop, not silence"
+    d = h.run_until(lambda d: d.action == A.CLIMB_SEARCH, timeout_s=2.0)
+    assert d.rule == Rule.TARGET and d.setpoint is not None and d.setpoint.down_m_s < 0
+    h.run(8.0)
+    assert -h.snapshot.position_ned_m[2] > 9.5, "the supervisor flies the climb itself"
+
+
+def test_in_the_final_descent_nothing_proposed_still_goes_down_at_the_last_horizontal() -> None:
+    h = Harness(detection=centred_detection(), proposed=VelocitySetpoint(0.2, 0.0, 0.3))
+    h.vehicle(position_ned_m=(0.0, 0.0, -0.5), height_m=0.5)
+    assert h.tick().action == A.CONTINUE and h.supervisor.status().target == TargetState.FINAL
+    lose_the_boat(h)
+    h.proposed = None  # the mission has nothing to steer on: the deck fills the view
+    d = h.tick()
+    assert d.action == A.CONTINUE and d.rule == Rule.TARGET, d.reason
+    assert d.setpoint == VelocitySetpoint(0.2, 0.0, 0.5, yaw_deg=0.0), "down at >= 0.5 m/s"
