@@ -1,0 +1,455 @@
+"""The mission runner: an asyncio state machine from connection to a disarmed vehicle on the deck.
+
+::
+
+    PREFLIGHT ──all checks pass──► ARM ──► TAKEOFF ──at height──► OFFBOARD
+        │ any check fails                                            │
+        ▼                                                            ▼
+    REFUSED (nothing armed)          ┌──────────── control loop (≥ 20 Hz) ─────────────┐
+                                     │ ACQUIRE: no boat yet → expanding-square search   │
+                                     │ TRACK: frame → detector → controller → descend   │
+                                     │ every tick: safety supervisor → vehicle          │
+                                     └───────┬──────────────────┬───────────────────────┘
+                                     touchdown│                  │ supervisor: HOLD / RETURN / LAND
+                                              ▼                  │ / RELEASE (pilot) / timeout
+                                     TOUCHDOWN ─► DISARMED       ▼
+                                                              ABORTED (safe) ─► wait disarmed
+
+Only I/O is async: the vehicle, the camera and the detector's worker thread. The supervisor's
+decision is applied every tick and cannot be bypassed; a separate watchdog replaces a stale
+setpoint with a stop (MAVSDK resends the last setpoint forever).
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import enum
+import logging
+import math
+from collections.abc import Awaitable, Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+from flightapp.config import AppConfig
+from flightapp.errors import FlightappError, PreflightError, WaitTimeout
+from flightapp.flightlog import FlightLog
+from flightapp.mission_io import (
+    CameraLike,
+    Clock,
+    DetectorLike,
+    TickInputs,
+    VehicleLike,
+    propose,
+    snapshot_of,
+)
+from flightapp.policy.interface import Controller
+from flightapp.safety.supervisor import HANDOVER_MODES, Supervisor
+from flightapp.safety.types import Phase as SafetyPhase
+from flightapp.safety.types import Rule, SafetyAction, SafetyDecision, VelocitySetpoint
+from flightapp.search import ExpandingSquare
+
+log = logging.getLogger("flightapp.mission")
+
+SAFE_STATE_TIMEOUT_S = 10.0
+"""Ctrl-C/SIGTERM: how long the shielded hand-over to the autopilot may take."""
+ABORT_WAIT_S = 300.0
+"""After an abort, how long to watch the autopilot's return/land before giving up watching."""
+
+
+Offload = Callable[..., Awaitable[Any]]
+
+
+class Phase(enum.StrEnum):
+    PREFLIGHT = "preflight"
+    ARM = "arm"
+    TAKEOFF = "takeoff"
+    ACQUIRE = "acquire"
+    TRACK = "track"
+    TOUCHDOWN = "touchdown"
+    DISARMED = "disarmed"
+    ABORTED = "aborted"
+
+
+SAFETY_PHASE = {
+    Phase.PREFLIGHT: SafetyPhase.GROUND,
+    Phase.ARM: SafetyPhase.GROUND,
+    Phase.TAKEOFF: SafetyPhase.TAKEOFF,
+    Phase.ACQUIRE: SafetyPhase.ACQUIRE,
+    Phase.TRACK: SafetyPhase.DESCEND,
+    Phase.TOUCHDOWN: SafetyPhase.TOUCHDOWN,
+    Phase.DISARMED: SafetyPhase.GROUND,
+    Phase.ABORTED: SafetyPhase.GROUND,
+}
+"""The supervisor's view of where the mission is (which of its rules apply)."""
+
+
+class Outcome(enum.StrEnum):
+    LANDED = "landed"
+    ABORTED = "aborted_safe"
+    REFUSED = "refused"
+    """Preflight failed: nothing was armed."""
+    ERROR = "error"
+
+
+@dataclass
+class MissionResult:
+    outcome: Outcome
+    reason: str
+    attempts: int = 0
+    duration_s: float = 0.0
+    phases: list[str] = field(default_factory=list)
+
+
+class Mission:
+    def __init__(
+        self,
+        cfg: AppConfig,
+        vehicle: VehicleLike,
+        camera: CameraLike,
+        detector: DetectorLike,
+        controller: Controller,
+        supervisor: Supervisor,
+        flog: FlightLog,
+        clock: Clock,
+        offload: Offload | None = None,
+    ) -> None:
+        """``offload`` runs the detector off the event loop (a worker thread by default; tests
+        on a virtual clock run it inline so that time cannot pass while it works)."""
+        self.cfg, self.vehicle, self.camera = cfg, vehicle, camera
+        self.detector, self.controller, self.supervisor = detector, controller, supervisor
+        self.flog, self.clock = flog, clock
+        self.safety = supervisor.config
+        self._offload: Offload = offload or asyncio.to_thread
+        self.phase = Phase.PREFLIGHT
+        self.result = MissionResult(Outcome.ERROR, "not run")
+        self._t0 = clock.now()
+        self._home_ne: tuple[float, float] = (0.0, 0.0)
+        self._last_frame_seq = -1
+        self._detection: Any = None
+        self._detection_t: float | None = None
+        self._search: ExpandingSquare | None = None
+        self._handed_over: SafetyAction | None = None
+        self._handover_reason = ""
+        self._handover_t = math.inf
+        self._expected_mode = "OFFBOARD"
+
+    # -- phases -------------------------------------------------------------------------------
+    def _enter(self, phase: Phase, reason: str) -> None:
+        self.flog.event(
+            self.clock.now() - self._t0,
+            "phase",
+            frm=self.phase.value,
+            to=phase.value,
+            reason=reason,
+        )
+        self.phase = phase
+        self.result.phases.append(phase.value)
+
+    async def run(self) -> MissionResult:
+        try:
+            await self._preflight()
+            await self._arm_and_take_off()
+            await self.vehicle.start_offboard()
+            self._enter(Phase.ACQUIRE, "offboard confirmed")
+            async with self._setpoint_watchdog():
+                await self._control_loop()
+        except PreflightError as e:
+            self._finish(Outcome.REFUSED, str(e))
+        except asyncio.CancelledError:
+            await self._shielded_safe_state("stopped by signal")
+            self._finish(Outcome.ABORTED, "stopped by signal")
+            raise
+        except FlightappError as e:
+            log.error("mission error: %s", e)
+            await self._shielded_safe_state(str(e))
+            self._finish(
+                Outcome.ERROR if self.phase == Phase.PREFLIGHT else Outcome.ABORTED, str(e)
+            )
+        return self.result
+
+    async def preflight_only(self) -> None:
+        """``flightapp check``: every check up to arming; raises ``PreflightError``."""
+        await self._preflight()
+        self.flog.event(self.clock.now() - self._t0, "check", result="passed")
+
+    def _finish(self, outcome: Outcome, reason: str) -> None:
+        self.result.outcome, self.result.reason = outcome, reason
+        self.result.duration_s = self.clock.now() - self._t0
+        self.flog.event(self.result.duration_s, "result", outcome=outcome.value, reason=reason)
+
+    async def _preflight(self) -> None:
+        v, c = self.vehicle, self.cfg
+        try:
+            await v.wait_until(
+                "vehicle health (armable, position, home)", _healthy, c.vehicle.health_timeout_s
+            )
+        except WaitTimeout as e:
+            raise PreflightError(str(e)) from e
+        params = await v.read_failsafe_params()
+        self.flog.event(self.clock.now() - self._t0, "failsafe_params", **params)
+        for warning in failsafe_warnings(c.vehicle.autopilot.value, params):
+            self.flog.event(self.clock.now() - self._t0, "warning", text=warning)
+        deadline = self.clock.now() + self.safety.camera_timeout_s * 3
+        while self.camera.latest() is None:
+            if self.clock.now() > deadline:
+                raise PreflightError(f"the camera delivered no frame ({c.camera.source})")
+            await self.clock.sleep(0.05)
+        cache = v.cache
+        if cache.armed is not None and cache.armed.value:
+            raise PreflightError("the vehicle is already armed: refusing to take over a flight")
+
+    async def _arm_and_take_off(self) -> None:
+        self._enter(Phase.ARM, "preflight passed")
+        await self.vehicle.arm()
+        pos = self.vehicle.cache.position
+        self._home_ne = (pos.value.north_m, pos.value.east_m) if pos else (0.0, 0.0)
+        self._enter(Phase.TAKEOFF, "armed")
+        alt = self.cfg.mission.takeoff_alt_m
+        await self.vehicle.takeoff(alt)
+        await self.vehicle.wait_until(
+            f"take-off to {alt:g} m",
+            lambda c: bool(c.relative_alt_m and c.relative_alt_m.value >= alt - 0.5),
+            60.0,
+        )
+
+    # -- the control loop -----------------------------------------------------------------------
+    async def _control_loop(self) -> None:
+        """Tick until the supervisor says the flight is over (DISARM, RELEASE) or, after a
+        handover to the autopilot, until the vehicle is disarmed. After a handover the
+        supervisor is still consulted every tick: it may escalate HOLD → RETURN → LAND."""
+        period = 1.0 / self.cfg.mission.control_rate_hz
+        deadline = self.clock.now() + self.cfg.mission.flight_timeout_s
+        next_t = self.clock.now()
+        while True:
+            now = self.clock.now()
+            decision = await self._tick(now)
+            if now > deadline and not decision.action.hands_over:
+                decision = SafetyDecision(
+                    SafetyAction.RETURN,
+                    None,
+                    f"flight timeout ({self.cfg.mission.flight_timeout_s:g} s)",
+                    Rule.WATCHDOG,
+                )
+            if await self._apply(decision, now):
+                return
+            if self._handed_over is not None and _disarmed(self.vehicle.cache):
+                self._finish(Outcome.ABORTED, self._handover_reason)
+                return
+            if now - self._handover_t > ABORT_WAIT_S:
+                self._finish(
+                    Outcome.ERROR,
+                    f"{self._handover_reason}; the vehicle did not land within {ABORT_WAIT_S:g} s",
+                )
+                return
+            next_t += period
+            await self.clock.sleep(max(0.0, next_t - self.clock.now()))
+
+    async def _tick(self, now: float) -> SafetyDecision:
+        cfg = self.cfg
+        await self._update_detection(now)
+        cache = self.vehicle.cache
+        snap = snapshot_of(cache, now, self._home_ne)
+        det_age = None if self._detection_t is None else now - self._detection_t
+        fresh = det_age is not None and det_age <= self.safety.max_frame_age_s
+        if fresh and self.phase == Phase.ACQUIRE:
+            self._enter(Phase.TRACK, "boat in view")
+        inputs = TickInputs(self._detection if fresh else None, snap, cfg, self.safety)
+        proposal = None
+        if self._handed_over is None:
+            proposal = propose(inputs, self.controller, self._search_velocity(snap))
+        frame = self.camera.latest()
+        frame_age = None if frame is None else now - frame.capture_monotonic_s
+        decision = self.supervisor.decide(
+            snap,
+            proposal,
+            det_age,
+            frame_age,
+            self._expected_mode,
+            SAFETY_PHASE[self.phase],
+            self._detection if fresh else None,
+        )
+        if snap.landed and self.phase == Phase.TRACK:
+            self._enter(Phase.TOUCHDOWN, "the autopilot reports landed")
+        self._log_tick(now, snap, proposal, decision)
+        return decision
+
+    async def _update_detection(self, now: float) -> None:
+        frame = self.camera.latest()
+        if frame is None or frame.seq == self._last_frame_seq:
+            return
+        self._last_frame_seq = frame.seq
+        # The detector is plain synchronous code; a worker thread keeps the loop responsive.
+        det = await self._offload(self.detector.detect, frame.image)
+        if det is not None:
+            self._detection, self._detection_t = det, frame.capture_monotonic_s
+
+    def _search_velocity(self, snap: Any) -> tuple[float, float] | None:
+        if self.phase != Phase.ACQUIRE:
+            return None
+        if self._search is None:
+            m = self.cfg.mission
+            self._search = ExpandingSquare(
+                (snap.position_ned_m[0], snap.position_ned_m[1]),
+                leg_m=m.search_leg_m,
+                speed_m_s=m.search_speed_m_s,
+            )
+        return self._search.velocity_ne((snap.position_ned_m[0], snap.position_ned_m[1]))
+
+    async def _apply(self, d: SafetyDecision, now: float) -> bool:
+        """Carry out the supervisor's decision; True when the mission is over."""
+        a = d.action
+        if a.commands_offboard:
+            assert d.setpoint is not None
+            await self._send(d.setpoint, now)
+            return False
+        if a == SafetyAction.RELEASE:
+            if self._handed_over is None:  # anything MAVSDK still resends is then a stop
+                await self._send(VelocitySetpoint.zero(), now)
+            self._enter(Phase.ABORTED, d.reason)
+            self._finish(Outcome.ABORTED, d.reason)
+            return True
+        if a == SafetyAction.DISARM:
+            if not _disarmed(self.vehicle.cache):
+                await self.vehicle.disarm()
+            landed_here = self._handed_over is None
+            self._enter(Phase.DISARMED, d.reason)
+            self._finish(
+                Outcome.LANDED if landed_here else Outcome.ABORTED,
+                d.reason if landed_here else self._handover_reason,
+            )
+            return True
+        if a != self._handed_over:  # a first handover, or an escalation (HOLD → RETURN → LAND)
+            if self._handed_over is None:
+                self._enter(Phase.ABORTED, d.reason)
+                self._handover_t = now
+            self.flog.event(now - self._t0, "handover", action=a.value, reason=d.reason)
+            self._handed_over, self._handover_reason = a, d.reason
+            self._expected_mode = HANDOVER_MODES[a]
+            await self._hand_over(a)
+        return False
+
+    async def _send(self, sp: VelocitySetpoint, now: float) -> None:
+        await self.vehicle.send_velocity(sp)
+
+    async def _hand_over(self, action: SafetyAction) -> None:
+        """Give the vehicle to the autopilot. A zero setpoint goes first (MAVSDK would keep
+        resending the last one); a refused RETURN or LAND falls back to HOLD."""
+        v = self.vehicle
+        with contextlib.suppress(FlightappError, ValueError):
+            await v.send_velocity(VelocitySetpoint.zero())
+        try:
+            if action == SafetyAction.LAND:
+                await v.land()
+            elif action == SafetyAction.RETURN:
+                await v.return_to_launch()
+            else:
+                await v.stop_offboard()  # HOLD
+        except FlightappError as e:
+            if action == SafetyAction.HOLD:
+                raise
+            self.flog.event(
+                self.clock.now() - self._t0, "handover_refused", action=action.value, error=str(e)
+            )
+            await v.stop_offboard()
+
+    async def _shielded_safe_state(self, reason: str) -> None:
+        """Ctrl-C / SIGTERM / an error: the supervisor's safe state, carried out under a shield
+        and a timeout so the cancellation that brought us here cannot cut it short."""
+        if self.phase in (Phase.PREFLIGHT, Phase.ARM, Phase.DISARMED):
+            return
+        decision = self.supervisor.on_shutdown()
+        self.flog.event(
+            self.clock.now() - self._t0, "safe_state", action=decision.action.value, reason=reason
+        )
+        task = asyncio.ensure_future(self._carry_out_shutdown(decision))
+        with contextlib.suppress(Exception, asyncio.CancelledError):
+            await asyncio.wait_for(asyncio.shield(task), SAFE_STATE_TIMEOUT_S)
+
+    async def _carry_out_shutdown(self, d: SafetyDecision) -> None:
+        if d.action == SafetyAction.RELEASE:
+            return  # the pilot has it: a mode change now would take it back from them
+        if d.action == SafetyAction.DISARM:
+            if not _disarmed(self.vehicle.cache):
+                await self.vehicle.disarm()
+            return
+        if d.action.hands_over and d.action != self._handed_over:
+            await self._hand_over(d.action)
+
+    @contextlib.asynccontextmanager
+    async def _setpoint_watchdog(self) -> Any:
+        """The supervisor's stall check, polled on its own timer: MAVSDK resends the last
+        setpoint forever, so a stalled loop must be replaced by a stop at once."""
+        period = self.supervisor.config.setpoint_timeout_s / 3
+
+        async def watch() -> None:
+            while True:
+                await self.clock.sleep(period)
+                d = self.supervisor.setpoint_watchdog()
+                if d is not None and d.setpoint is not None and self._handed_over is None:
+                    log.warning("control loop stalled: %s", d.reason)
+                    self.flog.event(self.clock.now() - self._t0, "watchdog", reason=d.reason)
+                    await self.vehicle.send_velocity(d.setpoint)
+
+        task = asyncio.create_task(watch(), name="setpoint-watchdog")
+        try:
+            yield
+        finally:
+            task.cancel()
+            with contextlib.suppress(asyncio.CancelledError):
+                await task
+
+    def _log_tick(
+        self, now: float, snap: Any, proposal: VelocitySetpoint | None, d: SafetyDecision
+    ) -> None:
+        det = self._detection
+        self.flog.tick(
+            {
+                "t": round(now - self._t0, 3),
+                "phase": self.phase.value,
+                "ned": list(snap.position_ned_m),
+                "height_m": snap.height_m,
+                "mode": snap.flight_mode,
+                "det": None if det is None else [det.dx_px, det.dy_px, det.confidence],
+                "det_age_s": None if self._detection_t is None else now - self._detection_t,
+                "proposal": _sp_list(proposal),
+                "action": d.action.value,
+                "rule": d.rule,
+                "reason": d.reason,
+                "setpoint": _sp_list(d.setpoint),
+            }
+        )
+
+
+def _sp_list(sp: VelocitySetpoint | None) -> list[float | None] | None:
+    if sp is None:
+        return None
+    return [round(sp.north_m_s, 3), round(sp.east_m_s, 3), round(sp.down_m_s, 3), sp.yaw_deg]
+
+
+def _healthy(c: Any) -> bool:
+    h = c.health.value if c.health else None
+    return bool(h and h.armable and h.global_position_ok and h.home_ok and c.position)
+
+
+def _disarmed(c: Any) -> bool:
+    return bool(c.armed is not None and not c.armed.value)
+
+
+def failsafe_warnings(autopilot: str, params: dict[str, float | int | None]) -> list[str]:
+    """Unsafe or unknown autopilot failsafe settings, in words (logged; they do not stop us)."""
+    out = [f"{k} could not be read" for k, v in params.items() if v is None]
+    if autopilot == "px4":
+        t = params.get("COM_OF_LOSS_T")
+        if t is not None and (not math.isfinite(t) or t > 2.0):
+            out.append(f"COM_OF_LOSS_T = {t}: offboard loss is noticed late (> 2 s)")
+        act = params.get("COM_OBL_RC_ACT")
+        if act in (2, 6, 7):  # manual, terminate, disarm: over water each is a loss
+            out.append(f"COM_OBL_RC_ACT = {act}: offboard loss would drop the vehicle")
+        dll = params.get("NAV_DLL_ACT")
+        if dll == 0:
+            out.append("NAV_DLL_ACT = 0: the autopilot does nothing on data-link loss")
+    else:
+        if params.get("FS_GCS_ENABLE") == 0:
+            out.append("FS_GCS_ENABLE = 0: no failsafe on ground-station link loss")
+    return out
