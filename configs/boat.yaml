@@ -16,14 +16,12 @@ vehicle:
   command_timeout_s: 5.0          # per command (MAVSDK itself gives up after 2 s)
 
 camera:
-  kind: stub                      # stub | device | url | file | gstreamer
+  kind: stub                      # stub | mjpeg | device | url | file | gstreamer
   source: http://127.0.0.1:8554/stream   # device: 0 or /dev/video0; url: rtsp://...;
                                   # file: path; gstreamer: a pipeline ending in appsink
   width_px: 640                   # the resolution it delivers (the model must match it)
   height_px: 480
   hfov_deg: 90.0                  # horizontal field of view of the lens
-  max_frame_age_s: 0.3            # older frames are never steered on
-  stall_timeout_s: 2.0            # no frame for this long: the camera is dead
 
 controller:
   kind: p                         # p (baseline P-controller) | actor (trained DDPG, ONNX)
@@ -33,17 +31,25 @@ controller:
 
 mission:
   takeoff_alt_m: 10.0             # above home
-  search_alt_m: 10.0              # where to climb back to after losing the boat (wider view)
-  descent_rate_m_s: 0.3           # constant descent while tracking (the paper: constant vz)
-  climb_rate_m_s: 0.5
+  descent_rate_m_s: 0.3           # constant descent while the boat is centred (the paper: vz)
+  search_speed_m_s: 1.0           # expanding-square search when the boat is not in view
+  search_leg_m: 4.0               # its first leg (<= the camera footprint's width)
   control_rate_hz: 20.0           # >= 20
-  descent_cone: 0.25              # descend only while offset/height is below this (~14 deg)
-  acquire_timeout_s: 60.0         # search this long for the boat, then return
-  touchdown_height_m: 0.15
   flight_timeout_s: 600.0         # the whole landing; then return to launch
 
 detector: {}                      # detector parameter overrides (see docs/DETECTOR.md)
-safety: {}                        # supervisor thresholds (see docs/SAFETY.md)
+safety:                           # supervisor thresholds: every key and its reason in docs/SAFETY.md
+  search_altitude_m: 10.0         # climb back here after losing the boat (a wider view)
+  max_frame_age_s: 0.3            # older frames are never steered on
+  camera_timeout_s: 2.0           # no frame for this long: climb; 3 s more: hold, then return
+  max_attempts: 10                # the paper's episodes; then hold and return (never ditch)
+  final_descent_height_m: 1.5     # below this, losing sight does not abort: the deck fills the
+                                  # view (the detector loses the boat at ~1.2 m; DETECTOR.md)
+  fence_radius_m: 30.0            # from home; checked on the predicted stopping point
+  fence_max_alt_m: 40.0
+  battery_warn_frac: 0.30         # return
+  battery_critical_frac: 0.15     # land if over the deck, else return
+  shutdown_action: return         # Ctrl-C / SIGTERM in the air (over the deck: land)
 
 log:
   dir: out/flights                # one directory per flight: ticks.jsonl, events.jsonl, summary

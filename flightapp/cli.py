@@ -1,18 +1,22 @@
 """The ``flightapp`` command line.
 
-Sub-commands that exist today: ``sim`` (start the MAVLink vehicle stub with its rendered camera).
-``land``, ``check``, ``train``, ``export``, ``evaluate`` and ``replay`` arrive with the mission
-runner, the detector and the policy; until then they are not offered, rather than offered broken.
+``land`` and ``check`` fly (or check) with a config; ``sim`` starts the MAVLink vehicle stub;
+``replay`` runs the detector over a video; ``train``, ``export`` and ``evaluate`` work on the
+policy (they need the ``train`` extra). Exit codes: see ``flightapp.app``.
 """
 
 from __future__ import annotations
 
 import argparse
+import asyncio
 import importlib.util
+import logging
 import sys
 from collections.abc import Sequence
+from pathlib import Path
 
 from flightapp import __version__
+from flightapp.errors import ConfigError
 
 EXIT_OK = 0
 EXIT_USAGE = 2
@@ -31,6 +35,39 @@ def _sim(rest: Sequence[str]) -> int:
     return stub_main(list(rest))
 
 
+def _land(args: argparse.Namespace, *, check_only: bool) -> int:
+    from flightapp.app import EXIT_CONFIG, fly
+    from flightapp.config import load_config, parse_set
+
+    try:
+        cfg = load_config(args.config, parse_set(args.set))
+        code, result = asyncio.run(fly(cfg, check_only=check_only))
+    except ConfigError as e:
+        print(f"flightapp: {e}", file=sys.stderr)
+        return EXIT_CONFIG
+    if result is not None:
+        print(
+            f"outcome: {result.outcome.value} ({result.reason}); attempts {result.attempts}; "
+            f"{result.duration_s:.1f} s"
+        )
+    elif check_only and code == 0:
+        print("check passed: ready to arm")
+    return code
+
+
+def _add_flight_parser(sub: argparse._SubParsersAction, name: str, help_text: str) -> None:
+    p = sub.add_parser(name, help=help_text)
+    p.add_argument("--config", type=Path, required=True, help="YAML config (configs/boat.yaml)")
+    p.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override a config key, e.g. --set vehicle.url=udpin://0.0.0.0:14550",
+    )
+    p.add_argument("--log-level", default="INFO", choices=["DEBUG", "INFO", "WARNING", "ERROR"])
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="flightapp",
@@ -38,6 +75,8 @@ def build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument("--version", action="version", version=f"flightapp {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    _add_flight_parser(sub, "land", "take off, find the boat, land on it (exit codes: README)")
+    _add_flight_parser(sub, "check", "everything up to arming, without arming")
     sub.add_parser(
         "sim",
         help="run the MAVLink vehicle stub with its rendered camera (see `flightapp sim -h`)",
@@ -55,4 +94,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         return _sim(argv[argv.index("sim") + 1 :])
     if rest:
         parser.error(f"unrecognized arguments: {' '.join(rest)}")
+    logging.basicConfig(
+        level=getattr(args, "log_level", "INFO"),
+        format="%(asctime)s %(levelname).1s %(name)s: %(message)s",
+    )
+    if args.command in ("land", "check"):
+        return _land(args, check_only=args.command == "check")
     raise AssertionError(f"unhandled command {args.command!r}")

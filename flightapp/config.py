@@ -58,6 +58,8 @@ class VehicleConfig(_Section):
 class CameraKind(enum.StrEnum):
     STUB = "stub"
     """The stub's MJPEG stream (with capture stamps)."""
+    MJPEG = "mjpeg"
+    """Any MJPEG-over-HTTP camera."""
     DEVICE = "device"
     URL = "url"
     FILE = "file"

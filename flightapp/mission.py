@@ -248,6 +248,9 @@ class Mission:
     async def _tick(self, now: float) -> SafetyDecision:
         cfg = self.cfg
         await self._update_detection(now)
+        # The detector took time and telemetry kept arriving: stamp the snapshot after it, or
+        # fresh telemetry would look as if it came from the future.
+        now = self.clock.now()
         cache = self.vehicle.cache
         snap = snapshot_of(cache, now, self._home_ne)
         det_age = None if self._detection_t is None else now - self._detection_t

@@ -1,0 +1,159 @@
+"""``flightapp land`` and ``flightapp check``: build every part from the config, fly, report.
+
+Exit codes (also in the README)::
+
+    0  landed on the deck and disarmed (land) / every check passed (check)
+    1  error: the flight ended in a state the app did not choose (see the log)
+    2  bad configuration or model: nothing was connected or armed
+    3  aborted safely: the vehicle was handed to the autopilot (hold / return / land)
+    4  refused: a preflight check failed, nothing was armed
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import enum
+import logging
+import signal
+import typing
+from pathlib import Path
+from typing import Any
+
+from flightapp.config import AppConfig, ControllerKind
+from flightapp.errors import ConfigError, FlightappError, ModelError, PreflightError
+from flightapp.flightlog import FlightLog
+from flightapp.mission import Mission, MissionResult, Outcome
+from flightapp.mission_io import MonotonicClock
+from flightapp.policy.interface import Controller
+from flightapp.safety.config import SafetyConfig
+from flightapp.safety.supervisor import Supervisor
+from flightapp.vehicle import MavsdkVehicle, VehicleSettings
+from flightapp.vision.detector import BoatDetector, DetectorParams
+from flightapp.vision.sources import open_source
+
+log = logging.getLogger("flightapp")
+
+EXIT_LANDED, EXIT_ERROR, EXIT_CONFIG, EXIT_ABORTED, EXIT_REFUSED = 0, 1, 2, 3, 4
+EXIT_CODES = {
+    Outcome.LANDED: EXIT_LANDED,
+    Outcome.ERROR: EXIT_ERROR,
+    Outcome.ABORTED: EXIT_ABORTED,
+    Outcome.REFUSED: EXIT_REFUSED,
+}
+
+
+def _dataclass_from(section: str, cls: type, values: dict[str, Any]) -> Any:
+    """Build a parameter dataclass from a config section, naming a bad key or value."""
+    known = set(getattr(cls, "__dataclass_fields__", {}))
+    unknown = sorted(set(values) - known)
+    if unknown:
+        raise ConfigError(
+            f"config: {section}.{unknown[0]}: unknown key (known: {', '.join(sorted(known))})"
+        )
+    hints = typing.get_type_hints(cls)
+    converted = {}
+    for key, value in values.items():
+        hint = hints.get(key)
+        if isinstance(hint, type) and issubclass(hint, enum.Enum) and isinstance(value, str):
+            try:
+                value = hint(value)  # YAML gives the enum's value as text
+            except ValueError:
+                choices = ", ".join(str(m.value) for m in hint)
+                raise ConfigError(
+                    f"config: {section}.{key}: {value!r} is not one of {choices}"
+                ) from None
+        converted[key] = value
+    try:
+        return cls(**converted)
+    except (TypeError, ValueError) as e:
+        raise ConfigError(f"config: {section}: {e}") from e
+
+
+def build_controller(cfg: AppConfig) -> Controller:
+    from flightapp.controllers import make_controller
+
+    try:
+        return make_controller(cfg)
+    except ModelError as e:
+        raise ConfigError(f"config: controller.model: {e}") from e
+
+
+def build_parts(cfg: AppConfig) -> tuple[Controller, BoatDetector, SafetyConfig]:
+    """Everything that can be checked before touching the vehicle."""
+    detector = BoatDetector(_dataclass_from("detector", DetectorParams, cfg.detector))
+    safety = _dataclass_from("safety", SafetyConfig, cfg.safety)
+    controller = build_controller(cfg)
+    if cfg.controller.kind == ControllerKind.ACTOR:
+        log.info("controller: %s", controller.name)
+    return controller, detector, safety
+
+
+async def fly(cfg: AppConfig, *, check_only: bool = False) -> tuple[int, MissionResult | None]:
+    controller, detector, safety = build_parts(cfg)
+    clock = MonotonicClock()
+    flog = FlightLog.new(cfg.log.dir)
+    v = cfg.vehicle
+    settings = VehicleSettings(
+        v.url,
+        v.system_id,
+        v.component_id,
+        v.autopilot.value,
+        v.connect_timeout_s,
+        v.command_timeout_s,
+    )
+    with flog:
+        try:
+            async with open_source(cfg.camera) as camera, MavsdkVehicle(settings) as vehicle:
+                supervisor = Supervisor(safety, clock.now)
+                mission = Mission(
+                    cfg, vehicle, camera, detector, controller, supervisor, flog, clock
+                )
+                if check_only:
+                    await mission.preflight_only()
+                    return EXIT_LANDED, None
+                result = await _run_cancellable(mission)
+        except PreflightError as e:
+            flog.event(0.0, "refused", reason=str(e))
+            log.error("refused: %s", e)
+            return EXIT_REFUSED, None
+        except FlightappError as e:
+            flog.event(0.0, "error", reason=str(e))
+            log.error("%s", e)
+            return EXIT_ERROR, None
+        flog.write_summary(summary_of(result, flog.directory))
+    if cfg.log.plots:
+        with contextlib.suppress(Exception):
+            from flightapp.plots import plot_flight_log
+
+            plot_flight_log(flog.directory)
+    return EXIT_CODES[result.outcome], result
+
+
+async def _run_cancellable(mission: Mission) -> MissionResult:
+    """Ctrl-C / SIGTERM cancel the mission task, whose handler leaves the vehicle safe."""
+    task = asyncio.current_task()
+    loop = asyncio.get_running_loop()
+    run = asyncio.ensure_future(mission.run())
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        loop.add_signal_handler(sig, run.cancel)
+    try:
+        return await run
+    except asyncio.CancelledError:
+        if task is not None and task.cancelling():
+            raise
+        return mission.result
+    finally:
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            loop.remove_signal_handler(sig)
+
+
+def summary_of(result: MissionResult, directory: Path) -> dict[str, Any]:
+    return {
+        "outcome": result.outcome.value,
+        "reason": result.reason,
+        "attempts": result.attempts,
+        "duration_s": round(result.duration_s, 2),
+        "phases": result.phases,
+        "log_dir": str(directory),
+    }
