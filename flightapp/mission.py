@@ -175,6 +175,7 @@ class Mission:
 
     def _finish(self, outcome: Outcome, reason: str) -> None:
         self.result.outcome, self.result.reason = outcome, reason
+        self.result.attempts = self.supervisor.attempt
         self.result.duration_s = self.clock.now() - self._t0
         self.flog.event(self.result.duration_s, "result", outcome=outcome.value, reason=reason)
 

@@ -1,22 +1,15 @@
-"""The README's main job until ``flightapp land`` exists: a scripted landing against the stub.
+"""The README's main job: ``flightapp land`` against the stub, then a summary and a plot.
 
-It starts ``python -m sitl_stub`` (camera recorded to video), connects with MAVSDK, takes off,
-and then, in offboard, steers on the boat's pixel offset read from the stub's camera stream and
-descends at a constant rate until it touches down. Then it prints a summary judged on the stub's
-ground truth and writes a plot.
-
-HONEST LIMIT: the offset it steers on is the stub's *ground truth* (the ``X-Truth`` header), not
-the detector (the detector and the learned policy are later work). It shows the test bed, the
-MAVLink link and the camera stream working together; it is not the product's landing.
+It starts ``python -m sitl_stub`` (its camera recorded to video), runs
+``flightapp land --config configs/boat.yaml`` against it as a user would, stops the stub, and
+prints what happened, judged on the stub's ground truth (where on the deck it touched down),
+next to what the app itself logged.
 """
 
 from __future__ import annotations
 
 import argparse
-import asyncio
-import contextlib
 import json
-import math
 import signal
 import socket
 import subprocess
@@ -25,27 +18,9 @@ import time
 from pathlib import Path
 from typing import Any
 
-from mavsdk import log_subscribe
-from mavsdk.asyncio import ComponentType, Configuration, Mavsdk
-from mavsdk.asyncio.plugins.action import ActionAsync
-from mavsdk.asyncio.plugins.offboard import OffboardAsync, VelocityBodyYawspeed
-from mavsdk.asyncio.plugins.telemetry import LandedState, TelemetryAsync
-
 from flightapp.plots import plot_flight
-from flightapp.vision.frames import Frame
-from flightapp.vision.geometry import level_offset
-from flightapp.vision.mjpeg import mjpeg_frames
 
-SEARCH_ALT_M = 10.0
-DESCENT_M_S = 0.5
-KP_PER_S = 0.6
-"""Horizontal speed per metre of offset (m/s per m)."""
-MAX_SPEED_M_S = 1.0
-CONE_M_PER_M = 0.15
-"""Descend only while the boat is within this horizontal offset per metre of height."""
-FOCAL_PX = 320.0
-"""640 px wide with a 90 degree field of view: the stub's default camera."""
-TICK_S = 0.05
+ROOT = Path(__file__).resolve().parents[1]
 
 
 def free_udp_port() -> int:
@@ -69,8 +44,8 @@ def start_stub(out: Path, port: int, extra: list[str]) -> tuple[subprocess.Popen
         str(out / "outcome.json"),
         *extra,
     ]
-    log = (out / "stub.log").open("w")
-    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=log, text=True)
+    with (out / "stub.log").open("w") as log:
+        proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=log, text=True)
     assert proc.stdout is not None
     deadline = time.monotonic() + 20
     while time.monotonic() < deadline:
@@ -80,165 +55,119 @@ def start_stub(out: Path, port: int, extra: list[str]) -> tuple[subprocess.Popen
         if line.startswith("sitl_stub ready"):
             fields = dict(f.split("=", 1) for f in line.split()[2:] if "=" in f)
             return proc, fields["camera"]
-    proc.kill()
+    stop(proc)
     raise RuntimeError(f"sitl_stub did not start; see {out / 'stub.log'}")
 
 
-async def wait_for(what: str, check: Any, timeout_s: float, period_s: float = 0.2) -> None:
-    deadline = time.monotonic() + timeout_s
-    while not await check():
-        if time.monotonic() > deadline:
-            raise TimeoutError(f"timed out after {timeout_s} s waiting for {what}")
-        await asyncio.sleep(period_s)
-
-
-async def fly(mavlink_port: int, camera_url: str, errors: list[tuple[float, float]]) -> str:
-    log_subscribe(lambda *a: True)
-    async with Mavsdk(
-        Configuration.create_with_component_type(ComponentType.COMPANION_COMPUTER)
-    ) as m:
-        await m.add_any_connection(f"udpin://127.0.0.1:{mavlink_port}")
-        drone = await m.first_autopilot(timeout_s=15.0)
-        if drone is None:
-            raise TimeoutError("no autopilot")
-        action, offboard, tel = ActionAsync(drone), OffboardAsync(drone), TelemetryAsync(drone)
-
-        async def healthy() -> bool:
-            h = await tel.health()
-            return bool(h.is_armable and h.is_global_position_ok and h.is_home_position_ok)
-
-        await wait_for("vehicle health", healthy, 30.0)
-        await action.set_takeoff_altitude(SEARCH_ALT_M)
-        await action.arm()
-        await action.takeoff()
-        print(f"armed, taking off to {SEARCH_ALT_M} m")
-
-        async def at_altitude() -> bool:
-            return (await tel.position()).relative_altitude_m > SEARCH_ALT_M - 0.5
-
-        await wait_for("take-off altitude", at_altitude, 30.0)
-        latest: dict[str, Frame] = {}
-
-        async def camera() -> None:
-            async for frame in mjpeg_frames(camera_url):
-                latest["frame"] = frame
-
-        cam_task = asyncio.create_task(camera())
-        try:
-            await offboard.set_velocity_body(VelocityBodyYawspeed(0, 0, 0, 0))
-            await offboard.start()
-            print("offboard: tracking the boat")
-            return await track(offboard, tel, action, latest, errors)
-        finally:
-            cam_task.cancel()
-            with contextlib.suppress(asyncio.CancelledError, Exception):
-                await cam_task
-
-
-async def track(
-    offboard: OffboardAsync,
-    tel: TelemetryAsync,
-    action: ActionAsync,
-    latest: dict[str, Frame],
-    errors: list[tuple[float, float]],
-) -> str:
-    t0 = time.monotonic()
-    while time.monotonic() - t0 < 180.0:
-        await asyncio.sleep(TICK_S)
-        if await tel.landed_state() == LandedState.ON_GROUND:
-            await offboard.set_velocity_body(VelocityBodyYawspeed(0, 0, 0, 0))
-            await action.disarm()
-            return "touched down"
-        frame = latest.get("frame")
-        truth = frame.truth if frame else None
-        fresh = frame is not None and time.monotonic() - frame.capture_monotonic_s < 0.5
-        if not (fresh and truth and truth["in_view"]):
-            # Lost: stop and climb to widen the view (the paper's active-perception step).
-            await offboard.set_velocity_body(VelocityBodyYawspeed(0, 0, -0.5, 0))
-            continue
-        dx, dy, h = truth["dx"], truth["dy"], max(truth["h"], 0.3)
-        errors.append((time.monotonic() - t0, math.hypot(dx, dy)))
-        att = await tel.attitude_euler()
-        # Undo the camera's tilt: accelerating tilts the vehicle and moves the boat in the image.
-        fwd, right = level_offset(
-            dx, dy, FOCAL_PX, math.radians(att.roll_deg), math.radians(att.pitch_deg)
-        )
-        fwd, right = fwd * h, right * h
-        speed = KP_PER_S * math.hypot(fwd, right)
-        scale = min(1.0, MAX_SPEED_M_S / speed) if speed > 0 else 0.0
-        down = DESCENT_M_S if math.hypot(fwd, right) < CONE_M_PER_M * h else 0.0
-        await offboard.set_velocity_body(
-            VelocityBodyYawspeed(KP_PER_S * fwd * scale, KP_PER_S * right * scale, down, 0.0)
-        )
-    await offboard.stop()
-    await action.return_to_launch()
-
-    async def disarmed() -> bool:
-        return not await tel.armed()
-
-    await wait_for("the return to launch to end", disarmed, 120.0)
-    return "gave up after 180 s: returned to launch"
-
-
-def stop_stub(proc: subprocess.Popen[str]) -> None:
+def stop(proc: subprocess.Popen[str], timeout_s: float = 15.0) -> None:
     if proc.poll() is None:
         proc.send_signal(signal.SIGINT)
         try:
-            proc.wait(timeout=15)
+            proc.wait(timeout=timeout_s)
         except subprocess.TimeoutExpired:
             proc.kill()
             proc.wait()
 
 
-def summarise(out: Path, result: str, errors: list[tuple[float, float]]) -> dict[str, Any]:
+def land(out: Path, port: int, camera_url: str, config: Path, extra: list[str]) -> int:
+    cmd = [
+        sys.executable,
+        "-m",
+        "flightapp",
+        "land",
+        "--config",
+        str(config),
+        "--set",
+        f"vehicle.url=udpin://127.0.0.1:{port}",
+        "--set",
+        f"camera.source={camera_url}",
+        "--set",
+        f"log.dir={out / 'flights'}",
+        *extra,
+    ]
+    proc = subprocess.Popen(cmd, text=True)
+    try:
+        return proc.wait(timeout=600)
+    finally:
+        stop(proc)
+
+
+def summarise(out: Path, exit_code: int) -> dict[str, Any]:
     outcome = json.loads((out / "outcome.json").read_text())
     td = outcome.get("final_touchdown") or {}
+    flights = sorted((out / "flights").glob("*/summary.json"))
+    app = json.loads(flights[-1].read_text()) if flights else {}
     summary = {
-        "result": result,
-        "outcome": outcome["outcome"],
+        "exit_code": exit_code,
+        "app_outcome": app.get("outcome"),
+        "app_reason": app.get("reason"),
+        "ground_truth": outcome["outcome"],
         "touchdown_error_m": td.get("error_m"),
         "impact_speed_m_s": td.get("impact_speed_m_s"),
         "sim_time_s": outcome["sim_time_s"],
         "max_tilt_deg": outcome["max_tilt_deg"],
         "armed_at_end": outcome["armed"],
-        "steering_input": "stub ground truth (not the detector yet)",
+        "flight_log": app.get("log_dir"),
     }
     (out / "summary.json").write_text(json.dumps(summary, indent=1))
+    errors = _pixel_errors(Path(app["log_dir"])) if app.get("log_dir") else []
     plot_flight(
         outcome["track"],
         errors,
         out / "flight.png",
-        title=f"scripted landing: {outcome['outcome']}",
+        title=f"flightapp land against the stub: {outcome['outcome']}",
     )
     return summary
+
+
+def _pixel_errors(log_dir: Path) -> list[tuple[float, float]]:
+    from flightapp.flightlog import read_jsonl
+
+    ticks = read_jsonl(log_dir / "ticks.jsonl")
+    return [
+        (t["t"], (t["det"][0] ** 2 + t["det"][1] ** 2) ** 0.5)
+        for t in ticks
+        if t.get("det") and t.get("det_age_s") is not None and t["det_age_s"] < 0.5
+    ]
 
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", type=Path, default=Path("out/demo"))
+    ap.add_argument("--config", type=Path, default=ROOT / "configs" / "boat.yaml")
+    ap.add_argument(
+        "--stub-set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="scenario override for the stub, e.g. boat.motion=straight",
+    )
     ap.add_argument(
         "--set",
         action="append",
         default=[],
         metavar="KEY=VALUE",
-        help="scenario override passed to the stub (repeatable)",
+        help="config override for flightapp, e.g. controller.kind=actor",
     )
     args = ap.parse_args()
     args.out.mkdir(parents=True, exist_ok=True)
     port = free_udp_port()
-    extra = [a for kv in args.set for a in ("--set", kv)]
-    proc, camera_url = start_stub(args.out, port, extra)
-    print(f"stub running; watch the camera at {camera_url.removesuffix('/stream')}/")
-    errors: list[tuple[float, float]] = []
+    proc, camera_url = start_stub(
+        args.out, port, [a for kv in args.stub_set for a in ("--set", kv)]
+    )
+    print(f"stub running; watch the camera at {camera_url.removesuffix('/stream')}/", flush=True)
     try:
-        result = asyncio.run(fly(port, camera_url, errors))
+        code = land(
+            args.out, port, camera_url, args.config, [a for kv in args.set for a in ("--set", kv)]
+        )
     finally:
-        stop_stub(proc)
-    summary = summarise(args.out, result, errors)
+        stop(proc)
+    summary = summarise(args.out, code)
     for k, v in summary.items():
         print(f"{k:>18}: {v}")
     print(f"plot: {args.out / 'flight.png'}  video: {args.out / 'camera.mp4'}")
-    return 0 if summary["outcome"] == "touchdown_deck" and not summary["armed_at_end"] else 1
+    landed = summary["ground_truth"] == "touchdown_deck" and not summary["armed_at_end"]
+    return 0 if landed and code == 0 else 1
 
 
 if __name__ == "__main__":

@@ -1,5 +1,5 @@
-"""The README's main job keeps working: the scripted landing lands on the deck, judged on the
-stub's ground truth, and leaves a summary, a plot and a video."""
+"""The README's main job keeps working: `flightapp land` against the stub lands on the deck,
+judged on the stub's ground truth, and leaves a summary, a plot and a video."""
 
 from __future__ import annotations
 
@@ -17,7 +17,7 @@ ROOT = Path(__file__).resolve().parents[1]
 
 @pytest.mark.flight
 @pytest.mark.timeout(240)
-def test_scripted_landing_touches_down_on_the_deck_and_disarms(tmp_path: Path) -> None:
+def test_the_main_job_lands_on_the_deck_and_disarms(tmp_path: Path) -> None:
     proc = subprocess.Popen(
         [sys.executable, str(ROOT / "scripts" / "demo_flight.py"), "--out", str(tmp_path)],
         stdout=subprocess.PIPE,
@@ -33,7 +33,8 @@ def test_scripted_landing_touches_down_on_the_deck_and_disarms(tmp_path: Path) -
             proc.wait()
     assert proc.returncode == 0, out
     summary = json.loads((tmp_path / "summary.json").read_text())
-    assert summary["outcome"] == "touchdown_deck"
+    assert summary["ground_truth"] == "touchdown_deck"
+    assert summary["exit_code"] == 0 and summary["app_outcome"] == "landed"
     assert summary["armed_at_end"] is False
     assert summary["touchdown_error_m"] < 0.3
     assert (tmp_path / "flight.png").stat().st_size > 10_000
