@@ -82,6 +82,12 @@ def build_parser() -> argparse.ArgumentParser:
         help="run the MAVLink vehicle stub with its rendered camera (see `flightapp sim -h`)",
         add_help=False,
     )
+    from flightapp.vision.replay import add_replay_parser
+
+    add_replay_parser(sub)
+    from flightapp.policy.cli import add_parsers as add_policy_parsers  # torch only when run
+
+    add_policy_parsers(sub)
     return parser
 
 
@@ -100,4 +106,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     )
     if args.command in ("land", "check"):
         return _land(args, check_only=args.command == "check")
+    if args.command == "replay":
+        from flightapp.vision.replay import run_replay
+
+        return run_replay(args)
+    if args.command in ("train", "export", "evaluate"):
+        from flightapp.policy.cli import run as run_policy
+
+        return run_policy(args)
     raise AssertionError(f"unhandled command {args.command!r}")

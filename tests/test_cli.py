@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 
@@ -40,3 +41,24 @@ def test_python_dash_m_flightapp_runs_the_same_cli() -> None:
         check=True,
     )
     assert out.stdout.strip() == f"flightapp {__version__}"
+
+
+def test_flying_does_not_import_torch_or_the_simulator() -> None:
+    """The companion computer installs only the runtime dependencies (DESIGN.md)."""
+    code = (
+        "import sys, flightapp.cli, flightapp.app, flightapp.mission, flightapp.vehicle\n"
+        "flightapp.cli.build_parser()\n"
+        "bad = [m for m in ('torch', 'stable_baselines3', 'gymnasium', 'pymavlink', 'sitl_stub')"
+        " if m in sys.modules]\n"
+        "assert not bad, bad\n"
+    )
+    subprocess.run([sys.executable, "-c", code], check=True, timeout=60)
+
+
+def test_land_with_a_bad_config_exits_2_naming_the_key(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("mission:\n  control_rate_hz: 5\n")
+    assert main(["land", "--config", str(bad)]) == 2
+    assert "mission.control_rate_hz" in capsys.readouterr().err
