@@ -11,10 +11,11 @@ import enum
 from pathlib import Path
 from typing import Annotated, Any
 
-import yaml
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
+from pydantic import BaseModel, ConfigDict, Field, field_validator
 
+from flightapp import yamlconfig
 from flightapp.errors import ConfigError
+from flightapp.yamlconfig import load_model
 
 Pos = Annotated[float, Field(gt=0.0, allow_inf_nan=False)]
 NonNeg = Annotated[float, Field(ge=0.0, allow_inf_nan=False)]
@@ -128,50 +129,11 @@ class AppConfig(_Section):
     log: LogConfig = LogConfig()
 
 
-def describe(err: ValidationError, where: str) -> str:
-    lines = []
-    for e in err.errors():
-        key = ".".join(str(p) for p in e["loc"]) or "(top level)"
-        msg = str(e["msg"]).removeprefix("Value error, ")
-        got = "" if e["type"] == "value_error" else f" (got {e.get('input')!r})"
-        lines.append(f"{key}: {msg}{got}")
-    return f"{where}: " + "; ".join(lines)
-
-
 def load_config(path: Path | None, overrides: dict[str, Any] | None = None) -> AppConfig:
     """Read and validate; ``overrides`` are dotted keys (``vehicle.url``) from the command line."""
-    data: dict[str, Any] = {}
-    where = "config"
-    if path is not None:
-        where = f"config {path}"
-        try:
-            loaded = yaml.safe_load(path.read_text())
-        except (OSError, yaml.YAMLError) as e:
-            raise ConfigError(f"cannot read {where}: {e}") from e
-        if loaded is not None and not isinstance(loaded, dict):
-            raise ConfigError(f"{where}: expected a mapping at the top level")
-        data = loaded or {}
-    for dotted, value in (overrides or {}).items():
-        node = data
-        *parents, leaf = dotted.split(".")
-        for p in parents:
-            child = node.setdefault(p, {})
-            if not isinstance(child, dict):
-                raise ConfigError(f"{where}: {dotted}: {p} is not a section")
-            node = child
-        node[leaf] = value
-    try:
-        return AppConfig.model_validate(data)
-    except ValidationError as e:
-        raise ConfigError(describe(e, where)) from e
+    return load_model(AppConfig, path, overrides, "config", ConfigError)
 
 
 def parse_set(items: list[str]) -> dict[str, Any]:
     """``["vehicle.url=udpin://0.0.0.0:14550", "mission.takeoff_alt_m=8"]`` → overrides."""
-    out: dict[str, Any] = {}
-    for item in items:
-        key, sep, value = item.partition("=")
-        if not sep or not key:
-            raise ConfigError(f"--set {item!r}: expected KEY=VALUE")
-        out[key.strip()] = yaml.safe_load(value)
-    return out
+    return yamlconfig.parse_set(items, ConfigError)

@@ -18,8 +18,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-import yaml
-
+from flightapp.yamlconfig import parse_set
 from sitl_stub.link import parse_endpoint
 from sitl_stub.runner import Runner, RunOptions
 from sitl_stub.scenario import ScenarioError, load_scenario
@@ -86,16 +85,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def parse_overrides(items: Sequence[str]) -> dict[str, Any]:
-    out: dict[str, Any] = {}
-    for item in items:
-        key, sep, raw = item.partition("=")
-        if not sep or not key:
-            raise ScenarioError(f"--set {item!r}: expected KEY=VALUE")
-        try:
-            out[key] = yaml.safe_load(raw)
-        except yaml.YAMLError as e:
-            raise ScenarioError(f"--set {key}: cannot parse {raw!r}: {e}") from None
-    return out
+    return parse_set(list(items), ScenarioError)
 
 
 def _options(args: argparse.Namespace) -> RunOptions:

@@ -20,9 +20,9 @@ import math
 from pathlib import Path
 from typing import Annotated, Any
 
-import yaml
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+from pydantic import BaseModel, ConfigDict, Field, model_validator
 
+from flightapp.yamlconfig import load_model
 from sitl_stub.boat import BoatMotion, BoatParams, BoatState, initial_boat
 from sitl_stub.camera_model import CameraParams
 from sitl_stub.modes import FlightMode
@@ -157,38 +157,9 @@ class ScenarioError(ValueError):
     """A scenario file or option is invalid; the message names the key and the value."""
 
 
-def _describe(err: ValidationError) -> str:
-    lines = []
-    for e in err.errors():
-        key = ".".join(str(p) for p in e["loc"]) or "(top level)"
-        msg = str(e["msg"]).removeprefix("Value error, ")
-        got = "" if e["type"] == "value_error" else f" (got {e.get('input')!r})"
-        lines.append(f"{key}: {msg}{got}")
-    return "; ".join(lines)
-
-
 def load_scenario(path: Path | None, overrides: dict[str, Any] | None = None) -> Scenario:
     """Read and validate a scenario; ``overrides`` are dotted CLI keys (``boat.north_m``)."""
-    data: dict[str, Any] = {}
-    if path is not None:
-        try:
-            loaded = yaml.safe_load(path.read_text())
-        except (OSError, yaml.YAMLError) as e:
-            raise ScenarioError(f"cannot read scenario {path}: {e}") from e
-        if loaded is not None and not isinstance(loaded, dict):
-            raise ScenarioError(f"scenario {path}: expected a mapping at the top level")
-        data = loaded or {}
-    for dotted, value in (overrides or {}).items():
-        node = data
-        *parents, leaf = dotted.split(".")
-        for p in parents:
-            node = node.setdefault(p, {})
-        node[leaf] = value
-    try:
-        return Scenario.model_validate(data)
-    except ValidationError as e:
-        where = f"scenario {path}" if path else "scenario"
-        raise ScenarioError(f"{where}: {_describe(e)}") from e
+    return load_model(Scenario, path, overrides, "scenario", ScenarioError)
 
 
 def world_params(s: Scenario) -> WorldParams:
