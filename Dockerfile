@@ -11,10 +11,12 @@ WORKDIR /opt/flightapp
 COPY pyproject.toml README.md ./
 COPY flightapp ./flightapp
 COPY sitl_stub ./sitl_stub
+COPY configs ./configs
 RUN python -m pip install --no-cache-dir . \
     && useradd --create-home --uid 10001 --groups dialout,video flightapp
 
 USER 10001
-WORKDIR /home/flightapp
+# Relative paths in the configs (models/, configs/) resolve from here.
+WORKDIR /opt/flightapp
 ENTRYPOINT ["flightapp"]
 CMD ["--help"]
