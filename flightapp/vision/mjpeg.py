@@ -66,41 +66,82 @@ async def _open(
     return reader, writer, ("--" + boundary.removeprefix("--")).encode()
 
 
-async def mjpeg_frames(url: str, *, timeout_s: float = 5.0) -> AsyncIterator[Frame]:
-    """Yield frames from an MJPEG stream as they arrive; raises ``StreamError`` on a stall
-    longer than ``timeout_s`` or a malformed stream."""
-    reader, writer, boundary = await _open(url, timeout_s)
-    arrival_seq = 0
-    try:
+class MjpegConnection:
+    """One open MJPEG stream: ``await MjpegConnection.open(url)``, then ``await read()`` per
+    frame (``StreamError`` on a stall longer than ``timeout_s``, a closed or malformed stream),
+    then ``close()``."""
+
+    def __init__(
+        self,
+        url: str,
+        reader: asyncio.StreamReader,
+        writer: asyncio.StreamWriter,
+        boundary: bytes,
+        timeout_s: float,
+    ) -> None:
+        self.url, self.timeout_s = url, timeout_s
+        self._reader, self._writer, self._boundary = reader, writer, boundary
+        self.arrival_seq = 0
+        """Number of the next frame of a stream without ``X-Frame-Seq``."""
+
+    @classmethod
+    async def open(cls, url: str, timeout_s: float = 5.0) -> MjpegConnection:
+        reader, writer, boundary = await _open(url, timeout_s)
+        return cls(url, reader, writer, boundary, timeout_s)
+
+    async def read(self) -> Frame:
+        url, timeout_s = self.url, self.timeout_s
         while True:
             try:
-                block = await asyncio.wait_for(reader.readuntil(b"\r\n\r\n"), timeout_s)
+                async with asyncio.timeout(timeout_s):
+                    block = await self._reader.readuntil(b"\r\n\r\n")
             except TimeoutError as e:
                 raise StreamError(f"{url}: no frame for {timeout_s} s") from e
             except asyncio.IncompleteReadError as e:
                 raise StreamError(f"{url}: stream closed") from e
+            except (OSError, asyncio.LimitOverrunError) as e:
+                raise StreamError(f"{url}: {e}") from e
+            boundary = self._boundary
             block = block[block.find(boundary) :] if boundary in block else block
             headers = _parse_headers(block)
             length = int(headers.get("content-length", "0"))
             if not 0 < length <= MAX_PART_BYTES:
                 raise StreamError(f"{url}: bad part length {length}")
-            jpeg = await asyncio.wait_for(reader.readexactly(length), timeout_s)
+            try:
+                async with asyncio.timeout(timeout_s):
+                    jpeg = await self._reader.readexactly(length)
+            except TimeoutError as e:
+                raise StreamError(f"{url}: no frame for {timeout_s} s") from e
+            except asyncio.IncompleteReadError as e:
+                raise StreamError(f"{url}: stream closed") from e
             arrived = time.monotonic()
             image = await asyncio.to_thread(
                 cv2.imdecode, np.frombuffer(jpeg, dtype=np.uint8), cv2.IMREAD_COLOR
             )
             if image is None:
                 continue
-            seq = int(headers.get("x-frame-seq", arrival_seq))
-            arrival_seq += 1
+            seq = int(headers.get("x-frame-seq", self.arrival_seq))
+            self.arrival_seq += 1
             truth = json.loads(headers["x-truth"]) if "x-truth" in headers else None
             sim_t = float(headers["x-sim-time-s"]) if "x-sim-time-s" in headers else None
-            yield Frame(
+            return Frame(
                 np.asarray(image, dtype=np.uint8),
                 seq,
                 float(headers.get("x-capture-monotonic-s", arrived)),
                 truth,
                 sim_t,
             )
+
+    def close(self) -> None:
+        self._writer.close()
+
+
+async def mjpeg_frames(url: str, *, timeout_s: float = 5.0) -> AsyncIterator[Frame]:
+    """Yield frames from an MJPEG stream as they arrive; raises ``StreamError`` on a stall
+    longer than ``timeout_s`` or a malformed stream."""
+    conn = await MjpegConnection.open(url, timeout_s)
+    try:
+        while True:
+            yield await conn.read()
     finally:
-        writer.close()
+        conn.close()

@@ -1,0 +1,263 @@
+"""Scored benchmark of the boat detector on labelled frames rendered by the stub. Run::
+
+    .venv/bin/python benchmarks/bench_detector.py [--quick] [--split tune|report]
+        [--write-error-model [PATH]] [--json PATH]
+
+One core (OpenCV and BLAS threads set to 1). Scenes come from ``detector_dataset`` with the
+held-out report seeds by default (``--split tune`` for the tuning seeds); each is rendered as two
+frames 1/30 s apart and every detector sees both, the second is scored. Printed, as Markdown:
+
+- the headline table: ours (``BoatDetector`` defaults), ours without colour (a grey camera),
+  ours with the paper's Lucas–Kanade stage on, the paper's pipeline as written (both readings of
+  its mask), and the plain threshold baseline, side by side on the same frames: detection rate
+  and centre error (median, p95) with the hull fully in view at 2-15 m (the targets), the
+  detection rate with the boat partly in view, false positives on boat-free frames, time per
+  frame (median, p99);
+- per condition (height, image region, visibility, sea state, wind, sun, noise, JPEG, blur,
+  tilt, boat motion, exposure steps, clouds): ours and the baseline;
+- time per stage of ours, and ``cv2.aruco`` marker detection on frames of the same size.
+
+``--write-error-model`` fits ``flightapp.vision.error_model`` to ours on these frames and writes
+it (default: the shipped ``flightapp/vision/data/detector_error_model.json``).
+"""
+
+from __future__ import annotations
+
+import os
+
+for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ[_var] = "1"  # one core for numpy's BLAS too; set before numpy is imported
+
+import argparse  # noqa: E402
+import datetime  # noqa: E402
+import json  # noqa: E402
+import platform  # noqa: E402
+import subprocess  # noqa: E402
+import sys  # noqa: E402
+import time  # noqa: E402
+from collections.abc import Callable  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+import cv2  # noqa: E402
+import numpy as np  # noqa: E402
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from detector_dataset import REPORT_SEED, TUNE_SEED, render_scene, sample_scenes  # noqa: E402
+from detector_scoring import (  # noqa: E402
+    Row,
+    as_json,
+    by_condition,
+    fit_error_model,
+    fp_rate,
+    make_row,
+    score,
+    stat,
+)
+from reference_detectors import PaperDetector, ThresholdDetector  # noqa: E402
+
+from flightapp.vision.detection import Detection  # noqa: E402
+from flightapp.vision.detector import STAGES, BoatDetector, DetectorParams  # noqa: E402
+from flightapp.vision.error_model import DEFAULT_PATH  # noqa: E402
+
+Detect = Callable[[np.ndarray], Detection | None]
+VARIANTS: dict[str, Callable[[], object]] = {
+    "ours": lambda: BoatDetector(),
+    "ours, grey only": lambda: BoatDetector(DetectorParams(deck_hue_deg=None)),
+    "ours + LK flow": lambda: BoatDetector(DetectorParams(flow_max_points=120)),
+    "paper (keep mask)": lambda: PaperDetector("keep"),
+    "paper (remove mask)": lambda: PaperDetector("remove"),
+    "threshold baseline": lambda: ThresholdDetector(),
+}
+FAMILIES = (
+    "height",
+    "region",
+    "visible",
+    "sea state",
+    "wind",
+    "sun elevation",
+    "noise sigma",
+    "jpeg",
+    "blur",
+    "tilt",
+    "boat",
+    "exposure step",
+    "clouds",
+)
+
+
+def run(n_boat: int, n_water: int, seed: int) -> list[Row]:
+    rows = []
+    scenes = sample_scenes(seed, n_boat, n_water)
+    t0 = time.monotonic()
+    for i, scene in enumerate(scenes):
+        sample = render_scene(scene)
+        h, w = sample.frames[-1].shape[:2]
+        results = {}
+        for name, make in VARIANTS.items():
+            det_obj = make()
+            detect: Detect = det_obj.detect  # type: ignore[attr-defined]
+            for f in sample.frames[:-1]:
+                detect(f)
+            t = time.perf_counter()
+            det = detect(sample.frames[-1])
+            dt = time.perf_counter() - t
+            stages = dict(det_obj.last_trace.times_s) if isinstance(det_obj, BoatDetector) else {}
+            results[name] = score(det, sample, dt, stages)
+        rows.append(make_row(sample, results, w, h))
+        if (i + 1) % 250 == 0:
+            print(f"  {i + 1}/{len(scenes)} scenes, {time.monotonic() - t0:.0f} s", file=sys.stderr)
+    return rows
+
+
+def pct(x: float) -> str:
+    return "–" if np.isnan(x) else f"{100 * x:.1f} %"
+
+
+def px(x: float) -> str:
+    return "–" if np.isnan(x) else f"{x:.1f}"
+
+
+def headline(rows: list[Row]) -> str:
+    target = [r for r in rows if r.target]
+    partial = [r for r in rows if 0 < r.visible < 0.999]
+    out = [
+        f"Hull fully in view at 2-15 m: {len(target)} frames; partly in view: {len(partial)}; "
+        f"boat-free: {sum(not r.boat_seen for r in rows)}.",
+        "",
+        "| detector | detection (full, 2-15 m) | centre error median / p95 px | detection "
+        "(partly in view) | false positives (boat-free) | ms/frame median / p99 |",
+        "|---|---:|---:|---:|---:|---:|",
+    ]
+    for name in VARIANTS:
+        s, sp = stat(target, name), stat(partial, name)
+        _, fp = fp_rate(rows, name)
+        times = np.array([r.results[name].time_s for r in rows]) * 1e3
+        out.append(
+            f"| {name} | {pct(s.rate)} | {px(s.med_err)} / {px(s.p95_err)} | {pct(sp.rate)} | "
+            f"{pct(fp)} | {np.median(times):.2f} / {np.percentile(times, 99):.2f} |"
+        )
+    return "\n".join(out)
+
+
+def condition_tables(rows: list[Row], names: tuple[str, ...], target: bool) -> str:
+    """Per condition, over the targets' frames (hull fully in view, 2-15 m) or over every frame
+    with the boat at least partly in view."""
+    seen = [r for r in rows if (r.target if target else r.boat_seen)]
+    what = "hull fully in view, 2-15 m" if target else "boat at least partly in view"
+    families = [f for f in FAMILIES if not (target and f == "visible")]
+    out = []
+    head = " | ".join(f"{n}: detection, err median / p95" for n in names)
+    for fam in families:
+        out += [f"\n**{fam}** ({what})", ""]
+        out += [f"| {fam} | n | {head} |", "|---|---:|" + "---:|" * len(names)]
+        for label, group in by_condition(seen, fam).items():
+            cells = []
+            for n in names:
+                s = stat(group, n)
+                cells.append(f"{pct(s.rate)}, {px(s.med_err)} / {px(s.p95_err)}")
+            out.append(f"| {label} | {len(group)} | " + " | ".join(cells) + " |")
+    if target:
+        return "\n".join(out)
+    free = [r for r in rows if not r.boat_seen]
+    open_water = [r for r in free if not r.scene.boat]
+    out_of_view = [r for r in free if r.scene.boat]
+    out += ["\n**boat-free frames** (false-positive rate)", ""]
+    out += ["| frames | n | " + " | ".join(names) + " |", "|---|---:|" + "---:|" * len(names)]
+    for label, group in (("open water", open_water), ("boat just out of view", out_of_view)):
+        cells = [pct(float(np.mean([r.results[n].detected for r in group]))) for n in names]
+        out.append(f"| {label} | {len(group)} | " + " | ".join(cells) + " |")
+    return "\n".join(out)
+
+
+def stage_table(rows: list[Row]) -> str:
+    out = ["| stage | median ms | p99 ms |", "|---|---:|---:|"]
+    for stg in STAGES:
+        v = np.array([r.results["ours"].stages_s.get(stg, np.nan) for r in rows]) * 1e3
+        out.append(f"| {stg} | {np.nanmedian(v):.3f} | {np.nanpercentile(v, 99):.3f} |")
+    tot = np.array([r.results["ours"].time_s for r in rows]) * 1e3
+    out.append(f"| **total** | **{np.median(tot):.2f}** | **{np.percentile(tot, 99):.2f}** |")
+    return "\n".join(out)
+
+
+def aruco_times(n: int, seed: int) -> tuple[float, float, float]:
+    """Median and p99 ms of ``ArucoDetector.detectMarkers`` on rendered 640x480 frames with a
+    150 px 4x4 marker drawn in, and the share of frames where it was found."""
+    dictionary = cv2.aruco.getPredefinedDictionary(cv2.aruco.DICT_4X4_50)
+    detector = cv2.aruco.ArucoDetector(dictionary, cv2.aruco.DetectorParameters())
+    marker = cv2.aruco.generateImageMarker(dictionary, 7, 150)
+    marker = cv2.copyMakeBorder(marker, 20, 20, 20, 20, cv2.BORDER_CONSTANT, value=255)
+    rng = np.random.default_rng(seed)
+    times, found = [], 0
+    for scene in sample_scenes(seed, n, 0):
+        frame = render_scene(scene).frames[-1]
+        y, x = int(rng.integers(0, 480 - 190)), int(rng.integers(0, 640 - 190))
+        frame[y : y + 190, x : x + 190] = cv2.cvtColor(marker, cv2.COLOR_GRAY2BGR)
+        t = time.perf_counter()
+        _, ids, _ = detector.detectMarkers(frame)
+        times.append(time.perf_counter() - t)
+        found += ids is not None and 7 in ids.reshape(-1)
+    ms = np.array(times) * 1e3
+    return float(np.median(ms)), float(np.percentile(ms, 99)), found / n
+
+
+def machine() -> str:
+    lscpu = subprocess.run(["lscpu"], capture_output=True, text=True, check=False).stdout
+    model = next(
+        (ln.split(":", 1)[1].strip() for ln in lscpu.splitlines() if "Model name" in ln), "?"
+    )
+    return (
+        f"{os.cpu_count()} cores (`nproc`), {model}, Python {platform.python_version()}, "
+        f"numpy {np.__version__}, OpenCV {cv2.__version__}, load average "
+        f"{os.getloadavg()[0]:.2f} at the start"
+    )
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--split", choices=("report", "tune"), default="report")
+    ap.add_argument("--n-boat", type=int, default=1800)
+    ap.add_argument("--n-water", type=int, default=400)
+    ap.add_argument("--quick", action="store_true", help="a sixth of the frames")
+    ap.add_argument("--aruco-frames", type=int, default=200)
+    ap.add_argument("--write-error-model", nargs="?", const=DEFAULT_PATH, type=Path)
+    ap.add_argument("--json", type=Path, help="write every frame's results here")
+    args = ap.parse_args(argv)
+    cv2.setNumThreads(1)
+    n_boat, n_water = args.n_boat, args.n_water
+    if args.quick:
+        n_boat, n_water = n_boat // 6, n_water // 6
+    seed = REPORT_SEED if args.split == "report" else TUNE_SEED
+    cmd = "benchmarks/bench_detector.py " + " ".join(argv if argv is not None else sys.argv[1:])
+    print(f"## Detector benchmark ({args.split} seeds from {seed})\n")
+    print(f"{datetime.datetime.now(datetime.UTC):%Y-%m-%d %H:%M} UTC; {machine()}.")
+    print(f"Command: `.venv/bin/python {cmd.strip()}`\n")
+    t0 = time.monotonic()
+    rows = run(n_boat, n_water, seed)
+    print(headline(rows))
+    print("\n### Per condition: the targets' frames (hull fully in view, 2-15 m)\n")
+    print(condition_tables(rows, ("ours", "threshold baseline"), target=True))
+    print("\n### Per condition: every frame with the boat at least partly in view\n")
+    print(condition_tables(rows, ("ours", "threshold baseline"), target=False))
+    print("\n### Time per stage (ours)\n")
+    print(stage_table(rows))
+    a_med, a_p99, a_found = aruco_times(args.aruco_frames, seed + 7)
+    print(
+        f"\n`cv2.aruco` (DICT_4X4_50, default parameters) on {args.aruco_frames} rendered "
+        f"640x480 frames with a 150 px marker: {a_med:.2f} ms median, {a_p99:.2f} ms p99 "
+        f"(found in {100 * a_found:.0f} %)."
+    )
+    print(f"\nWall time {time.monotonic() - t0:.0f} s.")
+    if args.json:
+        args.json.write_text(json.dumps(as_json(rows)))
+    if args.write_error_model:
+        stamp = f"{datetime.datetime.now(datetime.UTC):%Y-%m-%d}"
+        source = f"{cmd.strip()} ({stamp}, {len(rows)} frames, {args.split} seeds)"
+        model = fit_error_model(rows, "ours", source, np.random.default_rng(seed))
+        model.save(args.write_error_model)
+        print(f"\nError model written to {args.write_error_model}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,174 @@
+"""The boat detector on rendered frames (accuracy against the renderer's ground truth) and on
+the frames that go wrong in flight: the first one, exposure steps, a boat half out of the frame,
+open water, and frames that are not images at all."""
+
+from __future__ import annotations
+
+import importlib.util
+import math
+import sys
+from pathlib import Path
+from types import ModuleType
+
+import numpy as np
+import pytest
+
+from flightapp.vision.detector import BadFrame, BoatDetector, DetectorParams
+from flightapp.vision.overlay import annotate, panels
+
+
+def _dataset() -> ModuleType:
+    path = Path(__file__).resolve().parents[1] / "benchmarks" / "detector_dataset.py"
+    spec = importlib.util.spec_from_file_location("detector_dataset", path)
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    sys.modules.setdefault("detector_dataset", module)
+    spec.loader.exec_module(module)
+    return module
+
+
+ds = _dataset()
+Scene = ds.Scene
+
+
+def run(scene: object, params: DetectorParams | None = None) -> tuple[object, object, BoatDetector]:
+    sample = ds.render_scene(scene)
+    detector = BoatDetector(params)
+    det = None
+    for frame in sample.frames:
+        det = detector.detect(frame)
+    return sample, det, detector
+
+
+def error_px(sample: object, det: object) -> float:
+    t = sample.truth  # type: ignore[attr-defined]
+    return math.hypot(det.dx_px - t.dx_px, det.dy_px - t.dy_px)  # type: ignore[attr-defined]
+
+
+# Fully in view, 4-15 m: heights, positions, headings, seas, sun, tilt, motion, noise, JPEG.
+IN_VIEW = [
+    Scene(seed=501, height_m=5.0, heading_deg=0),
+    Scene(seed=502, height_m=6.0, u_frac=0.3, v_frac=0.35, heading_deg=120, sea_state=3),
+    Scene(seed=503, height_m=8.0, u_frac=0.7, v_frac=0.6, heading_deg=-60, wind_m_s=9.0),
+    Scene(seed=504, height_m=10.0, u_frac=0.2, v_frac=0.25, heading_deg=45, sun_elevation_deg=80),
+    Scene(seed=505, height_m=10.0, u_frac=0.8, v_frac=0.75, heading_deg=200, noise_sigma=6.0),
+    Scene(seed=506, height_m=12.0, u_frac=0.5, v_frac=0.3, heading_deg=90, jpeg_quality=40),
+    Scene(seed=507, height_m=12.0, u_frac=0.15, v_frac=0.5, roll_deg=12, pitch_deg=-10),
+    Scene(seed=508, height_m=15.0, u_frac=0.85, v_frac=0.2, heading_deg=10, sea_state=4),
+    Scene(seed=509, height_m=15.0, u_frac=0.4, v_frac=0.8, boat_speed_m_s=4.0, heading_deg=150),
+    Scene(seed=510, height_m=7.0, u_frac=0.6, v_frac=0.45, boat_speed_m_s=2.5, wind_m_s=11.0),
+    Scene(seed=511, height_m=9.0, u_frac=0.45, v_frac=0.55, sun_azimuth_deg=300, sea_state=2),
+    Scene(seed=512, height_m=13.0, u_frac=0.3, v_frac=0.7, cloud_cover=0.4, heading_deg=-120),
+    Scene(seed=513, height_m=11.0, u_frac=0.65, v_frac=0.35, blur_px=1.0, heading_deg=75),
+    Scene(seed=514, height_m=6.5, u_frac=0.5, v_frac=0.5, sun_elevation_deg=40, heading_deg=30),
+]
+WATER = [
+    Scene(seed=521, height_m=6.0, boat=False, sea_state=3, wind_m_s=10.0),
+    Scene(seed=522, height_m=12.0, boat=False, sun_elevation_deg=75, wind_m_s=6.0),
+    Scene(seed=523, height_m=18.0, boat=False, cloud_cover=0.5),
+    Scene(seed=524, height_m=3.0, boat=False, sun_elevation_deg=85, jpeg_quality=40),
+]
+
+
+def test_the_boat_is_found_at_its_deck_centre_in_rendered_frames() -> None:
+    errors = []
+    for scene in IN_VIEW:
+        sample, det, _ = run(scene)
+        assert sample.truth.visible_fraction > 0.999, scene
+        errors.append(error_px(sample, det) if det is not None else math.inf)
+    found = [e for e in errors if e < 10]
+    assert len(found) >= len(IN_VIEW) - 1, f"centre errors {np.round(errors, 1)}"
+    assert np.median(errors) <= 2.5, f"centre errors {np.round(errors, 1)}"
+
+
+def test_open_water_gives_no_boat() -> None:
+    for scene in WATER:
+        _, det, detector = run(scene)
+        assert det is None, (scene, det)
+        assert detector.last_trace.reason
+
+
+def test_without_colour_the_grey_deck_still_centres_the_boat() -> None:
+    errors = []
+    for scene in IN_VIEW[:8]:
+        sample, det, _ = run(scene, DetectorParams(deck_hue_deg=None))
+        errors.append(error_px(sample, det) if det is not None else math.inf)
+    assert sum(e < 10 for e in errors) >= 6 and np.median(errors) <= 5, np.round(errors, 1)
+
+
+def test_the_first_frame_is_a_fallback_with_less_confidence() -> None:
+    sample = ds.render_scene(IN_VIEW[2])
+    detector = BoatDetector()
+    first = detector.detect(sample.frames[0])
+    second = detector.detect(sample.frames[1])
+    assert first is not None and second is not None
+    assert first.confidence < second.confidence
+    detector.reset()
+    assert detector.detect(sample.frames[1]).confidence == first.confidence  # type: ignore[union-attr]
+
+
+def test_an_exposure_step_does_not_lose_the_boat() -> None:
+    for jump in (0.75, 1.3):
+        sample, det, _ = run(Scene(seed=531, height_m=9.0, u_frac=0.4, exposure_jump=jump))
+        assert det is not None and error_px(sample, det) < 5
+
+
+def test_a_boat_half_out_of_the_frame_is_reported_on_its_visible_part() -> None:
+    sample, det, detector = run(
+        Scene(seed=541, height_m=8.0, u_frac=0.98, v_frac=0.5, heading_deg=0)
+    )
+    assert 0.2 < sample.truth.visible_fraction < 0.9
+    assert det is not None and det.dx_px > 150, "on the right, where the boat is"
+    assert detector.last_trace.chosen is not None and detector.last_trace.chosen.touches_border
+    assert det.confidence < 1.0
+
+
+def test_a_grey_camera_image_works_without_the_paint_test() -> None:
+    sample = ds.render_scene(IN_VIEW[0])
+    grey = [f.mean(axis=2).astype(np.uint8) for f in sample.frames]
+    detector = BoatDetector()
+    det = None
+    for frame in grey:
+        det = detector.detect(frame)
+    assert det is not None and error_px(sample, det) < 10
+
+
+@pytest.mark.parametrize(
+    "frame",
+    [
+        np.zeros((480, 640, 3), np.float64),
+        np.zeros((480, 640, 5), np.uint8),
+        np.zeros((0, 640, 3), np.uint8),
+        "not an image",
+    ],
+)
+def test_a_frame_that_is_not_an_image_raises_a_clear_error(frame: object) -> None:
+    with pytest.raises(BadFrame) as e:
+        BoatDetector().detect(frame)  # type: ignore[arg-type]
+    assert isinstance(e.value, ValueError) and str(e.value)
+
+
+@pytest.mark.parametrize("level", [0, 255, 128])
+def test_a_flat_frame_black_white_or_grey_gives_no_boat(level: int) -> None:
+    detector = BoatDetector()
+    frame = np.full((480, 640, 3), level, np.uint8)
+    assert detector.detect(frame) is None and detector.detect(frame) is None
+    assert "contrast" in detector.last_trace.reason
+
+
+def test_bad_parameters_are_refused_by_name() -> None:
+    with pytest.raises(ValueError, match="work_width_px"):
+        DetectorParams(work_width_px=0)
+    with pytest.raises(ValueError, match="min_solidity"):
+        DetectorParams(min_solidity=1.5)
+    with pytest.raises(ValueError, match="deck_hue_deg"):
+        DetectorParams(deck_hue_deg=(50.0, 20.0))
+
+
+def test_the_overlay_draws_on_frames_of_the_input_size() -> None:
+    sample, det, detector = run(IN_VIEW[1])
+    frame = sample.frames[-1]
+    a = annotate(frame, detector.last_trace, det, truth_px=sample.truth.centre_px)
+    assert a.shape == frame.shape and not np.array_equal(a, frame)
+    p = panels(frame, detector.last_trace, det)
+    assert p.shape == (frame.shape[0], 3 * frame.shape[1], 3)
