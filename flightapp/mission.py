@@ -128,6 +128,12 @@ class Mission:
         self._last_frame_seq = -1
         self._detection: Any = None
         self._detection_t: float | None = None
+        self._detection_seq: int | None = None
+        self._loop_t = math.nan
+        """When this control-loop iteration began (tick intervals: the control rate)."""
+        self._tick_record: dict[str, Any] | None = None
+        self._sent_t: float | None = None
+        """When this tick's setpoint send returned (None: nothing sent)."""
         self._search: ExpandingSquare | None = None
         self._handed_over: SafetyAction | None = None
         self._handover_reason = ""
@@ -223,7 +229,7 @@ class Mission:
         deadline = self.clock.now() + self.cfg.mission.flight_timeout_s
         next_t = self.clock.now()
         while True:
-            now = self.clock.now()
+            now = self._loop_t = self.clock.now()
             decision = await self._tick(now)
             if now > deadline and not decision.action.hands_over:
                 decision = SafetyDecision(
@@ -232,7 +238,12 @@ class Mission:
                     f"flight timeout ({self.cfg.mission.flight_timeout_s:g} s)",
                     Rule.WATCHDOG,
                 )
-            if await self._apply(decision, now):
+            self._sent_t = None
+            try:
+                done = await self._apply(decision, now)
+            finally:
+                self._write_tick()  # after the send, so the record has the time it went out
+            if done:
                 return
             if self._handed_over is not None and _disarmed(self.vehicle.cache):
                 self._finish(Outcome.ABORTED, self._handover_reason)
@@ -287,6 +298,7 @@ class Mission:
         det = await self._offload(self.detector.detect, frame.image)
         if det is not None:
             self._detection, self._detection_t = det, frame.capture_monotonic_s
+            self._detection_seq = frame.seq
 
     def _search_velocity(self, snap: Any) -> tuple[float, float] | None:
         if self.phase != Phase.ACQUIRE:
@@ -335,10 +347,15 @@ class Mission:
 
     async def _send(self, sp: VelocitySetpoint, now: float) -> None:
         await self.vehicle.send_velocity(sp)
+        self._sent_t = self.clock.now()
 
     async def _hand_over(self, action: SafetyAction) -> None:
         """Give the vehicle to the autopilot. A zero setpoint goes first (MAVSDK would keep
-        resending the last one); a refused RETURN or LAND falls back to HOLD."""
+        resending the last one); a refused RETURN or LAND falls back to HOLD, but not while the
+        link is lost: then the command was not refused but undelivered, and a HOLD sent into
+        the same link would arrive, if ever, after the autopilot's own link-loss failsafe has
+        acted, and override its RETURN with a hover (seen against the stub: RTL → HOLD, then
+        the app exited)."""
         v = self.vehicle
         with contextlib.suppress(FlightappError, ValueError):
             await v.send_velocity(VelocitySetpoint.zero())
@@ -355,7 +372,25 @@ class Mission:
             self.flog.event(
                 self.clock.now() - self._t0, "handover_refused", action=action.value, error=str(e)
             )
+            if self._link_lost():
+                self.flog.event(
+                    self.clock.now() - self._t0,
+                    "handover_fallback_skipped",
+                    action=action.value,
+                    reason="link lost: the autopilot's own failsafe has the vehicle",
+                )
+                return
             await v.stop_offboard()
+
+    def _link_lost(self) -> bool:
+        """The supervisor's link-loss test on the telemetry as it is now."""
+        snap = snapshot_of(self.vehicle.cache, self.clock.now(), self._home_ne)
+        s = self.safety
+        return bool(
+            not snap.link_ok
+            or snap.heartbeat_age_s > s.heartbeat_timeout_s
+            or snap.telemetry_age_s > s.link_lost_s
+        )
 
     async def _shielded_safe_state(self, reason: str) -> None:
         """Ctrl-C / SIGTERM / an error: the supervisor's safe state, carried out under a shield
@@ -406,23 +441,41 @@ class Mission:
     def _log_tick(
         self, now: float, snap: Any, proposal: VelocitySetpoint | None, d: SafetyDecision
     ) -> None:
+        """Build this tick's record; ``_write_tick`` adds the send time and writes it.
+
+        Times for latency: ``loop_t`` (the iteration began), ``t`` (after the detector),
+        ``det_capture_t`` (capture of the frame the detection came from, ``det_seq``) and
+        ``sent_t`` (the setpoint send returned), all seconds on the mission's clock from its
+        start; frame-to-setpoint latency is ``sent_t - det_capture_t`` on the first tick that
+        uses a new ``det_seq``."""
         det = self._detection
-        self.flog.tick(
-            {
-                "t": round(now - self._t0, 3),
-                "phase": self.phase.value,
-                "ned": list(snap.position_ned_m),
-                "height_m": snap.height_m,
-                "mode": snap.flight_mode,
-                "det": None if det is None else [det.dx_px, det.dy_px, det.confidence],
-                "det_age_s": None if self._detection_t is None else now - self._detection_t,
-                "proposal": _sp_list(proposal),
-                "action": d.action.value,
-                "rule": d.rule,
-                "reason": d.reason,
-                "setpoint": _sp_list(d.setpoint),
-            }
-        )
+        t0 = self._t0
+        self._tick_record = {
+            "t": round(now - t0, 3),
+            "loop_t": round(self._loop_t - t0, 5),
+            "phase": self.phase.value,
+            "ned": list(snap.position_ned_m),
+            "height_m": snap.height_m,
+            "mode": snap.flight_mode,
+            "det": None if det is None else [det.dx_px, det.dy_px, det.confidence],
+            "det_age_s": None if self._detection_t is None else now - self._detection_t,
+            "det_seq": self._detection_seq,
+            "det_capture_t": (
+                None if self._detection_t is None else round(self._detection_t - t0, 5)
+            ),
+            "proposal": _sp_list(proposal),
+            "action": d.action.value,
+            "rule": d.rule,
+            "reason": d.reason,
+            "setpoint": _sp_list(d.setpoint),
+        }
+
+    def _write_tick(self) -> None:
+        record, self._tick_record = self._tick_record, None
+        if record is None:
+            return
+        record["sent_t"] = None if self._sent_t is None else round(self._sent_t - self._t0, 5)
+        self.flog.tick(record)
 
 
 def _sp_list(sp: VelocitySetpoint | None) -> list[float | None] | None:

@@ -92,6 +92,10 @@ class Autopilot:
         self.events: list[Event] = []
         self.setpoint: OffboardTarget | None = None
         self.setpoint_t_s = -math.inf
+        self.setpoints_received = 0
+        """Offboard setpoints received in any mode (the ground truth of "who kept commanding")."""
+        self.setpoints_in_offboard = 0
+        """...of which arrived while in OFFBOARD, i.e. were followed."""
         self.gcs_heartbeat_t_s: float | None = None
         self.position_lost_until_s = 0.0
         self.cruise_override_m_s: float | None = None
@@ -221,6 +225,9 @@ class Autopilot:
 
     def offboard_setpoint(self, sp: OffboardTarget) -> None:
         self.setpoint, self.setpoint_t_s = sp, self.t_s
+        self.setpoints_received += 1
+        if self.mode == FlightMode.OFFBOARD:
+            self.setpoints_in_offboard += 1
 
     def gcs_heartbeat(self) -> None:
         self.gcs_heartbeat_t_s = self.t_s

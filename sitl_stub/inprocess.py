@@ -151,8 +151,11 @@ class InProcessVehicle:
         await self.send_velocity(VelocitySetpoint.zero())
         await self.clock.sleep(0.1)
         self._check("start offboard", self.autopilot.request_mode(FlightMode.OFFBOARD))
-        await self.wait_until("offboard mode", lambda c: bool(
-            c.flight_mode and c.flight_mode.value == "OFFBOARD"), 3.0)
+        await self.wait_until(
+            "offboard mode",
+            lambda c: bool(c.flight_mode and c.flight_mode.value == "OFFBOARD"),
+            3.0,
+        )
 
     async def stop_offboard(self) -> None:
         await self.hold()

@@ -213,6 +213,13 @@ class Runner:
                 "yaw_deg": round(math.degrees(float(self.world.vehicle.yaw_rad)), 2),
                 "home_ned_m": [round(float(c), 3) for c in ap.home_ned_m],
                 "params": {name: ap.params.get(name) for name in ap.params},
+                "setpoints": {
+                    "received": ap.setpoints_received,
+                    "in_offboard": ap.setpoints_in_offboard,
+                    "last_t_s": round(ap.setpoint_t_s, 3)
+                    if math.isfinite(ap.setpoint_t_s)
+                    else None,
+                },
             },
             "link": {
                 "sent": self.link.sent,

@@ -23,7 +23,8 @@ StubFactory = Callable[..., StubProcess]
 
 @pytest.fixture
 def stub_factory(request: pytest.FixtureRequest, tmp_path: Path) -> Iterator[StubFactory]:
-    """``stub_factory(*cli_args, warmup_s=, sets={key: yaml})`` starts a stub for this test.
+    """``stub_factory(*cli_args, warmup_s=, sets={key: yaml}, camera=False)`` starts a stub
+    for this test (``camera=True``: with its rendered camera, see ``StubProcess.camera_url``).
 
     At teardown every stub is stopped by its handle (SIGTERM, then SIGKILL); a stub that was
     flown (``flight`` marker) and is still armed at the end fails the test, ArduPilot-autotest

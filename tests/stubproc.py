@@ -3,6 +3,10 @@
 Each stub gets a free UDP port (never 14540/14550: another vehicle on the host could be there and
 MAVSDK would merge it into our System) and a system id no other stub in this run uses. The stub
 sends to the port (``udpout``); the test's MAVSDK listens on it with ``udpin://``.
+
+By default the stub has no camera (``--no-camera``); ``camera=True`` starts its rendered camera
+on a free HTTP port instead, and ``StubProcess.camera_url`` is the stream's URL from the ready
+line (``post_fault`` injects a fault through the same server).
 """
 
 from __future__ import annotations
@@ -15,6 +19,7 @@ import socket
 import subprocess
 import sys
 import time
+import urllib.request
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -66,6 +71,34 @@ class StubProcess:
     def events_path(self) -> Path:
         return self.workdir / "events.jsonl"
 
+    @property
+    def ready_fields(self) -> dict[str, str]:
+        """``mavlink=...``, ``sysid=...``, ``camera=...`` from the ready line."""
+        words = self.ready_line.split()[2:]
+        return dict(w.split("=", 1) for w in words if "=" in w)
+
+    @property
+    def camera_url(self) -> str | None:
+        """The MJPEG stream (``http://127.0.0.1:PORT/stream``), or None without a camera."""
+        url = self.ready_fields.get("camera", "off")
+        return None if url == "off" else url
+
+    def post_fault(self, fault: dict[str, Any], timeout_s: float = 5.0) -> dict[str, Any]:
+        """``POST /fault`` to the camera server: the fault is applied at once (``at_s`` is
+        ignored). Returns the fault as the stub accepted it."""
+        url = self.camera_url
+        if url is None:
+            raise StubError("post_fault needs a stub started with camera=True")
+        body = json.dumps({"at_s": 0.0, **fault}).encode()
+        req = urllib.request.Request(
+            url.rsplit("/", 1)[0] + "/fault",
+            data=body,
+            headers={"Content-Type": "application/json"},
+            method="POST",
+        )
+        with urllib.request.urlopen(req, timeout=timeout_s) as resp:
+            return dict(json.loads(resp.read()))
+
     def log_text(self) -> str:
         return self.log_path.read_text(errors="replace") if self.log_path.exists() else ""
 
@@ -102,16 +135,22 @@ class StubProcess:
 
 
 def start_stub(
-    workdir: Path, *extra: str, warmup_s: float = 0.2, sets: dict[str, str] | None = None
+    workdir: Path,
+    *extra: str,
+    warmup_s: float = 0.2,
+    sets: dict[str, str] | None = None,
+    camera: bool = False,
 ) -> StubProcess:
-    """Start a stub (no camera) and wait for its ready line."""
+    """Start a stub and wait for its ready line. ``camera=False`` (the default): no rendering
+    and no camera server; ``camera=True``: the rendered camera on a free port (``camera_url``)."""
     workdir.mkdir(parents=True, exist_ok=True)
     port, sysid = free_udp_port(), next_sysid()
+    camera_args = ["--camera-port", "0"] if camera else ["--no-camera"]
     cmd = [
         sys.executable,
         "-m",
         "sitl_stub",
-        "--no-camera",
+        *camera_args,
         "--mavlink",
         f"udpout:127.0.0.1:{port}",
         "--sysid",

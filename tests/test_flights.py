@@ -1,0 +1,533 @@
+"""The product flown end to end: ``flightapp land`` (and ``check``) as a subprocess over UDP
+against the stub process with its rendered camera, in real time.
+
+Judged on the stub's ground-truth outcome record (where the vehicle came to rest, whether it is
+armed, which modes it went through, which setpoints it received), then on the app's exit code
+and its flight log (``ticks.jsonl``, ``events.jsonl``, ``summary.json`` in ``log.dir``).
+
+Each flight is kept short: take-off to 6 m, the boat 3.6 m from home, a 0.5 m/s descent, and
+the stub's RTL at a low return altitude (``RTL_RETURN_ALT`` 4 m: PX4 then returns at the height
+it is at, and descends from ``RTL_DESCEND_ALT`` 2 m). Faults are injected while the app is seen
+descending in its own flight log (``POST /fault`` to the stub's camera server), not at a fixed
+sim time, so a slow machine shifts the flight, not the fault's place in it. Nothing here asserts
+on wall-clock timing; the timeouts only bound a hung flight.
+
+Every app is ended by its handle (SIGINT, wait, SIGKILL) and its log is printed on failure; the
+``stub_factory`` fixture ends every stub and fails a flight that leaves the vehicle armed.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import math
+import signal
+import socket
+import subprocess
+import sys
+import time
+from collections.abc import Callable, Iterator
+from pathlib import Path
+from typing import Any
+
+import pytest
+from conftest import StubFactory
+from stubproc import StubProcess, free_udp_port
+
+ROOT = Path(__file__).resolve().parents[1]
+CONFIG = ROOT / "configs" / "boat.yaml"
+
+pytestmark = pytest.mark.flight
+
+STUB_SETS = {
+    "boat.north_m": "3",
+    "boat.east_m": "2",
+    "params.RTL_RETURN_ALT": "4",
+    "params.RTL_DESCEND_ALT": "2",
+}
+"""The boat close to home; RTL at the height it is at (short returns)."""
+APP_SETS = {
+    "mission.takeoff_alt_m": "6",
+    "safety.search_altitude_m": "6",
+    "mission.descent_rate_m_s": "0.5",
+    "log.plots": "false",
+}
+SAFE_RESTS = {"touchdown_deck", "touchdown_hull", "touchdown_pad"}
+"""Where a flight may end safely: anywhere solid. ``ditched`` and ``airborne`` are failures."""
+APP_STOP_S = 20.0
+"""SIGINT → exit: the shielded safe state may take ``mission.SAFE_STATE_TIMEOUT_S`` (10 s)."""
+
+
+# -- the app as a subprocess ----------------------------------------------------------------------
+class FlightApp:
+    """One ``flightapp`` process and its flight log."""
+
+    def __init__(self, proc: subprocess.Popen[bytes], workdir: Path, name: str) -> None:
+        self.proc, self.workdir, self.name = proc, workdir, name
+        self.log_root = workdir / "flights"
+        self._tick_offset = 0
+        self._tick_buf = b""
+
+    @property
+    def output_path(self) -> Path:
+        return self.workdir / "output.txt"
+
+    def output(self) -> str:
+        return self.output_path.read_text(errors="replace") if self.output_path.exists() else ""
+
+    @property
+    def flight_dir(self) -> Path | None:
+        dirs = sorted(p for p in self.log_root.glob("*") if p.is_dir())
+        return dirs[0] if dirs else None
+
+    def new_ticks(self) -> list[dict[str, Any]]:
+        """Ticks written since the last call (complete lines only: the app flushes each)."""
+        d = self.flight_dir
+        if d is None or not (d / "ticks.jsonl").exists():
+            return []
+        with (d / "ticks.jsonl").open("rb") as f:
+            f.seek(self._tick_offset)
+            data = f.read()
+        self._tick_offset += len(data)
+        *lines, self._tick_buf = (self._tick_buf + data).split(b"\n")
+        return [json.loads(line) for line in lines if line.strip()]
+
+    def ticks(self) -> list[dict[str, Any]]:
+        return _jsonl(self._require_dir() / "ticks.jsonl")
+
+    def events(self) -> list[dict[str, Any]]:
+        return _jsonl(self._require_dir() / "events.jsonl")
+
+    def summary(self) -> dict[str, Any]:
+        return dict(json.loads((self._require_dir() / "summary.json").read_text()))
+
+    def _require_dir(self) -> Path:
+        d = self.flight_dir
+        assert d is not None, f"{self.name}: no flight log in {self.log_root}\n{self.output()}"
+        return d
+
+    def wait_exit(self, timeout_s: float) -> int:
+        try:
+            return self.proc.wait(timeout=timeout_s)
+        except subprocess.TimeoutExpired:
+            pytest.fail(f"{self.name} did not exit within {timeout_s:g} s\n{self.output()[-5000:]}")
+
+    def wait_tick(
+        self, what: str, pred: Callable[[dict[str, Any]], bool], timeout_s: float
+    ) -> dict[str, Any]:
+        """The first new tick that satisfies ``pred``."""
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            for tick in self.new_ticks():
+                if pred(tick):
+                    return tick
+            if self.proc.poll() is not None:
+                pytest.fail(
+                    f"{self.name} exited ({self.proc.returncode}) before {what}\n"
+                    f"{self.output()[-5000:]}"
+                )
+            time.sleep(0.05)
+        pytest.fail(f"{self.name}: no tick with {what} within {timeout_s:g} s")
+
+    def stop(self) -> None:
+        """End it by its handle: SIGINT (the app's own safe state), wait, then SIGKILL."""
+        if self.proc.poll() is not None:
+            return
+        self.proc.send_signal(signal.SIGINT)
+        try:
+            self.proc.wait(timeout=APP_STOP_S)
+        except subprocess.TimeoutExpired:
+            self.proc.kill()
+            self.proc.wait(timeout=5.0)
+
+
+def _jsonl(path: Path) -> list[dict[str, Any]]:
+    return [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
+
+
+@contextlib.contextmanager
+def flightapp(
+    tmp_path: Path,
+    command: str,
+    url: str,
+    camera_url: str | None,
+    sets: dict[str, str] | None = None,
+    name: str = "app",
+) -> Iterator[FlightApp]:
+    """Start ``python -m flightapp COMMAND`` with the test config; always end it."""
+    workdir = tmp_path / name
+    workdir.mkdir(parents=True, exist_ok=True)
+    overrides = {
+        **APP_SETS,
+        "vehicle.url": url,
+        "log.dir": str(workdir / "flights"),
+        **({"camera.source": camera_url} if camera_url else {}),
+        **(sets or {}),
+    }
+    cmd = [sys.executable, "-m", "flightapp", command, "--config", str(CONFIG)]
+    for key, value in overrides.items():
+        cmd += ["--set", f"{key}={value}"]
+    with (workdir / "output.txt").open("wb") as out:
+        proc = subprocess.Popen(
+            cmd, stdout=out, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, cwd=ROOT
+        )
+    app = FlightApp(proc, workdir, f"flightapp {command}")
+    try:
+        yield app
+    finally:
+        app.stop()
+        print(f"---- {app.name} (exit {proc.returncode}) output ----")
+        print(app.output()[-20000:])
+
+
+def fly(
+    tmp_path: Path, stub: StubProcess, sets: dict[str, str] | None = None, name: str = "app"
+) -> contextlib.AbstractContextManager[FlightApp]:
+    """``flightapp land`` against ``stub`` (its MAVLink port and camera)."""
+    return flightapp(
+        tmp_path, "land", f"udpin://127.0.0.1:{stub.port}", stub.camera_url, sets, name
+    )
+
+
+# -- ground truth helpers ------------------------------------------------------------------------
+def wait_stub(
+    stub: StubProcess, what: str, pred: Callable[[dict[str, Any]], bool], timeout_s: float
+) -> dict[str, Any]:
+    deadline = time.monotonic() + timeout_s
+    while True:
+        snap = stub.snapshot()
+        if pred(snap):
+            return snap
+        if time.monotonic() > deadline:
+            pytest.fail(
+                f"stub: not {what} within {timeout_s:g} s: outcome {snap['outcome']}, "
+                f"armed {snap['armed']}, mode {snap['autopilot']['mode']}"
+            )
+        time.sleep(0.5)
+
+
+def disarmed(snap: dict[str, Any]) -> bool:
+    return not snap["armed"]
+
+
+def assert_safe_end(snap: dict[str, Any]) -> None:
+    assert snap["outcome"] in SAFE_RESTS, (snap["outcome"], snap["final_touchdown"])
+    assert not snap["armed"]
+
+
+def descending_below(height_m: float) -> Callable[[dict[str, Any]], bool]:
+    """A tick of the app tracking the boat and descending, below ``height_m``."""
+
+    def pred(t: dict[str, Any]) -> bool:
+        sp, h = t.get("setpoint"), t.get("height_m")
+        return bool(t["phase"] == "track" and sp and sp[2] > 0.2 and h is not None and h < height_m)
+
+    return pred
+
+
+def mode_events(snap: dict[str, Any]) -> list[dict[str, Any]]:
+    return [e for e in snap["events"] if e["kind"] in ("mode", "failsafe")]
+
+
+def radius(ned: list[float]) -> float:
+    return math.hypot(ned[0], ned[1])
+
+
+# -- the flights --------------------------------------------------------------------------------
+@pytest.mark.timeout(150)
+def test_static_boat_lands_on_the_deck(tmp_path: Path, stub_factory: StubFactory) -> None:
+    stub = stub_factory(camera=True, sets=STUB_SETS)
+    with fly(tmp_path, stub) as app:
+        code = app.wait_exit(120)
+    snap = stub.snapshot()
+    assert code == 0, app.output()[-3000:]
+    assert snap["outcome"] == "touchdown_deck", snap["final_touchdown"]
+    assert snap["final_touchdown"]["error_m"] < 0.5
+    assert len(snap["touchdowns"]) == 1, "one touchdown: no bounce, no landing elsewhere first"
+    assert not snap["armed"]
+    summary = app.summary()
+    assert summary["outcome"] == "landed"
+    phases = summary["phases"]
+    assert phases.index("acquire") < phases.index("track") < phases.index("disarmed")
+    ticks = app.ticks()
+    assert len(ticks) > 100
+    assert {"t", "phase", "det", "det_age_s", "action", "setpoint"} <= set(ticks[-1])
+    assert any(t["det"] is not None for t in ticks), "the detector saw the boat"
+
+
+@pytest.mark.timeout(180)
+def test_moving_boat_lands_on_the_deck(tmp_path: Path, stub_factory: StubFactory) -> None:
+    """A boat under way at 0.3 m/s (straight, heading 30°). KNOWN LIMIT of the P-controller's
+    defaults in configs/boat.yaml (``max_speed_m_s`` 0.25 per axis, ``p_gain_per_s`` 0.5):
+    they cannot land on a boat this fast. The limit is below the boat's northward 0.26 m/s, so
+    the boat sails away (measured at 0.4 m/s: lost after 28 s, RETURN); with a higher limit the
+    steady P lag v/kp (0.8 m at 0.4 m/s) sits on the descent cone's edge (0.26 m per metre of
+    height), so the descent stalls at about 3 m until the flight timeout (measured). Flown here
+    with ``max_speed_m_s`` 0.6 and kp 1.0 (lag 0.3 m). The final metre is blind (the detector
+    loses the boat at about 1.2 m) and keeps the last command, which still lags the boat: the
+    vehicle lands behind the deck centre (0.85–0.94 m measured, 1.16 m at 0.4 m/s), on the
+    deck, not at the static boat's < 0.5 m."""
+    stub = stub_factory(
+        camera=True,
+        sets={**STUB_SETS, "boat.motion": "straight", "boat.speed_m_s": "0.3"},
+    )
+    with fly(
+        tmp_path,
+        stub,
+        {
+            "controller.max_speed_m_s": "0.6",
+            "controller.p_gain_per_s": "1.0",
+            "mission.flight_timeout_s": "120",
+        },
+    ) as app:
+        code = app.wait_exit(150)
+    snap = stub.snapshot()
+    assert code == 0, app.output()[-3000:]
+    assert snap["outcome"] == "touchdown_deck", snap["final_touchdown"]
+    assert not snap["armed"]
+    track = snap["track"]
+    boat_moved = math.dist(track[0]["boat_ne_m"], track[-1]["boat_ne_m"])
+    assert boat_moved > 5.0, f"the boat moved only {boat_moved:.1f} m"
+    assert app.summary()["outcome"] == "landed"
+    print(
+        f"moving boat: touchdown error {snap['final_touchdown']['error_m']:.2f} m, "
+        f"deck_x {snap['final_touchdown']['deck_x_m']:.2f} m, boat moved {boat_moved:.1f} m"
+    )
+
+
+@pytest.mark.timeout(180)
+def test_camera_blackout_mid_descent_climbs_then_lands_or_aborts_safely(
+    tmp_path: Path, stub_factory: StubFactory
+) -> None:
+    stub = stub_factory(camera=True, sets=STUB_SETS)
+    with fly(tmp_path, stub) as app:
+        at = app.wait_tick("a descent below 4 m", descending_below(4.0), 90)
+        stub.post_fault({"kind": "camera_blackout", "duration_s": 4.0})
+        code = app.wait_exit(120)
+        if code == 3:  # handed over to the autopilot: it lands by itself
+            wait_stub(stub, "disarmed", disarmed, 60)
+    snap = stub.snapshot()
+    assert_safe_end(snap)
+    after = [t for t in app.ticks() if t["t"] > at["t"]]
+    reacted = {t["action"] for t in after}
+    assert "climb_search" in reacted or "hold" in reacted, reacted
+    assert any(t["rule"] == "camera" for t in after), "the camera rule decided during the blackout"
+    summary = app.summary()
+    if code == 0:
+        assert snap["outcome"] == "touchdown_deck"
+        assert summary["outcome"] == "landed"
+    else:
+        assert code == 3, app.output()[-3000:]
+        assert summary["outcome"] == "aborted_safe"
+    print(f"camera blackout: exit {code}, {snap['outcome']}, app reacted with {sorted(reacted)}")
+
+
+@pytest.mark.timeout(150)
+def test_the_geofence_returns_before_the_breach(tmp_path: Path, stub_factory: StubFactory) -> None:
+    """A 3 m fence around home and the boat's centre 3.6 m out: the app tracks toward it. With
+    ``fence_margin_m`` 0 the soft layer (the clamp on proposals) aims to stop right at the
+    fence, and the vehicle's velocity lag carries its measured motion past that: the hard
+    layer predicts the breach from the measured motion and hands over to RETURN. (With the
+    default 1 m margin the clamp alone keeps the vehicle 1 m inside and nothing returns; a
+    wind gust in the stub would have to be about 20 m/s to move it 1.6 m/s.) The autopilot's
+    RTL lands at home. Ground truth: inside the fence when the autopilot switched to RTL."""
+    fence_m = 3.0
+    stub = stub_factory(camera=True, sets=STUB_SETS)
+    with fly(
+        tmp_path,
+        stub,
+        {"safety.fence_radius_m": str(fence_m), "safety.fence_margin_m": "0"},
+    ) as app:
+        code = app.wait_exit(90)
+    snap = stub.snapshot()
+    assert code == 3, app.output()[-3000:]
+    assert snap["outcome"] == "touchdown_pad", snap["final_touchdown"]
+    assert not snap["armed"]
+    handovers = [e for e in app.events() if e["kind"] == "handover"]
+    assert handovers and handovers[0]["action"] == "return", handovers
+    assert handovers[0]["reason"].startswith("geofence: would stop"), handovers[0]
+    assert any(e["kind"] == "mode" and e["mode"] == "AUTO_RTL" for e in snap["events"])
+    first_return = next(t for t in app.ticks() if t["action"] == "return")
+    assert radius(first_return["ned"]) < fence_m, "handed over before the breach"
+    # Ground truth at the autopilot's switch to RTL: inside. The hard layer fires when the
+    # predicted stop reaches the fence, so by design the vehicle stops at about the fence; the
+    # 0.2 m is the difference between the prediction's braking model and the vehicle's.
+    rtl_t = next(
+        e["t_s"] for e in snap["events"] if e["kind"] == "mode" and e["mode"] == "AUTO_RTL"
+    )
+    at_rtl = min(snap["track"], key=lambda p: abs(p["t_s"] - rtl_t))
+    assert radius(at_rtl["vehicle_ned_m"]) < fence_m, at_rtl
+    worst = max(radius(p["vehicle_ned_m"]) for p in snap["track"])
+    assert worst < fence_m + 0.2, f"the vehicle went {worst:.2f} m from home"
+    print(
+        f"geofence: handed over at {radius(first_return['ned']):.2f} m, "
+        f"furthest {worst:.2f} m (fence {fence_m:g} m)"
+    )
+
+
+@pytest.mark.timeout(150)
+def test_the_pilot_taking_over_stops_the_app_commanding(
+    tmp_path: Path, stub_factory: StubFactory
+) -> None:
+    stub = stub_factory(camera=True, sets=STUB_SETS)
+    with fly(tmp_path, stub) as app:
+        app.wait_tick("a descent below 4.5 m", descending_below(4.5), 90)
+        stub.post_fault({"kind": "pilot_mode", "mode": "POSCTL"})
+        code = app.wait_exit(30)
+    assert code == 3, app.output()[-3000:]
+    at_exit = stub.snapshot()
+    time.sleep(2.0)
+    later = stub.snapshot()
+    # Ground truth: from the pilot's switch on, the vehicle stayed in POSCTL (nobody switched it
+    # back to OFFBOARD or anywhere else), and nothing more arrived after the app had exited.
+    switch = [e for e in mode_events(later) if e["mode"] == "POSCTL"]
+    assert switch, mode_events(later)
+    assert [e for e in mode_events(later) if e["t_s"] > switch[0]["t_s"]] == []
+    assert later["autopilot"]["mode"] == "POSCTL"
+    assert later["autopilot"]["setpoints"] == at_exit["autopilot"]["setpoints"]
+    offboard_before = at_exit["autopilot"]["setpoints"]["in_offboard"]
+    # The app's side: released at once, and not one commanding tick after the release.
+    ticks = app.ticks()
+    release = next(i for i, t in enumerate(ticks) if t["action"] == "release")
+    assert ticks[release]["mode"] == "POSCTL"
+    assert all(t["setpoint"] is None for t in ticks[release + 1 :])
+    summary = app.summary()
+    assert summary["outcome"] == "aborted_safe" and "pilot" in summary["reason"], summary
+    last_sp = later["autopilot"]["setpoints"]["last_t_s"]
+    print(
+        f"pilot: POSCTL at {switch[0]['t_s']:.2f} s sim, last setpoint at {last_sp:.2f} s sim "
+        f"(MAVSDK resends until the app exits), {offboard_before} followed in offboard"
+    )
+    # The pilot brings it home; the flight must end disarmed.
+    stub.post_fault({"kind": "pilot_mode", "mode": "RTL"})
+    snap = wait_stub(stub, "disarmed after RTL", disarmed, 60)
+    assert snap["outcome"] == "touchdown_pad"
+    assert snap["autopilot"]["setpoints"]["in_offboard"] == offboard_before
+
+
+@pytest.mark.timeout(150)
+def test_sigint_mid_descent_leaves_the_vehicle_safe(
+    tmp_path: Path, stub_factory: StubFactory
+) -> None:
+    stub = stub_factory(camera=True, sets=STUB_SETS)
+    with fly(tmp_path, stub) as app:
+        app.wait_tick("a descent below 4 m", descending_below(4.0), 90)
+        app.proc.send_signal(signal.SIGINT)
+        code = app.wait_exit(APP_STOP_S)
+    assert code == 3, app.output()[-3000:]
+    safe = [e for e in app.events() if e["kind"] == "safe_state"]
+    assert len(safe) == 1 and safe[0]["reason"] == "stopped by signal", safe
+    action = safe[0]["action"]
+    assert action in ("return", "land"), safe  # in the air: return; over the deck: land
+    snap = wait_stub(stub, "disarmed", disarmed, 60)
+    assert_safe_end(snap)
+    wanted = {"return": "AUTO_RTL", "land": "AUTO_LAND"}[action]
+    assert any(e["mode"] == wanted for e in mode_events(snap)), mode_events(snap)
+    if action == "return":
+        assert snap["outcome"] == "touchdown_pad"
+    assert app.summary()["outcome"] == "aborted_safe"
+
+
+@pytest.mark.timeout(180)
+def test_link_loss_mid_descent_ends_safe(tmp_path: Path, stub_factory: StubFactory) -> None:
+    """Nothing passes either way for 7 s. The autopilot is set up as the preflight asks
+    (``NAV_DLL_ACT`` 2: return on data-link loss after ``COM_DL_LOSS_T`` 5 s, the smallest PX4
+    accepts); its offboard-loss failsafe (``COM_OF_LOSS_T`` 1 s → ``COM_OBL_RC_ACT`` 0,
+    position hold) acts first. The app notices the loss (HOLD), its commands time out, and its
+    shutdown RETURN too; 7 s puts the link's return inside the app's old HOLD fallback, which
+    used to override the autopilot's RTL with a hover before exiting (fixed in mission.py).
+    The vehicle must never be taken back to OFFBOARD, nor weakened once it returns."""
+    stub = stub_factory(
+        camera=True,
+        sets={**STUB_SETS, "params.NAV_DLL_ACT": "2", "params.COM_DL_LOSS_T": "5"},
+    )
+    with fly(tmp_path, stub) as app:
+        app.wait_tick("a descent below 4.5 m", descending_below(4.5), 90)
+        stub.post_fault({"kind": "link_cut", "duration_s": 7.0})
+        code = app.wait_exit(90)
+        snap = wait_stub(stub, "disarmed", disarmed, 60)
+    assert code == 3, app.output()[-3000:]
+    assert_safe_end(snap)
+    assert snap["outcome"] == "touchdown_pad"
+    cut_t = next(e["t_s"] for e in snap["events"] if e["kind"] == "fault")
+    after = [e["mode"] for e in mode_events(snap) if e["t_s"] >= cut_t]
+    assert after and after[0] in ("POSCTL", "AUTO_LOITER"), after  # offboard loss: hold
+    assert "OFFBOARD" not in after, after
+    assert "AUTO_RTL" in after, after
+    returning = after[after.index("AUTO_RTL") :]
+    assert set(returning) <= {"AUTO_RTL", "AUTO_LAND"}, f"weakened after the return: {after}"
+    ticks = app.ticks()
+    assert any(t["rule"] == "link" for t in ticks), "the app noticed the link loss"
+    print(f"link loss: exit {code}, {snap['outcome']}, modes after the cut {after}")
+
+
+# -- check, and a bad config -------------------------------------------------------------------
+@pytest.mark.timeout(60)
+def test_check_passes_against_a_healthy_stub(tmp_path: Path, stub_factory: StubFactory) -> None:
+    stub = stub_factory(camera=True)
+    with flightapp(tmp_path, "check", f"udpin://127.0.0.1:{stub.port}", stub.camera_url) as app:
+        code = app.wait_exit(45)
+    assert code == 0, app.output()[-3000:]
+    assert "check passed" in app.output()
+    snap = stub.snapshot()
+    assert snap["outcome"] == "never_flew" and not snap["armed"]
+    checks = [e for e in app.events() if e["kind"] == "check"]
+    assert [e["result"] for e in checks] == ["passed"]
+    assert not any(e["kind"] == "phase" and e["to"] == "arm" for e in app.events())
+
+
+@pytest.mark.timeout(90)
+def test_check_and_land_refuse_an_unhealthy_autopilot(
+    tmp_path: Path, stub_factory: StubFactory
+) -> None:
+    stub = stub_factory(
+        camera=True, sets={"faults": "[{at_s: 0, kind: position_loss, duration_s: 60}]"}
+    )
+    for command in ("check", "land"):
+        with flightapp(
+            tmp_path,
+            command,
+            f"udpin://127.0.0.1:{stub.port}",
+            stub.camera_url,
+            {"vehicle.health_timeout_s": "3"},
+            name=command,
+        ) as app:
+            code = app.wait_exit(45)
+        assert code == 4, app.output()[-3000:]
+        # check: a "refused" event; land: the mission's own result (and summary) says refused
+        refused = [
+            e
+            for e in app.events()
+            if e["kind"] == "refused" or (e["kind"] == "result" and e["outcome"] == "refused")
+        ]
+        assert len(refused) == 1 and "health" in refused[0]["reason"], app.events()
+        assert not any(e["kind"] == "phase" and e["to"] == "arm" for e in app.events())
+    snap = stub.snapshot()
+    assert snap["outcome"] == "never_flew" and not snap["armed"]
+    assert not any(e["kind"] == "armed" for e in snap["events"])
+
+
+@pytest.mark.parametrize(
+    ("key", "value", "named"),
+    [
+        ("mission.control_rate_hz", "5", "mission.control_rate_hz"),
+        ("safety.fence_radius_m", "-1", "fence_radius_m"),
+        ("mission.takeof_alt_m", "6", "takeof_alt_m"),
+    ],
+)
+@pytest.mark.timeout(60)
+def test_land_with_a_bad_config_exits_2_without_connecting(
+    tmp_path: Path, key: str, value: str, named: str
+) -> None:
+    """The vehicle URL points at a socket of ours: a connection attempt would send to it."""
+    port = free_udp_port()
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as listener:
+        listener.bind(("127.0.0.1", port))
+        listener.settimeout(1.0)
+        with flightapp(tmp_path, "land", f"udpout://127.0.0.1:{port}", None, {key: value}) as app:
+            code = app.wait_exit(45)
+        assert code == 2, app.output()
+        assert named in app.output()
+        assert not app.log_root.exists(), "no flight log: nothing was started"
+        with pytest.raises(TimeoutError):
+            listener.recv(65535)
