@@ -1,0 +1,205 @@
+"""``flightapp train``, ``flightapp export`` and ``flightapp evaluate``.
+
+``flightapp/cli.py`` wires these in with ``add_parsers(subparsers)`` and ``run(args)``; the module
+also runs on its own (``python -m flightapp.policy.cli train ...``). torch is imported only by
+``train`` and ``export``; ``evaluate`` runs the ONNX actor on onnxruntime.
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime
+import json
+import os
+import platform
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+EXIT_OK = 0
+EXIT_USAGE = 2
+DEFAULT_MODEL = Path("models/actor.onnx")
+DEFAULT_BASELINE = Path("configs/baseline.yaml")
+
+
+def _overrides(pairs: Sequence[str]) -> dict[str, Any]:
+    out = {}
+    for kv in pairs:
+        if "=" not in kv:
+            raise ValueError(f"--set {kv!r}: expected KEY=VALUE")
+        key, value = kv.split("=", 1)
+        out[key] = yaml.safe_load(value)
+    return out
+
+
+def add_parsers(subparsers: Any) -> None:
+    """Add ``train``, ``export`` and ``evaluate`` to an argparse sub-parser set."""
+    tr = subparsers.add_parser("train", help="train the landing actor (needs the train extra)")
+    tr.add_argument("--config", type=Path, default=Path("configs/train.yaml"))
+    tr.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+    tr.add_argument("--ship", action="store_true", help="copy the result to models/actor.*")
+
+    ex = subparsers.add_parser("export", help="export an SB3 checkpoint to ONNX + metadata")
+    ex.add_argument("checkpoint", type=Path)
+    ex.add_argument("--config", type=Path, default=Path("configs/train.yaml"))
+    ex.add_argument("--out", type=Path, default=DEFAULT_MODEL)
+
+    ev = subparsers.add_parser("evaluate", help="the paper's protocol: actor vs P-controller")
+    ev.add_argument("--model", type=Path, default=DEFAULT_MODEL)
+    ev.add_argument("--baseline", type=Path, default=DEFAULT_BASELINE)
+    ev.add_argument("--mode", choices=("pixels", "fast"), default="pixels")
+    ev.add_argument("--tests", type=int, default=100)
+    ev.add_argument("--attempts", type=int, default=10)
+    ev.add_argument("--seed", type=int, default=2026)
+    ev.add_argument(
+        "--scenario",
+        action="append",
+        default=[],
+        help="paper, 'boat 0.5 m/s', 'boat 1 m/s', 'boat 2 m/s' (default: all)",
+    )
+    ev.add_argument("--controller", choices=("both", "actor", "p"), default="both")
+    ev.add_argument("--out", type=Path, default=Path("out/evaluation.json"))
+    ev.add_argument("--markdown", type=Path, help="also write the tables as Markdown here")
+    ev.add_argument(
+        "--tune-baseline",
+        action="store_true",
+        help="grid-search the P-controller's gains (fast mode) instead, print the table",
+    )
+
+
+def run(args: argparse.Namespace) -> int:
+    try:
+        if args.command == "train":
+            return _train(args)
+        if args.command == "export":
+            return _export(args)
+        if args.command == "evaluate":
+            return _evaluate(args)
+    except (ValueError, OSError) as e:
+        print(f"flightapp {args.command}: {e}", file=sys.stderr)
+        return EXIT_USAGE
+    raise AssertionError(f"unhandled command {args.command!r}")
+
+
+def _train(args: argparse.Namespace) -> int:
+    import shutil
+
+    from flightapp.policy.train import train
+    from flightapp.policy.train_config import load_train_config
+
+    cfg = load_train_config(args.config, _overrides(args.set))
+    train(cfg)
+    if args.ship:
+        out = Path(cfg.out_dir)
+        DEFAULT_MODEL.parent.mkdir(parents=True, exist_ok=True)
+        for name in ("actor.onnx", "actor.json"):
+            shutil.copy(out / name, DEFAULT_MODEL.parent / name)
+        print(f"shipped {DEFAULT_MODEL}")
+    return EXIT_OK
+
+
+def _export(args: argparse.Namespace) -> int:
+    from flightapp.policy.export import export_checkpoint
+    from flightapp.policy.train_config import load_train_config
+
+    path = export_checkpoint(args.checkpoint, load_train_config(args.config), args.out)
+    print(f"wrote {path} and {path.with_suffix('.json')}")
+    return EXIT_OK
+
+
+def load_gains(path: Path) -> Any:
+    from flightapp.policy.baseline import PGains
+
+    data = yaml.safe_load(path.read_text()) or {}
+    return PGains(**data.get("gains", {}))
+
+
+def _evaluate(args: argparse.Namespace) -> int:
+    from flightapp.policy.actor import OnnxActor
+    from flightapp.policy.evaluation import (
+        SCENARIOS,
+        actor_env_config,
+        make_baseline,
+        run_protocol,
+        scenario_env,
+        summarise,
+        table_i_markdown,
+    )
+
+    actor = OnnxActor.load(args.model)
+    base = actor_env_config(actor)
+    if args.tune_baseline:
+        return _tune(base, args)
+    gains = load_gains(args.baseline)
+    scenarios = args.scenario or list(SCENARIOS)
+    report: dict[str, Any] = {
+        "date_utc": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
+        "machine": f"{platform.machine()}, {os.cpu_count()} cpus, "
+        f"python {platform.python_version()}",
+        "mode": args.mode,
+        "tests": args.tests,
+        "attempts": args.attempts,
+        "seed": args.seed,
+        "model": str(args.model),
+        "model_sha256": actor.meta.sha256,
+        "baseline_gains": vars(gains),
+        "results": {},
+    }
+    for name in scenarios:
+        if name not in SCENARIOS:
+            raise ValueError(f"--scenario {name!r}: known scenarios are {sorted(SCENARIOS)}")
+        cfg = scenario_env(base, name, args.mode)
+        controllers: dict[str, Any] = {}
+        if args.controller in ("both", "actor"):
+            controllers["actor"] = actor
+        if args.controller in ("both", "p"):
+            controllers["p-controller"] = make_baseline(cfg, gains)
+        for label, ctrl in controllers.items():
+            print(f"== {name} / {label} ({args.mode}, {args.tests} tests)", flush=True)
+            results = run_protocol(ctrl, cfg, args.tests, args.attempts, args.seed, progress=True)
+            summary = summarise(results)
+            report["results"][f"{name} / {label}"] = {"summary": summary, "tests": results}
+            print(json.dumps({k: v for k, v in summary.items() if k != "table_i"}))
+            print(table_i_markdown(summary), flush=True)
+            args.out.parent.mkdir(parents=True, exist_ok=True)
+            args.out.write_text(json.dumps(report, indent=1))
+    print(f"wrote {args.out}")
+    if args.markdown:
+        from flightapp.policy.evaluation import report_markdown
+
+        args.markdown.parent.mkdir(parents=True, exist_ok=True)
+        args.markdown.write_text(report_markdown(report))
+        print(f"wrote {args.markdown}")
+    return EXIT_OK
+
+
+def _tune(base: Any, args: argparse.Namespace) -> int:
+    from flightapp.policy.evaluation import scenario_env, tune_baseline
+
+    kps, kds = (0.3, 0.5, 0.8, 1.2, 1.8, 2.5), (0.0, 0.1, 0.2)
+    rows: list[dict[str, Any]] = []
+    for name in args.scenario or ["paper", "boat 1 m/s"]:
+        cfg = scenario_env(base, name, "fast")
+        for r in tune_baseline(cfg, kps, kds, args.tests, args.seed):
+            rows.append({"scenario": name, **r})
+    print("| scenario | kp (1/s) | kd | success % (3 attempts) | first attempt % |")
+    print("|---|---:|---:|---:|---:|")
+    for r in rows:
+        print(
+            f"| {r['scenario']} | {r['kp']} | {r['kd']} | {r['success_pct']:.0f} "
+            f"| {r['first_attempt_pct']:.0f} |"
+        )
+    return EXIT_OK
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="flightapp", description=__doc__.splitlines()[0])
+    add_parsers(parser.add_subparsers(dest="command", required=True))
+    return run(parser.parse_args(argv))
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

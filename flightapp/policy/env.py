@@ -1,0 +1,369 @@
+"""Gymnasium environment: land on the boat with one downward camera, on the shared world.
+
+The physics is ``sitl_stub.world.World`` (the same world the MAVLink stub flies); this module only
+places the boat, turns actions into velocity commands, asks what the detector would see, and
+scores. The observation and the action scaling are the shared ones of ``observation.py``.
+
+Two observation modes:
+
+- ``pixels``: every step the camera frame is rendered (``sitl_stub.render.Renderer``) and the real
+  detector (``flightapp.vision.detector.BoatDetector``) runs on it: faithful to the paper.
+- ``fast``: the true boat position is projected through the (tilted) camera and passed through the
+  detector's measured error model (dropouts, noise, outliers; ``flightapp.vision.error_model``).
+
+One step (``control_period_s``): the action [-1, 1]² is scaled to a
+horizontal velocity in the level body frame, the descent rate is constant, and the world advances
+in substeps of at most ``max_substep_s``; the command reaches the vehicle ``latency_s`` late.
+
+Episode (the paper's rules; ``terminated`` vs ``truncated`` as Gymnasium defines them):
+
+- ``terminated``: the vehicle touched down (on the deck: success, +250; elsewhere: lost, -10) or
+  the boat was lost (no detection for more than ``lost_after_s``: -10).
+- ``truncated``: ``max_steps`` steps (the paper: 1000 in training, 2000 in evaluation).
+
+Boat placement: phase 1, one fixed position; phase 2, uniform within ±``boat_range_m`` north and
+east of the vehicle with a uniform random heading (the paper's two training phases). ``reset``
+``options`` can fix ``boat_ne_m``, ``boat_heading_rad``, ``boat_speed_m_s`` and ``world_seed``.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any, Protocol
+
+import gymnasium as gym
+import numpy as np
+from numpy.typing import NDArray
+
+from flightapp.policy.interface import HorizontalVelocity
+from flightapp.policy.observation import ActionScaling, ObservationBuilder, get_layout
+from flightapp.policy.reward import LOST_D_PX, RewardKind, reward
+from flightapp.vision.detection import Detection
+from flightapp.vision.error_model import DetectorErrorModel
+from sitl_stub.boat import BoatMotion, BoatParams, initial_boat
+from sitl_stub.camera_model import CameraParams
+from sitl_stub.render import GroundTruth, frame_inputs, ground_truth
+from sitl_stub.vehicle import initial_vehicle
+from sitl_stub.wind import WindParams
+from sitl_stub.world import Contact, PadParams, World, WorldParams
+
+
+class ErrorModel(Protocol):
+    """What the fast mode needs of ``flightapp.vision.error_model.DetectorErrorModel``."""
+
+    @property
+    def latency_s(self) -> float: ...
+
+    def simulate(
+        self,
+        dx_px: float,
+        dy_px: float,
+        visible_fraction: float,
+        height_m: float,
+        image_w_px: int,
+        image_h_px: int,
+        rng: np.random.Generator,
+    ) -> tuple[float, float] | None: ...
+
+
+class Detector(Protocol):
+    def detect(self, image: NDArray[np.uint8]) -> Detection | None: ...
+
+
+@dataclass(frozen=True)
+class EnvConfig:
+    """Everything that defines the task. Defaults: the paper's protocol on our world."""
+
+    mode: str = "fast"
+    """"fast" (error model) or "pixels" (render + the real detector)."""
+    layout: str = "v1"
+    """Observation layout version (observation.LAYOUTS)."""
+    max_speed_m_s: float = 0.25
+    """Action scale per axis (the paper: 0.25 m/s)."""
+    max_delta: float = 0.0
+    """0: absolute actions (the paper); > 0: incremental (observation.ActionScaling)."""
+    descent_m_s: float = 0.3
+    """Constant descent rate (the mission's default)."""
+    control_period_s: float = 0.05
+    max_substep_s: float = 0.02
+    start_altitude_m: float = 10.0
+    """Start height above the water (the mission's search altitude)."""
+    boat_range_m: float = 4.0
+    """Phase 2: boat within ±this north and east of the vehicle (the paper: 4 m)."""
+    phase: int = 2
+    fixed_boat_ne_m: tuple[float, float] = (2.5, -2.0)
+    fixed_boat_heading_deg: float = 30.0
+    max_steps: int = 1000
+    reward: str = "paper"
+    reward_on_truth: bool = False
+    """Compute the reward's d from the true boat position instead of the detection (a training
+    aid: the per-frame detector noise is as large as one step's progress; rewards are not needed
+    in flight). False: the paper's d, from the detector."""
+    lost_after_s: float = 0.5
+    """The boat is lost after this long without a detection (0: at the first miss, as in the
+    paper; the measured detector misses a few % of single frames, so 0 would end most episodes)."""
+    blind_below_m: float = 1.5
+    """Final approach: below this height (rangefinder) a missing detection does not lose the
+    boat; the last offsets are held down to the deck (ArduPilot's PLND_ALT_MIN idea)."""
+    boat_speed_m_s: tuple[float, float] = (0.0, 0.0)
+    """Boat speed, uniform in this range per episode (straight course; 0 = static)."""
+    sea_state: tuple[int, int] = (1, 1)
+    """Douglas sea state, uniform integer in this range per episode."""
+    wind_speed_m_s: tuple[float, float] = (0.0, 0.0)
+    gust_sigma_m_s: float = 0.0
+    extra_latency_s: float = 0.0
+    """Added to the detector's processing time (frame age, transport) as command delay."""
+    image_w_px: int = 640
+    image_h_px: int = 480
+    hfov_deg: float = 90.0
+    camera_fps: float = 20.0
+    """Pixels mode: frames per second the detector sees (it needs consecutive frames close in
+    time: its flicker test fails on frames 0.1 s apart); the observation uses the newest."""
+    render_noise: bool = True
+    """Pixels mode: sensor noise, glints and lighting (False: RenderParams.clean())."""
+
+    def __post_init__(self) -> None:
+        if self.mode not in ("fast", "pixels"):
+            raise ValueError(f"EnvConfig.mode: {self.mode!r}, expected 'fast' or 'pixels'")
+        get_layout(self.layout)
+        RewardKind(self.reward)
+        if self.phase not in (1, 2):
+            raise ValueError(f"EnvConfig.phase: {self.phase!r}, expected 1 or 2")
+        for name in ("control_period_s", "max_substep_s", "descent_m_s", "start_altitude_m"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"EnvConfig.{name}: {getattr(self, name)!r} must be > 0")
+
+    @property
+    def frames_per_step(self) -> int:
+        return max(1, math.ceil(self.control_period_s * self.camera_fps - 1e-9))
+
+    @property
+    def max_missed(self) -> int:
+        return round(self.lost_after_s / self.control_period_s)
+
+
+@dataclass
+class Placement:
+    """One test's initial condition (drawn by ``reset`` or given in its options)."""
+
+    boat_ne_m: tuple[float, float]
+    boat_heading_rad: float
+    boat_speed_m_s: float
+    world_seed: int
+    sea_state: int = 1
+    wind_speed_m_s: float = 0.0
+    wind_from_deg: float = 0.0
+    extra: dict[str, Any] = field(default_factory=dict)
+
+
+def default_detector() -> Detector:
+    """The product's detector (pixels mode); imported only when pixels mode is used."""
+    from flightapp.vision.detector import BoatDetector, DetectorParams
+
+    return BoatDetector(DetectorParams())
+
+
+class LandingEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
+    metadata = {"render_modes": []}  # noqa: RUF012 - Gymnasium's convention
+
+    def __init__(
+        self,
+        config: EnvConfig | None = None,
+        error_model: ErrorModel | None = None,
+        detector_factory: Callable[[], Detector] | None = None,
+    ) -> None:
+        self.config = c = config or EnvConfig()
+        self.error_model: ErrorModel = error_model or DetectorErrorModel.load()
+        self.detector_factory = detector_factory or default_detector
+        self.scaling = ActionScaling(c.max_speed_m_s, c.max_delta)
+        self.camera = CameraParams(c.image_w_px, c.image_h_px, c.hfov_deg)
+        self.builder = ObservationBuilder(
+            get_layout(c.layout), c.image_w_px, c.image_h_px, c.max_missed, c.blind_below_m
+        )
+        low, high = self.builder.low, self.builder.high
+        self.observation_space = gym.spaces.Box(low, high, dtype=np.float32)
+        self.action_space = gym.spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
+        self.latency_s = self.error_model.latency_s + c.extra_latency_s
+        self.phase = c.phase
+        self.world: World | None = None
+
+    # -- episode -------------------------------------------------------------------------------
+    def draw_placement(self) -> Placement:
+        c, rng = self.config, self.np_random
+        if self.phase == 1:
+            ne, heading = c.fixed_boat_ne_m, math.radians(c.fixed_boat_heading_deg)
+        else:
+            r = c.boat_range_m
+            ne = (float(rng.uniform(-r, r)), float(rng.uniform(-r, r)))
+            heading = float(rng.uniform(0.0, 2 * math.pi))
+        return Placement(
+            boat_ne_m=ne,
+            boat_heading_rad=heading,
+            boat_speed_m_s=float(rng.uniform(*c.boat_speed_m_s)),
+            world_seed=int(rng.integers(0, 2**31 - 1)),
+            sea_state=int(rng.integers(c.sea_state[0], c.sea_state[1] + 1)),
+            wind_speed_m_s=float(rng.uniform(*c.wind_speed_m_s)),
+            wind_from_deg=float(rng.uniform(0.0, 360.0)),
+        )
+
+    def _build_world(self, p: Placement) -> World:
+        c = self.config
+        motion = BoatMotion.STRAIGHT if p.boat_speed_m_s > 0 else BoatMotion.STATIC
+        boat = BoatParams(motion=motion, speed_m_s=p.boat_speed_m_s, sea_state=p.sea_state)
+        params = WorldParams(
+            boat=boat,
+            wind=WindParams(p.wind_speed_m_s, p.wind_from_deg, c.gust_sigma_m_s),
+            camera=self.camera,
+            pad=PadParams(north_m=1e4, east_m=1e4),  # no launch pad under the test
+            seed=p.world_seed,
+        )
+        vehicle = initial_vehicle((0.0, 0.0, -c.start_altitude_m), 0.0)
+        return World(params, vehicle, initial_boat(boat, *p.boat_ne_m, p.boat_heading_rad))
+
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[NDArray[np.float32], dict[str, Any]]:
+        super().reset(seed=seed)
+        placement = (options or {}).get("placement") or self.draw_placement()
+        self.placement = placement
+        self.world = self._build_world(placement)
+        self._commands: list[tuple[float, NDArray[np.float64]]] = [(-1.0, np.zeros(3))]
+        self.builder.reset()
+        self.steps, self.prev_d_px = 0, None
+        self.speed_sum = 0.0
+        if self.config.mode == "pixels":
+            from sitl_stub.render import Renderer, RenderParams
+
+            rp = RenderParams() if self.config.render_noise else RenderParams.clean()
+            self._renderer = Renderer(self.camera, self.world.params.boat, rp, placement.world_seed)
+            self._detector = self.detector_factory()
+        # Acquire: hover until the detector reports the boat (a stateful detector needs frames).
+        obs, detection = None, None
+        for _ in range(20):
+            detection = self._detect()
+            obs = self.builder.observe(detection, self.height_m())
+            if obs is not None:
+                break
+            self._advance(np.zeros(3))
+        if obs is None:
+            obs = np.zeros(self.builder.layout.dim, np.float32)
+        self.prev_d_px = self._d_px(obs)
+        if self.config.reward_on_truth:
+            t = self.truth()
+            self.prev_d_px = math.hypot(t.dx_px, t.dy_px)
+        self._obs = obs
+        return obs, self._info(detection, None)
+
+    def step(
+        self, action: NDArray[np.float32]
+    ) -> tuple[NDArray[np.float32], float, bool, bool, dict[str, Any]]:
+        assert self.world is not None, "call reset() first"
+        c, w = self.config, self.world
+        a = self.scaling.command(action, self.builder.last_action)
+        if not self.builder.fresh:  # the observation was held: hold the command (as in flight)
+            a = self.builder.held_action()
+        change = float(np.abs(a - self.builder.last_action).sum())
+        self.builder.record_action(a)
+        v = self.scaling.to_velocity(a)
+        yaw = float(w.vehicle.yaw_rad)
+        cy, sy = math.cos(yaw), math.sin(yaw)
+        north = cy * v.forward_m_s - sy * v.right_m_s
+        east = sy * v.forward_m_s + cy * v.right_m_s
+        self._advance(np.array([north, east, c.descent_m_s]))
+        self.steps += 1
+        self.speed_sum += math.hypot(v.forward_m_s, v.right_m_s)
+        detection: Detection | None = None
+        outcome = None
+        if w.contact != Contact.AIR:
+            td = w.touchdowns[-1]
+            outcome = "deck" if td.on_deck else f"touchdown_{td.surface.value}"
+            obs, d_px = self._last_obs(), 0.0 if td.on_deck else LOST_D_PX
+        else:
+            detection = self._detect()
+            seen = self.builder.observe(detection, self.height_m())
+            if seen is None:
+                outcome, obs, d_px = "lost", self._last_obs(), LOST_D_PX
+            else:
+                obs, d_px = seen, self._d_px(seen)
+                if c.reward_on_truth:
+                    t = self.truth()
+                    d_px = math.hypot(t.dx_px, t.dy_px)
+        landed = outcome == "deck"
+        kind = RewardKind(c.reward)
+        r = reward(kind, d_px, self.prev_d_px, landed, c.image_w_px / 2, change)
+        self.prev_d_px = d_px
+        self._obs = obs
+        terminated = outcome is not None
+        truncated = not terminated and self.steps >= c.max_steps
+        info = self._info(detection, outcome)
+        return obs, float(r), terminated, truncated, info
+
+    def action_for(self, velocity: HorizontalVelocity) -> NDArray[np.float32]:
+        """The action that makes this step command ``velocity`` (for Controller-driven runs)."""
+        return self.scaling.to_action(velocity, self.builder.last_action)
+
+    # -- helpers ---------------------------------------------------------------------------------
+    def _advance(self, cmd_ned: NDArray[np.float64]) -> None:
+        """One control period; the command takes effect ``latency_s`` after it was issued."""
+        assert self.world is not None
+        c, w = self.config, self.world
+        self._commands.append((w.t_s, cmd_ned))
+        frames = c.frames_per_step
+        per_frame = max(1, math.ceil(c.control_period_s / frames / c.max_substep_s - 1e-9))
+        dt = c.control_period_s / (frames * per_frame)
+        for frame in range(frames):
+            for _ in range(per_frame):
+                due = w.t_s - self.latency_s + 1e-9
+                while len(self._commands) > 1 and self._commands[1][0] <= due:
+                    self._commands.pop(0)
+                w.step(dt, self._commands[0][1], None, True)
+                if w.contact != Contact.AIR:
+                    return
+            if c.mode == "pixels" and frame < frames - 1:
+                self._detect()  # the detector sees every frame; the step uses the newest
+
+    def truth(self) -> GroundTruth:
+        assert self.world is not None
+        return ground_truth(self.camera, self.world.params.boat, frame_inputs(self.world))
+
+    def _detect(self) -> Detection | None:
+        c, w = self.config, self.world
+        assert w is not None
+        if c.mode == "pixels":
+            return self._detector.detect(self._renderer.render(frame_inputs(w)))
+        t = self.truth()
+        vis = t.visible_fraction if t.in_front else 0.0
+        seen = self.error_model.simulate(
+            t.dx_px, t.dy_px, vis, t.height_above_deck_m, c.image_w_px, c.image_h_px, self.np_random
+        )
+        if seen is None:
+            return None
+        return Detection(seen[0], seen[1], 0.0, 1.0, c.image_w_px, c.image_h_px)
+
+    def height_m(self) -> float:
+        """What a downward rangefinder reads: height above the surface below (m)."""
+        assert self.world is not None
+        return self.world.height_above_surface_m()
+
+    def _d_px(self, obs: NDArray[np.float32]) -> float:
+        return float(math.hypot(obs[0], obs[1]) * self.config.image_w_px / 2)
+
+    def _last_obs(self) -> NDArray[np.float32]:
+        return self._obs
+
+    def _info(self, detection: Detection | None, outcome: str | None) -> dict[str, Any]:
+        assert self.world is not None
+        w = self.world
+        info: dict[str, Any] = {
+            "detection": detection,
+            "height_m": self.height_m(),
+            "t_s": w.t_s,
+            "outcome": outcome,
+            "is_success": outcome == "deck",
+            "mean_speed_m_s": self.speed_sum / max(self.steps, 1),
+        }
+        if outcome is not None and outcome.startswith(("deck", "touchdown")):
+            info["touchdown_error_m"] = w.touchdowns[-1].error_m
+        return info

@@ -1,0 +1,271 @@
+"""The paper's evaluation protocol, in-process on the shared world, for any ``Controller``.
+
+Protocol (the paper's "Assessment"): ``tests`` tests; in each, the boat is placed at random within
+±4 m of the vehicle in x and y with a random heading; up to ``attempts`` (10) landing attempts,
+each a restart of the simulation from the same placement with a new world seed (the paper: "only
+the simulation is restarted"); an attempt is an episode of at most 2000 steps. Table I counts the
+attempt that landed (0 = never). Success is a touchdown on the deck (world ground truth). The
+learned actor and the P-controller are run on the same placements and seeds.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import statistics
+import time
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from flightapp.policy.actor import OnnxActor
+from flightapp.policy.baseline import PController, PGains
+from flightapp.policy.env import EnvConfig, LandingEnv, Placement
+from flightapp.policy.interface import Controller
+from flightapp.policy.observation import ActionScaling
+
+
+def _scenario(speed: float, sea: int, wind: float, gust: float) -> dict[str, Any]:
+    return {
+        "boat_speed_m_s": speed,
+        "sea_state": sea,
+        "wind_speed_m_s": wind,
+        "gust_sigma_m_s": gust,
+    }
+
+
+SCENARIOS: dict[str, dict[str, Any]] = {
+    "paper": _scenario(0.0, 1, 0.0, 0.0),
+    "boat 0.5 m/s": _scenario(0.5, 3, 4.0, 0.8),
+    "boat 1 m/s": _scenario(1.0, 3, 4.0, 0.8),
+    "boat 2 m/s": _scenario(2.0, 3, 4.0, 0.8),
+}
+"""Moving-boat scenarios: sea state 3, 4 m/s wind with 0.8 m/s gusts (configs/sim/moving_boat)."""
+
+
+def scenario_env(base: EnvConfig, scenario: str, mode: str, max_steps: int = 2000) -> EnvConfig:
+    s = SCENARIOS[scenario]
+    v, ss, wind = s["boat_speed_m_s"], s["sea_state"], s["wind_speed_m_s"]
+    return dataclasses.replace(
+        base,
+        mode=mode,
+        phase=2,
+        max_steps=max_steps,
+        boat_speed_m_s=(v, v),
+        sea_state=(ss, ss),
+        wind_speed_m_s=(wind, wind),
+        gust_sigma_m_s=s["gust_sigma_m_s"],
+    )
+
+
+def placements(cfg: EnvConfig, tests: int, seed: int) -> list[Placement]:
+    """The tests' boat placements: the same for every controller given the seed."""
+    out = []
+    for i in range(tests):
+        rng = np.random.default_rng([seed, i])
+        r = cfg.boat_range_m
+        out.append(
+            Placement(
+                boat_ne_m=(float(rng.uniform(-r, r)), float(rng.uniform(-r, r))),
+                boat_heading_rad=float(rng.uniform(0, 2 * math.pi)),
+                boat_speed_m_s=cfg.boat_speed_m_s[0],
+                world_seed=0,
+                sea_state=cfg.sea_state[0],
+                wind_speed_m_s=cfg.wind_speed_m_s[0],
+                wind_from_deg=float(rng.uniform(0, 360)),
+            )
+        )
+    return out
+
+
+def run_attempt(
+    env: LandingEnv, controller: Controller, placement: Placement, seed: int
+) -> dict[str, Any]:
+    """Fly one episode; returns the outcome judged on the world's ground truth."""
+    controller.reset()
+    _, info = env.reset(seed=seed, options={"placement": placement})
+    while True:
+        v = controller.act(info["detection"], info["height_m"])
+        _, _, terminated, truncated, info = env.step(env.action_for(v))
+        if terminated or truncated:
+            break
+    return {
+        "success": bool(info["is_success"]),
+        "outcome": info["outcome"] or "timeout",
+        "t_s": round(float(info["t_s"]), 2),
+        "error_m": info.get("touchdown_error_m"),
+    }
+
+
+def run_protocol(
+    controller: Controller,
+    cfg: EnvConfig,
+    tests: int = 100,
+    attempts: int = 10,
+    seed: int = 0,
+    env_factory: Callable[[EnvConfig], LandingEnv] = LandingEnv,
+    progress: bool = False,
+) -> list[dict[str, Any]]:
+    env = env_factory(cfg)
+    results = []
+    t0 = time.monotonic()
+    for i, base in enumerate(placements(cfg, tests, seed)):
+        tries = []
+        for k in range(attempts):
+            p = dataclasses.replace(
+                base, world_seed=int(np.random.default_rng([seed, i, k]).integers(2**31))
+            )
+            tries.append(run_attempt(env, controller, p, seed=seed * 100_003 + i * 101 + k))
+            if tries[-1]["success"]:
+                break
+        landed = tries[-1]["success"]
+        results.append(
+            {
+                "test": i,
+                "attempts": len(tries) if landed else 0,
+                "time_s": tries[-1]["t_s"] if landed else None,
+                "total_time_s": round(sum(t["t_s"] for t in tries), 2),
+                "error_m": tries[-1]["error_m"] if landed else None,
+                "outcomes": [t["outcome"] for t in tries],
+            }
+        )
+        if progress and (i + 1) % 10 == 0:
+            print(
+                f"  {controller.name}: {i + 1}/{tests} tests, {time.monotonic() - t0:.0f} s",
+                flush=True,
+            )
+    return results
+
+
+def summarise(results: Sequence[dict[str, Any]]) -> dict[str, Any]:
+    n = len(results)
+    landed = [r for r in results if r["attempts"] > 0]
+    times = [r["time_s"] for r in landed]
+    errors = [r["error_m"] for r in landed]
+    counts: dict[int, int] = {}
+    for r in results:
+        counts[r["attempts"]] = counts.get(r["attempts"], 0) + 1
+    return {
+        "tests": n,
+        "success_pct": 100.0 * len(landed) / n,
+        "first_attempt_pct": 100.0 * sum(r["attempts"] == 1 for r in results) / n,
+        "time_mean_s": statistics.fmean(times) if times else None,
+        "time_median_s": statistics.median(times) if times else None,
+        "error_mean_m": statistics.fmean(errors) if errors else None,
+        "error_median_m": statistics.median(errors) if errors else None,
+        "error_max_m": max(errors) if errors else None,
+        "table_i": {str(k): counts[k] for k in sorted(counts)},
+    }
+
+
+def table_i_markdown(summary: dict[str, Any]) -> str:
+    """The paper's Table I: attempts needed → relative and absolute %."""
+    n = summary["tests"]
+    lines = ["| attempts | relative % | absolute % |", "|---:|---:|---:|"]
+    for k, count in summary["table_i"].items():
+        rel = 0.0 if k == "0" else 100.0 / int(k)
+        lines.append(f"| {k} | {rel:.2f} | {100.0 * count / n:.0f} |")
+    return "\n".join(lines)
+
+
+def actor_env_config(actor: OnnxActor) -> EnvConfig:
+    """The environment the actor was trained in (from its metadata)."""
+    env = dict(actor.meta.raw["training"]["config"]["env"])
+    env = {k: tuple(v) if isinstance(v, list) else v for k, v in env.items()}
+    return EnvConfig(**env)
+
+
+def make_baseline(cfg: EnvConfig, gains: PGains) -> PController:
+    return PController(
+        gains,
+        ActionScaling(cfg.max_speed_m_s, cfg.max_delta),
+        cfg.image_w_px,
+        cfg.image_h_px,
+        cfg.hfov_deg,
+        cfg.control_period_s,
+        cfg.max_missed,
+        cfg.blind_below_m,
+    )
+
+
+def quick_evaluation(
+    onnx_path: Path, env: EnvConfig, tests: int, seed: int, attempts: int = 3
+) -> dict[str, Any]:
+    """Fast-mode paper protocol and 1 m/s boat on the final actor (``attempts`` per test, not
+    the protocol's 10: this runs after every training); figures into its metadata."""
+    from flightapp.policy.export import update_evaluation
+
+    actor = OnnxActor.load(onnx_path)
+    figures: dict[str, Any] = {}
+    for name in ("paper", "boat 1 m/s"):
+        cfg = scenario_env(env, name, "fast")
+        s = summarise(run_protocol(actor, cfg, tests=tests, attempts=attempts, seed=seed))
+        figures[f"fast {name}, {attempts} attempts"] = {
+            k: s[k] for k in ("tests", "success_pct", "first_attempt_pct", "time_median_s")
+        }
+    update_evaluation(onnx_path, figures)
+    return figures
+
+
+def tune_baseline(
+    cfg: EnvConfig, kps: Sequence[float], kds: Sequence[float], tests: int, seed: int
+) -> list[dict[str, Any]]:
+    """Grid search of the P(D) gains on the given scenario (first-attempt rate, then success)."""
+    rows = []
+    for kp in kps:
+        for kd in kds:
+            s = summarise(run_protocol(make_baseline(cfg, PGains(kp, kd)), cfg, tests, 3, seed))
+            rows.append(
+                {"kp": kp, "kd": kd, **{k: s[k] for k in ("success_pct", "first_attempt_pct")}}
+            )
+    rows.sort(key=lambda r: (-r["first_attempt_pct"], -r["success_pct"]))
+    return rows
+
+
+def save_results(path: Path, data: dict[str, Any]) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(data, indent=1))
+
+
+PAPER = {"success_pct": 85.0, "first_attempt_pct": 75.0, "time_mean_s": 30.0}
+"""The seed paper's Table I and text (AirSim, static boat, 24 h of training)."""
+
+
+def _fmt(v: Any, unit: str = "") -> str:
+    if v is None:
+        return "–"
+    return f"{v:.1f}{unit}" if isinstance(v, float) else f"{v}{unit}"
+
+
+def report_markdown(report: dict[str, Any]) -> str:
+    """Tables for docs/EVALUATION.md from an ``evaluate`` report (one row per result)."""
+    head = (
+        f"{report['mode']} mode, {report['tests']} tests × up to {report['attempts']} attempts, "
+        f"seed {report['seed']}, {report['date_utc']}, {report['machine']}, "
+        f"model sha256 {report['model_sha256'][:12]}"
+    )
+    lines = [
+        head,
+        "",
+        "| scenario / controller | success % | first attempt % | time to land mean / median (s) "
+        "| touchdown error mean / max (m) |",
+        "|---|---:|---:|---:|---:|",
+    ]
+    for name, r in report["results"].items():
+        s = r["summary"]
+        lines.append(
+            f"| {name} | {_fmt(s['success_pct'])} | {_fmt(s['first_attempt_pct'])} "
+            f"| {_fmt(s['time_mean_s'])} / {_fmt(s['time_median_s'])} "
+            f"| {_fmt(s['error_mean_m'])} / {_fmt(s['error_max_m'])} |"
+        )
+    if any(k.startswith("paper /") for k in report["results"]):
+        lines.append(
+            f"| paper (seed, AirSim) | {PAPER['success_pct']} | {PAPER['first_attempt_pct']} "
+            f"| ~{PAPER['time_mean_s']} / – | – |"
+        )
+    for name, r in report["results"].items():
+        lines += ["", f"Table I, {name}:", "", table_i_markdown(r["summary"])]
+    return "\n".join(lines) + "\n"

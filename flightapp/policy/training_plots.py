@@ -1,0 +1,108 @@
+"""The paper's training figures: moving-average reward (Fig. 4) and speeds (Fig. 5) per episode,
+and learned trajectories from the side and from above (Fig. 6). matplotlib only, no torch."""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+from pathlib import Path
+
+import numpy as np
+
+from flightapp.policy.actor import OnnxActor
+from flightapp.policy.env import EnvConfig, LandingEnv, Placement
+
+
+def moving_average(x: np.ndarray, window: int) -> np.ndarray:
+    if len(x) == 0:
+        return x
+    w = max(1, min(window, len(x)))
+    return np.convolve(x, np.ones(w) / w, mode="valid")
+
+
+def _pyplot():  # type: ignore[no-untyped-def]
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def plot_curves(episodes_csv: Path, out: Path, window: int = 20) -> Path:
+    """Figs. 4-5: moving averages of episode reward, mean speed and success, phase marked."""
+    with episodes_csv.open() as f:
+        rows = list(csv.DictReader(f))
+    plt = _pyplot()
+    fig, axes = plt.subplots(1, 3, figsize=(15, 4))
+    phase2 = next((i for i, r in enumerate(rows) if r["phase"] == "2"), None)
+    for ax, key, label in zip(
+        axes,
+        ("reward", "mean_speed_m_s", "success"),
+        ("episode reward", "mean horizontal speed (m/s)", "success rate"),
+        strict=True,
+    ):
+        y = np.array([float(r[key]) for r in rows])
+        ax.plot(y, alpha=0.25, color="C0")
+        ma = moving_average(y, window)
+        ax.plot(np.arange(len(ma)) + len(y) - len(ma), ma, color="C0")
+        if phase2 is not None:
+            ax.axvline(phase2, color="k", ls="--", lw=0.8, label="phase 2")
+            ax.legend()
+        ax.set(xlabel="episode", ylabel=label, title=f"{label} (moving average of {window})")
+        ax.grid(alpha=0.3)
+    fig.tight_layout()
+    path = out / "training_curves.png"
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+    return path
+
+
+def plot_trajectories(onnx_path: Path, env_cfg: EnvConfig, out: Path, n: int = 4) -> Path:
+    """Fig. 6: side and top views of ``n`` landings of the actor (fast mode), boat-relative."""
+    actor = OnnxActor.load(onnx_path)
+    env = LandingEnv(dataclasses.replace(env_cfg, mode="fast", phase=2, max_steps=2000))
+    plt = _pyplot()
+    fig, (side, top) = plt.subplots(1, 2, figsize=(12, 5))
+    rng = np.random.default_rng(123)
+    for i in range(n):
+        p = Placement(
+            (float(rng.uniform(-4, 4)), float(rng.uniform(-4, 4))),
+            float(rng.uniform(0, 2 * np.pi)),
+            0.0,
+            world_seed=i,
+        )
+        actor.reset()
+        _, info = env.reset(seed=i, options={"placement": p})
+        done = False
+        while not done:
+            v = actor.act(info["detection"], info["height_m"])
+            _, _, term, trunc, info = env.step(env.action_for(v))
+            done = term or trunc
+        assert env.world is not None
+        tr = env.world.track
+        n_ = np.array([t.vehicle_ned_m[0] - t.boat_ne_m[0] for t in tr])
+        e_ = np.array([t.vehicle_ned_m[1] - t.boat_ne_m[1] for t in tr])
+        alt = np.array([-t.vehicle_ned_m[2] for t in tr])
+        label = f"{info['outcome']} ({info['t_s']:.0f} s)"
+        side.plot(np.hypot(n_, e_), alt, label=label)
+        top.plot(e_, n_, label=label)
+        top.plot(e_[0], n_[0], "o", color=f"C{i}")
+    side.set(xlabel="horizontal distance to the deck centre (m)", ylabel="height (m)")
+    side.set_title("side view")
+    top.plot(0, 0, "ks", label="deck centre")
+    top.set(xlabel="east of the boat (m)", ylabel="north of the boat (m)", title="top view")
+    top.set_aspect("equal", adjustable="datalim")
+    for ax in (side, top):
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8)
+    fig.tight_layout()
+    path = out / "trajectories.png"
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+    return path
+
+
+def plot_training(episodes_csv: Path, onnx_path: Path, env_cfg: EnvConfig, out: Path) -> None:
+    plot_curves(episodes_csv, out)
+    plot_trajectories(onnx_path, env_cfg, out)
