@@ -12,6 +12,7 @@ COPY pyproject.toml README.md ./
 COPY flightapp ./flightapp
 COPY sitl_stub ./sitl_stub
 COPY configs ./configs
+COPY models ./models
 RUN python -m pip install --no-cache-dir . \
     && useradd --create-home --uid 10001 --groups dialout,video flightapp
 
