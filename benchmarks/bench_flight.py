@@ -37,7 +37,6 @@ import math
 import os
 import platform
 import signal
-import socket
 import statistics
 import subprocess
 import sys
@@ -49,9 +48,10 @@ from importlib import metadata
 from pathlib import Path
 from typing import Any
 
+from sitl_stub.ports import free_udp_port
+
 REPO = Path(__file__).resolve().parent.parent
 CONFIG = REPO / "configs" / "boat.yaml"
-RESERVED_PORTS = frozenset({14540, 14550, 14580, 18570})
 START_TIMEOUT_S = 20.0
 FLIGHT_TIMEOUT_S = 300.0
 STUB_TIME_LIMIT_S = 600.0
@@ -66,15 +66,6 @@ QUICK_APP = {
     "mission.descent_rate_m_s": "0.5",
 }
 QUICK_STUB = {"boat.north_m": "3", "boat.east_m": "2"}
-
-
-def free_udp_port() -> int:
-    while True:
-        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-            s.bind(("127.0.0.1", 0))
-            port = int(s.getsockname()[1])
-        if port not in RESERVED_PORTS:
-            return port
 
 
 def cpu_ticks(pid: int) -> int:

@@ -55,8 +55,9 @@ from mavsdk.asyncio.plugins.action import ActionAsync
 from mavsdk.asyncio.plugins.offboard import OffboardAsync, VelocityNedYaw
 from mavsdk.asyncio.plugins.telemetry import FlightMode, TelemetryAsync
 
+from sitl_stub.ports import free_udp_port
+
 REPO = Path(__file__).resolve().parent.parent
-RESERVED_PORTS = frozenset({14540, 14550, 14580, 18570})
 START_TIMEOUT_S = 20.0
 STOP_TIMEOUT_S = 5.0
 STUB_TIME_LIMIT_S = 600.0
@@ -74,13 +75,6 @@ _sysids = iter(range(100 + os.getpid() % 100, 256))
 
 
 # -- the stub process ----------------------------------------------------------------------------
-def free_udp_port() -> int:
-    while True:
-        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-            s.bind(("127.0.0.1", 0))
-            port = int(s.getsockname()[1])
-        if port not in RESERVED_PORTS:
-            return port
 
 
 @dataclass

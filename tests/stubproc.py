@@ -15,7 +15,6 @@ import itertools
 import json
 import os
 import signal
-import socket
 import subprocess
 import sys
 import time
@@ -24,7 +23,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-RESERVED_PORTS = frozenset({14540, 14550, 14580, 18570})
+from sitl_stub.ports import free_udp_port
+
 START_TIMEOUT_S = 15.0
 SNAPSHOT_TIMEOUT_S = 5.0
 STOP_TIMEOUT_S = 5.0
@@ -34,15 +34,6 @@ _sysids = itertools.count(2 + os.getpid() % 200)
 
 class StubError(RuntimeError):
     """The stub did not start, answer or stop as it should; the message carries its log."""
-
-
-def free_udp_port() -> int:
-    while True:
-        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-            s.bind(("127.0.0.1", 0))
-            port = int(s.getsockname()[1])
-        if port not in RESERVED_PORTS:
-            return port
 
 
 def next_sysid() -> int:
