@@ -206,3 +206,17 @@ def test_the_shaped_variant_never_pays_for_losing_the_boat_on_purpose() -> None:
     # action axes; its discounted sum over an endless episode (gamma 0.99) is still above -50.
     worst_step = shaped_reward(400.0, 400.0, False, 320.0, 4.0)
     assert SHAPED_LOST_REWARD < worst_step / (1 - 0.99) < 0
+
+
+@pytest.mark.timeout(180)
+def test_the_p_controller_lands_in_pixels_mode_on_the_real_detector() -> None:
+    """The CI-sized version of the pixels-mode protocol: one test of `flightapp evaluate`'s
+    (seed 2026, test 0), rendered camera and the real detector all the way down."""
+    from flightapp.policy.evaluation import make_baseline, run_protocol, scenario_env
+
+    cfg = scenario_env(
+        EnvConfig(max_speed_m_s=1.5, control_period_s=0.1, extra_latency_s=0.05), "paper", "pixels"
+    )
+    results = run_protocol(make_baseline(cfg, PGains(2.5)), cfg, tests=1, attempts=1, seed=2026)
+    assert results[0]["attempts"] == 1, results
+    assert results[0]["error_m"] < 1.6

@@ -234,10 +234,10 @@ PAPER = {"success_pct": 85.0, "first_attempt_pct": 75.0, "time_mean_s": 30.0}
 """The seed paper's Table I and text (AirSim, static boat, 24 h of training)."""
 
 
-def _fmt(v: Any, unit: str = "") -> str:
+def _fmt(v: Any, digits: int = 1) -> str:
     if v is None:
         return "–"
-    return f"{v:.1f}{unit}" if isinstance(v, float) else f"{v}{unit}"
+    return f"{v:.{digits}f}" if isinstance(v, float) else f"{v}"
 
 
 def report_markdown(report: dict[str, Any]) -> str:
@@ -259,7 +259,7 @@ def report_markdown(report: dict[str, Any]) -> str:
         lines.append(
             f"| {name} | {_fmt(s['success_pct'])} | {_fmt(s['first_attempt_pct'])} "
             f"| {_fmt(s['time_mean_s'])} / {_fmt(s['time_median_s'])} "
-            f"| {_fmt(s['error_mean_m'])} / {_fmt(s['error_max_m'])} |"
+            f"| {_fmt(s['error_mean_m'], 2)} / {_fmt(s['error_max_m'], 2)} |"
         )
     if any(k.startswith("paper /") for k in report["results"]):
         lines.append(

@@ -1,0 +1,130 @@
+"""The landing task's configuration and the two stand-ins the environment is built from: the
+detector's error model (fast mode) and the detector (pixels mode). See ``env.py``."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any, Protocol
+
+import numpy as np
+from numpy.typing import NDArray
+
+from flightapp.policy.observation import get_layout
+from flightapp.policy.reward import RewardKind
+from flightapp.vision.detection import Detection
+
+
+class ErrorModel(Protocol):
+    """What the fast mode needs of ``flightapp.vision.error_model.DetectorErrorModel``."""
+
+    @property
+    def latency_s(self) -> float: ...
+
+    def simulate(
+        self,
+        dx_px: float,
+        dy_px: float,
+        visible_fraction: float,
+        height_m: float,
+        image_w_px: int,
+        image_h_px: int,
+        rng: np.random.Generator,
+    ) -> tuple[float, float] | None: ...
+
+
+class Detector(Protocol):
+    def detect(self, image: NDArray[np.uint8]) -> Detection | None: ...
+
+
+@dataclass(frozen=True)
+class EnvConfig:
+    """Everything that defines the task. Defaults: the paper's protocol on our world."""
+
+    mode: str = "fast"
+    """"fast" (error model) or "pixels" (render + the real detector)."""
+    layout: str = "v1"
+    """Observation layout version (observation.LAYOUTS)."""
+    max_speed_m_s: float = 0.25
+    """Action scale per axis (the paper: 0.25 m/s)."""
+    max_delta: float = 0.0
+    """0: absolute actions (the paper); > 0: incremental (observation.ActionScaling)."""
+    descent_m_s: float = 0.3
+    """Constant descent rate (the mission's default)."""
+    control_period_s: float = 0.05
+    max_substep_s: float = 0.02
+    start_altitude_m: float = 10.0
+    """Start height above the water (the mission's search altitude)."""
+    boat_range_m: float = 4.0
+    """Phase 2: boat within ±this north and east of the vehicle (the paper: 4 m)."""
+    phase: int = 2
+    fixed_boat_ne_m: tuple[float, float] = (2.5, -2.0)
+    fixed_boat_heading_deg: float = 30.0
+    max_steps: int = 1000
+    reward: str = "paper"
+    reward_on_truth: bool = False
+    """Compute the reward's d from the true boat position instead of the detection (a training
+    aid: the per-frame detector noise is as large as one step's progress; rewards are not needed
+    in flight). False: the paper's d, from the detector."""
+    lost_after_s: float = 0.5
+    """The boat is lost after this long without a detection (0: at the first miss, as in the
+    paper; the measured detector misses a few % of single frames, so 0 would end most episodes)."""
+    blind_below_m: float = 1.5
+    """Final approach: below this height (rangefinder) a missing detection does not lose the
+    boat; the last offsets are held down to the deck (ArduPilot's PLND_ALT_MIN idea)."""
+    boat_speed_m_s: tuple[float, float] = (0.0, 0.0)
+    """Boat speed, uniform in this range per episode (straight course; 0 = static)."""
+    sea_state: tuple[int, int] = (1, 1)
+    """Douglas sea state, uniform integer in this range per episode."""
+    wind_speed_m_s: tuple[float, float] = (0.0, 0.0)
+    gust_sigma_m_s: float = 0.0
+    extra_latency_s: float = 0.0
+    """Added to the detector's processing time (frame age, transport) as command delay."""
+    image_w_px: int = 640
+    image_h_px: int = 480
+    hfov_deg: float = 90.0
+    camera_fps: float = 20.0
+    """Pixels mode: frames per second the detector sees (it needs consecutive frames close in
+    time: its flicker test fails on frames 0.1 s apart); the observation uses the newest."""
+    render_noise: bool = True
+    """Pixels mode: sensor noise, glints and lighting (False: RenderParams.clean())."""
+
+    def __post_init__(self) -> None:
+        if self.mode not in ("fast", "pixels"):
+            raise ValueError(f"EnvConfig.mode: {self.mode!r}, expected 'fast' or 'pixels'")
+        get_layout(self.layout)
+        RewardKind(self.reward)
+        if self.phase not in (1, 2):
+            raise ValueError(f"EnvConfig.phase: {self.phase!r}, expected 1 or 2")
+        for name in ("control_period_s", "max_substep_s", "descent_m_s", "start_altitude_m"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"EnvConfig.{name}: {getattr(self, name)!r} must be > 0")
+
+    @property
+    def frames_per_step(self) -> int:
+        return max(1, math.ceil(self.control_period_s * self.camera_fps - 1e-9))
+
+    @property
+    def max_missed(self) -> int:
+        return round(self.lost_after_s / self.control_period_s)
+
+
+@dataclass
+class Placement:
+    """One test's initial condition (drawn by ``reset`` or given in its options)."""
+
+    boat_ne_m: tuple[float, float]
+    boat_heading_rad: float
+    boat_speed_m_s: float
+    world_seed: int
+    sea_state: int = 1
+    wind_speed_m_s: float = 0.0
+    wind_from_deg: float = 0.0
+    extra: dict[str, Any] = field(default_factory=dict)
+
+
+def default_detector() -> Detector:
+    """The product's detector (pixels mode); imported only when pixels mode is used."""
+    from flightapp.vision.detector import BoatDetector, DetectorParams
+
+    return BoatDetector(DetectorParams())
