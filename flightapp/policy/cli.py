@@ -159,7 +159,16 @@ def _evaluate(args: argparse.Namespace) -> int:
             controllers["p-controller"] = make_baseline(cfg, gains)
         for label, ctrl in controllers.items():
             print(f"== {name} / {label} ({args.mode}, {args.tests} tests)", flush=True)
-            results = run_protocol(ctrl, cfg, args.tests, args.attempts, args.seed, progress=True)
+
+            def partial(done: list[dict[str, Any]], key: str = f"{name} / {label}") -> None:
+                # Written after every test, so a long run that is stopped still has its data.
+                report["results"][key] = {"summary": summarise(done), "tests": done}
+                args.out.parent.mkdir(parents=True, exist_ok=True)
+                args.out.write_text(json.dumps(report, indent=1))
+
+            results = run_protocol(
+                ctrl, cfg, args.tests, args.attempts, args.seed, progress=True, on_test=partial
+            )
             summary = summarise(results)
             report["results"][f"{name} / {label}"] = {"summary": summary, "tests": results}
             print(json.dumps({k: v for k, v in summary.items() if k != "table_i"}))
@@ -179,9 +188,9 @@ def _evaluate(args: argparse.Namespace) -> int:
 def _tune(base: Any, args: argparse.Namespace) -> int:
     from flightapp.policy.evaluation import scenario_env, tune_baseline
 
-    kps, kds = (0.3, 0.5, 0.8, 1.2, 1.8, 2.5), (0.0, 0.1, 0.2)
+    kps, kds = (0.5, 0.8, 1.2, 1.8, 2.5, 3.5, 5.0), (0.0, 0.1)
     rows: list[dict[str, Any]] = []
-    for name in args.scenario or ["paper", "boat 1 m/s"]:
+    for name in args.scenario or ["paper", "boat 1 m/s", "boat 2 m/s"]:
         cfg = scenario_env(base, name, "fast")
         for r in tune_baseline(cfg, kps, kds, args.tests, args.seed):
             rows.append({"scenario": name, **r})

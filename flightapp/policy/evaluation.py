@@ -108,7 +108,9 @@ def run_protocol(
     seed: int = 0,
     env_factory: Callable[[EnvConfig], LandingEnv] = LandingEnv,
     progress: bool = False,
+    on_test: Callable[[list[dict[str, Any]]], None] | None = None,
 ) -> list[dict[str, Any]]:
+    """Fly the protocol; ``on_test`` gets the results so far after every test."""
     env = env_factory(cfg)
     results = []
     t0 = time.monotonic()
@@ -132,6 +134,8 @@ def run_protocol(
                 "outcomes": [t["outcome"] for t in tries],
             }
         )
+        if on_test is not None:
+            on_test(results)
         if progress and (i + 1) % 10 == 0:
             print(
                 f"  {controller.name}: {i + 1}/{tests} tests, {time.monotonic() - t0:.0f} s",
