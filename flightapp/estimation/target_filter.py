@@ -1,0 +1,287 @@
+"""A Kalman filter of the landing deck's horizontal position and velocity in local NED.
+
+State ``x = [north_m, east_m, v_north_m_s, v_east_m_s]``; measurements are deck positions
+(``DeckMeasurement``: north, east and their 2×2 covariance R, made from one detection at its
+capture time). The model is constant velocity driven by white acceleration of power spectral
+density ``q`` per axis (``FilterParams.accel_psd_m2_s3``), discretised exactly for any step::
+
+    F = [[I, dt·I], [0, I]]
+    Q = q · [[dt³/3 · I, dt²/2 · I], [dt²/2 · I, dt · I]]
+
+so one prediction over 1 s equals twenty over 50 ms, and predicting through missed frames or
+latency needs no fixed rate. Times are injected (any clock in seconds, the caller's).
+
+- ``predict(t)`` is pure: the estimate at ``t`` from the state at its own time; the state is not
+  moved, so a detection captured *before* ``t`` (latency) can still be applied at its capture
+  time by ``update`` and then predicted to ``t`` again.
+- ``update(m)``: the state is propagated to ``m.t_s`` (the capture time), then corrected. The
+  innovation ``ν = z − H x`` and its covariance ``S = H P Hᵀ + R`` give the normalised
+  innovation squared ``NIS = νᵀ S⁻¹ ν``; a measurement with NIS above ``gate_chi2`` (the
+  chi-square quantile for 2 degrees of freedom, 13.82 = 99.9 %: one good measurement in 1000 is
+  refused) is rejected and the state stays as predicted. After ``reinit_after`` rejections in a
+  row the filter restarts from the newest measurement, so a wrong first fix (a false positive)
+  or a jump it cannot follow cannot lock it out for good.
+- Initialisation: from the first measurement, position covariance R, velocity 0 with variance
+  ``init_velocity_sigma_m_s²`` per axis (large: the boat's speed is unknown).
+- ``lost``: the position's 1-sigma (square root of the larger eigenvalue of the 2×2 position
+  covariance) is above ``lost_sigma_m``; the next measurement then starts a new track.
+- A measurement older than the state (captured before the last one applied) is refused as
+  ``STALE``: nothing is rolled back.
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from flightapp.estimation.measurement import DeckMeasurement
+
+FloatArray = NDArray[np.float64]
+
+CHI2_2DOF_999 = 13.8155
+"""Chi-square 2-dof quantile at 99.9 % (−2·ln(0.001))."""
+
+H = np.array([[1.0, 0.0, 0.0, 0.0], [0.0, 1.0, 0.0, 0.0]])
+
+
+@dataclass(frozen=True)
+class FilterParams:
+    """Tuning of :class:`TargetFilter`; each value is documented in the module docstring."""
+
+    accel_psd_m2_s3: float = 0.1
+    """q: white-acceleration power spectral density per axis (m²/s³). Over T seconds it lets the
+    velocity wander by sqrt(q·T): 0.32 m/s in 1 s. A boat turning at 2 m/s on a 20 m radius
+    accelerates 0.2 m/s²; larger q follows manoeuvres sooner and passes more noise."""
+    init_velocity_sigma_m_s: float = 3.0
+    """1-sigma of the velocity at initialisation, per axis."""
+    gate_chi2: float = CHI2_2DOF_999
+    """Mahalanobis gate on the NIS (2 dof); ``math.inf`` accepts everything."""
+    reinit_after: int = 5
+    """Consecutive rejections after which the filter restarts from the newest measurement."""
+    lost_sigma_m: float = 2.0
+    """Position 1-sigma above which the estimate is lost (the deck is 2.6 × 2.0 m)."""
+    max_stale_s: float = 1e-6
+    """A measurement captured this much before the state's time is still applied (clock jitter)."""
+
+    def __post_init__(self) -> None:
+        for name in ("accel_psd_m2_s3", "init_velocity_sigma_m_s", "lost_sigma_m", "max_stale_s"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v >= 0):
+                raise ValueError(f"FilterParams.{name}: {v!r} must be finite and >= 0")
+        if not self.gate_chi2 > 0:
+            raise ValueError(f"FilterParams.gate_chi2: {self.gate_chi2!r} must be > 0")
+        if self.reinit_after < 1:
+            raise ValueError(f"FilterParams.reinit_after: {self.reinit_after!r} must be >= 1")
+
+
+class UpdateStatus(enum.StrEnum):
+    INITIALISED = "initialised"
+    """The first measurement, or the first after the estimate was lost."""
+    ACCEPTED = "accepted"
+    REJECTED = "rejected"
+    """Outside the gate; the state is the prediction."""
+    REINITIALISED = "reinitialised"
+    """Outside the gate ``reinit_after`` times in a row: restarted from this measurement."""
+    STALE = "stale"
+    """Captured before the state's time; ignored."""
+
+
+Matrix = tuple[tuple[float, ...], ...]
+
+
+def _tup(a: FloatArray) -> Matrix:
+    return tuple(tuple(float(v) for v in row) for row in a)
+
+
+@dataclass(frozen=True)
+class TargetEstimate:
+    """The filter's belief at ``t_s``, frozen for logs and for the controller."""
+
+    t_s: float
+    north_m: float
+    east_m: float
+    vn_m_s: float
+    ve_m_s: float
+    covariance: Matrix
+    """4×4 over (north, east, v_north, v_east), m and m/s."""
+    age_s: float
+    """Time since the last measurement that was applied (accepted or (re)initialised)."""
+    innovation_ne_m: tuple[float, float] | None
+    """Innovation of the last gated measurement (accepted or rejected), m; None before any."""
+    nis: float | None
+    """Its normalised innovation squared."""
+    rejections: int
+    """Consecutive rejections so far."""
+    lost: bool
+
+    @property
+    def position(self) -> FloatArray:
+        return np.array([self.north_m, self.east_m])
+
+    @property
+    def velocity(self) -> FloatArray:
+        return np.array([self.vn_m_s, self.ve_m_s])
+
+    @property
+    def cov(self) -> FloatArray:
+        return np.array(self.covariance, dtype=np.float64)
+
+    @property
+    def position_sigma_m(self) -> float:
+        return _sigma(self.cov[:2, :2])
+
+    @property
+    def velocity_sigma_m_s(self) -> float:
+        return _sigma(self.cov[2:, 2:])
+
+    def as_dict(self) -> dict[str, Any]:
+        """A flat record for the flight log (rounded)."""
+        return {
+            "t": round(self.t_s, 4),
+            "ne": [round(self.north_m, 3), round(self.east_m, 3)],
+            "v_ne": [round(self.vn_m_s, 3), round(self.ve_m_s, 3)],
+            "sigma_m": round(self.position_sigma_m, 3),
+            "sigma_v": round(self.velocity_sigma_m_s, 3),
+            "age_s": round(self.age_s, 3),
+            "innov": None
+            if self.innovation_ne_m is None
+            else [round(v, 3) for v in self.innovation_ne_m],
+            "nis": None if self.nis is None else round(self.nis, 2),
+            "rej": self.rejections,
+            "lost": self.lost,
+        }
+
+
+@dataclass(frozen=True)
+class UpdateResult:
+    status: UpdateStatus
+    nis: float | None
+    """None when no gate was applied (initialisation, stale)."""
+    innovation_ne_m: tuple[float, float] | None
+
+    @property
+    def applied(self) -> bool:
+        return self.status in (
+            UpdateStatus.INITIALISED,
+            UpdateStatus.ACCEPTED,
+            UpdateStatus.REINITIALISED,
+        )
+
+
+def _sigma(cov2: FloatArray) -> float:
+    return float(math.sqrt(max(0.0, float(np.linalg.eigvalsh(cov2)[-1]))))
+
+
+def transition(dt_s: float, q: float) -> tuple[FloatArray, FloatArray]:
+    """F and Q of the constant-velocity model over ``dt_s`` (see the module docstring)."""
+    i2 = np.eye(2)
+    f = np.block([[i2, dt_s * i2], [np.zeros((2, 2)), i2]])
+    qm = q * np.block([[dt_s**3 / 3 * i2, dt_s**2 / 2 * i2], [dt_s**2 / 2 * i2, dt_s * i2]])
+    return f, qm
+
+
+class TargetFilter:
+    """See the module docstring. One instance per flight (``reset`` between attempts)."""
+
+    def __init__(self, params: FilterParams | None = None) -> None:
+        self.params = params or FilterParams()
+        self.reset()
+
+    def reset(self) -> None:
+        self.x: FloatArray = np.zeros(4)
+        self.p: FloatArray = np.eye(4)
+        self.t_s = math.nan
+        """Time of the state."""
+        self.last_applied_s = math.nan
+        self.rejections = 0
+        self.last_innovation: tuple[float, float] | None = None
+        self.last_nis: float | None = None
+        self.initialised = False
+
+    # -- prediction ----------------------------------------------------------------------------
+    def _propagate(self, t_s: float) -> tuple[FloatArray, FloatArray]:
+        dt = t_s - self.t_s
+        f, q = transition(dt, self.params.accel_psd_m2_s3)
+        if dt < 0:  # backwards (a caller's clock behind the state): move the mean only
+            return f @ self.x, self.p.copy()
+        return f @ self.x, f @ self.p @ f.T + q
+
+    def _lost(self, p: FloatArray) -> bool:
+        return _sigma(p[:2, :2]) > self.params.lost_sigma_m
+
+    def predict(self, t_s: float) -> TargetEstimate | None:
+        """The estimate at ``t_s`` (None before the first measurement); the state is unchanged."""
+        if not self.initialised:
+            return None
+        x, p = self._propagate(t_s)
+        return self._estimate(t_s, x, p)
+
+    def _estimate(self, t_s: float, x: FloatArray, p: FloatArray) -> TargetEstimate:
+        return TargetEstimate(
+            t_s=t_s,
+            north_m=float(x[0]),
+            east_m=float(x[1]),
+            vn_m_s=float(x[2]),
+            ve_m_s=float(x[3]),
+            covariance=_tup(p),
+            age_s=t_s - self.last_applied_s,
+            innovation_ne_m=self.last_innovation,
+            nis=self.last_nis,
+            rejections=self.rejections,
+            lost=self._lost(p),
+        )
+
+    def lost(self, t_s: float) -> bool:
+        """Whether the estimate at ``t_s`` is lost (True before the first measurement)."""
+        est = self.predict(t_s)
+        return est is None or est.lost
+
+    # -- correction ----------------------------------------------------------------------------
+    def _initialise(self, m: DeckMeasurement) -> None:
+        s2 = self.params.init_velocity_sigma_m_s**2
+        self.x = np.array([m.north_m, m.east_m, 0.0, 0.0])
+        self.p = np.zeros((4, 4))
+        self.p[:2, :2] = m.covariance
+        self.p[2:, 2:] = s2 * np.eye(2)
+        self.t_s = self.last_applied_s = m.t_s
+        self.rejections = 0
+        self.initialised = True
+
+    def update(self, m: DeckMeasurement) -> UpdateResult:
+        """Apply one measurement at its capture time ``m.t_s``; see the module docstring."""
+        if not self.initialised:
+            self._initialise(m)
+            return UpdateResult(UpdateStatus.INITIALISED, None, None)
+        if m.t_s < self.t_s - self.params.max_stale_s:
+            return UpdateResult(UpdateStatus.STALE, None, None)
+        t = max(m.t_s, self.t_s)
+        x, p = self._propagate(t)
+        if self._lost(p):
+            self._initialise(m)
+            return UpdateResult(UpdateStatus.INITIALISED, None, None)
+        r = m.covariance
+        nu = m.position - H @ x
+        s = H @ p @ H.T + r
+        nis = float(nu @ np.linalg.solve(s, nu))
+        innovation = (float(nu[0]), float(nu[1]))
+        self.last_innovation, self.last_nis = innovation, nis
+        if not nis <= self.params.gate_chi2:  # NaN is rejected too
+            self.rejections += 1
+            if self.rejections >= self.params.reinit_after:
+                self._initialise(m)
+                return UpdateResult(UpdateStatus.REINITIALISED, nis, innovation)
+            self.x, self.p, self.t_s = x, p, t
+            return UpdateResult(UpdateStatus.REJECTED, nis, innovation)
+        k = p @ H.T @ np.linalg.inv(s)
+        i_kh = np.eye(4) - k @ H
+        self.x = x + k @ nu
+        self.p = i_kh @ p @ i_kh.T + k @ r @ k.T  # Joseph form: stays symmetric and positive
+        self.p = 0.5 * (self.p + self.p.T)
+        self.t_s = self.last_applied_s = t
+        self.rejections = 0
+        return UpdateResult(UpdateStatus.ACCEPTED, nis, innovation)
