@@ -540,7 +540,7 @@ def test_filter_parameters_are_checked() -> None:
 
 def test_the_estimator_imports_neither_the_simulator_nor_torch() -> None:
     code = (
-        "import sys, flightapp.estimation\n"
+        "import sys, flightapp.estimation, flightapp.policy.track\n"
         "bad = [m for m in sys.modules if m.split('.')[0] in ('sitl_stub', 'torch', 'asyncio')]\n"
         "assert not bad, bad\n"
     )

@@ -1,0 +1,150 @@
+"""The tracking controller: fly over the deck on the target filter's estimate, descend in a cone.
+
+Horizontal (local NED, m/s)::
+
+    v_cmd = v_deck + kp · (p_deck − p_vehicle) + kd · (v_deck − v_vehicle)
+
+clipped (as a vector) to ``max_speed_m_s``. The first term is the feed-forward: the vehicle moves
+with the boat, and the position term only has to remove the offset. Without it (a P-law on the
+offset, ``feedforward=False``) a boat at speed v is followed with a steady lag of v/kp, since the
+offset is what makes the vehicle move: 2 m at 2 m/s with kp = 1/s, off a 2.6 m deck.
+
+Vertical (down positive): the descent rate while the horizontal error is inside a cone,
+
+    |p_deck − p_vehicle| ≤ max(cone_min_m, cone_slope · height),
+
+else 0 (hold the height). It is the rule of ArduPilot's ``PLND_XY_DIST_MAX`` (default 2.5 m: "the
+vehicle will not start descending if the landing target is further than this"), made to narrow
+with height: 2.5 m at 10 m, 0.5 m from 2 m down, so the vehicle only sinks onto the deck when it
+is over it, while high up it may descend and converge at the same time.
+
+The estimate is moved to the vehicle sample's time along its own velocity (so an estimate a tick
+old still gives the right offset). A missing estimate, or a lost one above ``commit_below_m``,
+gives a stop and a hold (zero velocity): what happens next is the mission's and the supervisor's
+business. Below ``commit_below_m`` (the final approach: the deck fills the image and the detector
+loses it about 1.2 m above it) a lost estimate is still flown, its prediction down to the deck, as
+ArduPilot's ``PLND_ALT_MIN`` keeps landing on the last estimate: stopping there would leave the
+vehicle hovering while the boat sails away (seen in closed loop, sea state 3: the estimate
+became lost 4.4 s into the blind final metre, the vehicle stopped 0.1 m above a deck in a
+wave trough, the boat left).
+
+Pure and synchronous: a ``TargetEstimate`` and a ``PoseSample`` in, a ``TrackCommand`` out.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from flightapp.estimation.pose_buffer import PoseSample
+from flightapp.estimation.target_filter import TargetEstimate
+
+
+@dataclass(frozen=True)
+class TrackGains:
+    """Gains and limits of :func:`track_command`."""
+
+    kp_per_s: float = 1.0
+    """Horizontal speed per metre of offset. With PX4's velocity loop (a first-order lag of
+    ~0.25 s) kp = 1/s is critically damped; higher gains pass more of the estimate's noise."""
+    kd: float = 0.0
+    """Speed per m/s of relative velocity (deck minus vehicle): extra damping. With the
+    feed-forward the offset already closes without overshoot at kd = 0."""
+    feedforward: bool = True
+    """Add the deck's estimated velocity (False: the P-law, for comparison)."""
+    max_speed_m_s: float = 5.0
+    """Horizontal speed limit: the boat's speed plus room to correct; below PX4's
+    ``MPC_XY_VEL_MAX`` (12 m/s), which clips anything faster anyway."""
+    descent_m_s: float = 0.3
+    """Descent rate inside the cone (the mission's ``descent_rate_m_s``)."""
+    cone_min_m: float = 0.5
+    """Horizontal error always allowed for descending (near the deck)."""
+    cone_slope: float = 0.25
+    """Horizontal error allowed per metre of height (2.5 m at 10 m, ArduPilot's default)."""
+    commit_below_m: float = 1.5
+    """Below this height a lost estimate is still flown (the safety config's
+    ``final_descent_height_m``); 0 never."""
+
+    def __post_init__(self) -> None:
+        for name in ("kp_per_s", "kd", "descent_m_s", "cone_min_m", "cone_slope", "commit_below_m"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v >= 0):
+                raise ValueError(f"TrackGains.{name}: {v!r} must be finite and >= 0")
+        if not (math.isfinite(self.max_speed_m_s) and self.max_speed_m_s > 0):
+            raise ValueError(f"TrackGains.max_speed_m_s: {self.max_speed_m_s!r} must be > 0")
+
+
+@dataclass(frozen=True)
+class TrackCommand:
+    """A velocity setpoint in local NED (m/s, down positive) and why."""
+
+    north_m_s: float
+    east_m_s: float
+    down_m_s: float
+    error_m: float
+    """Horizontal distance from the vehicle to the estimated deck centre (nan: no estimate)."""
+    cone_m: float
+    """The horizontal error allowed for descending at this height."""
+    descending: bool
+    saturated: bool
+    """The horizontal command was clipped to ``max_speed_m_s``."""
+    tracking: bool
+    """False: no usable estimate, the command is a stop and hold."""
+    committed: bool = False
+    """Flying a lost estimate in the final approach (below ``commit_below_m``)."""
+
+    @property
+    def ned(self) -> tuple[float, float, float]:
+        return (self.north_m_s, self.east_m_s, self.down_m_s)
+
+
+def descent_cone_m(gains: TrackGains, height_m: float | None) -> float:
+    """The horizontal error allowed for descending at ``height_m`` (unknown: the minimum)."""
+    if height_m is None or not math.isfinite(height_m):
+        return gains.cone_min_m
+    return max(gains.cone_min_m, gains.cone_slope * max(height_m, 0.0))
+
+
+def track_command(
+    estimate: TargetEstimate | None,
+    vehicle: PoseSample,
+    height_m: float | None,
+    gains: TrackGains | None = None,
+) -> TrackCommand:
+    """The setpoint for this tick; see the module docstring. ``height_m``: above the deck."""
+    g = gains or TrackGains()
+    cone = descent_cone_m(g, height_m)
+    final = height_m is not None and math.isfinite(height_m) and height_m < g.commit_below_m
+    if estimate is None or (estimate.lost and not final):
+        return TrackCommand(0.0, 0.0, 0.0, math.nan, cone, False, False, False)
+    dt = vehicle.t_s - estimate.t_s
+    rel_n = estimate.north_m + estimate.vn_m_s * dt - vehicle.north_m
+    rel_e = estimate.east_m + estimate.ve_m_s * dt - vehicle.east_m
+    rel_vn = estimate.vn_m_s - vehicle.vn_m_s
+    rel_ve = estimate.ve_m_s - vehicle.ve_m_s
+    ff = 1.0 if g.feedforward else 0.0
+    vn = ff * estimate.vn_m_s + g.kp_per_s * rel_n + g.kd * rel_vn
+    ve = ff * estimate.ve_m_s + g.kp_per_s * rel_e + g.kd * rel_ve
+    speed = math.hypot(vn, ve)
+    saturated = speed > g.max_speed_m_s
+    if saturated:
+        vn, ve = vn * g.max_speed_m_s / speed, ve * g.max_speed_m_s / speed
+    error = math.hypot(rel_n, rel_e)
+    descending = error <= cone
+    down = g.descent_m_s if descending else 0.0
+    return TrackCommand(vn, ve, down, error, cone, descending, saturated, True, estimate.lost)
+
+
+class TrackController:
+    """:func:`track_command` with its gains bound (the object the mission or evaluation holds)."""
+
+    def __init__(self, gains: TrackGains | None = None) -> None:
+        self.gains = gains or TrackGains()
+        g = self.gains
+        ff = "" if g.feedforward else " no-ff"
+        self.name = f"track kp={g.kp_per_s:g} kd={g.kd:g}{ff}"
+
+    def command(
+        self, estimate: TargetEstimate | None, vehicle: PoseSample, height_m: float | None
+    ) -> TrackCommand:
+        return track_command(estimate, vehicle, height_m, self.gains)

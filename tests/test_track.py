@@ -1,0 +1,243 @@
+"""The tracking controller, alone and in closed loop with the estimator on the shared world."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections import deque
+
+import numpy as np
+import pytest
+
+from flightapp.estimation import (
+    CameraGeometry,
+    PoseBuffer,
+    PoseSample,
+    TargetEstimate,
+    TargetFilter,
+    deck_measurement,
+)
+from flightapp.policy.track import TrackController, TrackGains, descent_cone_m, track_command
+from sitl_stub.boat import BoatMotion, BoatParams, initial_boat
+from sitl_stub.camera_model import CameraParams
+from sitl_stub.render import frame_inputs, ground_truth
+from sitl_stub.vehicle import initial_vehicle
+from sitl_stub.wind import WindParams
+from sitl_stub.world import Contact, PadParams, World, WorldParams
+
+CAM = CameraParams()
+GEOM = CameraGeometry(CAM.width_px, CAM.height_px, CAM.hfov_deg)
+DECK_H = BoatParams().deck_height_m
+
+
+def estimate(
+    n: float = 0.0, e: float = 0.0, vn: float = 0.0, ve: float = 0.0, t: float = 0.0,
+    lost: bool = False,
+) -> TargetEstimate:  # fmt: skip
+    cov = tuple(tuple(0.01 if i == j else 0.0 for j in range(4)) for i in range(4))
+    return TargetEstimate(t, n, e, vn, ve, cov, 0.0, None, None, 0, lost)
+
+
+def vehicle(
+    t: float = 0.0, n: float = 0.0, e: float = 0.0, vn: float = 0.0, ve: float = 0.0
+) -> PoseSample:
+    return PoseSample(t, n, e, -10.0, vn, ve, 0.0, 0.0, 0.0, 0.0)
+
+
+# -- the law --------------------------------------------------------------------------------------
+
+
+def test_feed_forward_plus_position_and_velocity_terms() -> None:
+    g = TrackGains(kp_per_s=0.8, kd=0.3)
+    c = track_command(estimate(1.0, -2.0, 2.0, 0.5), vehicle(vn=1.0, ve=1.5), 5.0, g)
+    assert c.tracking and not c.saturated
+    assert c.north_m_s == pytest.approx(2.0 + 0.8 * 1.0 + 0.3 * (2.0 - 1.0))
+    assert c.east_m_s == pytest.approx(0.5 + 0.8 * -2.0 + 0.3 * (0.5 - 1.5))
+    assert c.error_m == pytest.approx(math.hypot(1.0, 2.0))
+    p = track_command(estimate(1.0, -2.0, 2.0, 0.5), vehicle(vn=1.0, ve=1.5), 5.0,
+                      dataclasses.replace(g, feedforward=False))  # fmt: skip
+    assert (p.north_m_s, p.east_m_s) == pytest.approx((c.north_m_s - 2.0, c.east_m_s - 0.5))
+
+
+def test_the_command_is_clipped_as_a_vector_to_the_speed_limit() -> None:
+    c = track_command(estimate(30.0, 40.0, 1.0, 1.0), vehicle(), 10.0, TrackGains())
+    assert c.saturated
+    assert math.hypot(c.north_m_s, c.east_m_s) == pytest.approx(5.0)
+    assert c.east_m_s / c.north_m_s == pytest.approx(41.0 / 31.0)  # direction kept
+
+
+def test_descent_only_inside_the_cone() -> None:
+    g = TrackGains()
+    assert descent_cone_m(g, 10.0) == pytest.approx(2.5)
+    assert descent_cone_m(g, 1.0) == pytest.approx(0.5)
+    assert descent_cone_m(g, None) == pytest.approx(0.5)
+    assert track_command(estimate(2.4), vehicle(), 10.0, g).down_m_s == pytest.approx(0.3)
+    assert track_command(estimate(2.6), vehicle(), 10.0, g).down_m_s == 0.0
+    assert track_command(estimate(0.45), vehicle(), 1.0, g).descending
+    held = track_command(estimate(0.6), vehicle(), 1.0, g)
+    assert not held.descending and held.down_m_s == 0.0 and held.north_m_s > 0
+
+
+def test_no_estimate_or_a_lost_one_is_a_stop_and_hold() -> None:
+    for est in (None, estimate(1.0, 1.0, 2.0, 2.0, lost=True)):
+        c = track_command(est, vehicle(vn=2.0), 5.0)
+        assert c.ned == (0.0, 0.0, 0.0) and not c.tracking and not c.descending
+
+
+def test_in_the_final_approach_a_lost_estimate_is_still_flown() -> None:
+    lost = estimate(0.2, 0.0, 2.0, 0.0, lost=True)
+    c = track_command(lost, vehicle(vn=2.0), 1.0)
+    assert c.tracking and c.committed and c.descending
+    assert c.north_m_s == pytest.approx(2.0 + 0.2)
+    above = track_command(lost, vehicle(vn=2.0), 1.6)
+    assert not above.tracking and above.ned == (0.0, 0.0, 0.0)
+    never = track_command(lost, vehicle(vn=2.0), 1.0, TrackGains(commit_below_m=0.0))
+    assert not never.tracking
+    assert not track_command(None, vehicle(), 1.0).tracking  # nothing to commit to
+
+
+def test_the_estimate_is_moved_to_the_vehicles_time() -> None:
+    """An estimate 0.2 s old of a deck at 2 m/s: the offset is taken 0.4 m further on."""
+    c = track_command(estimate(1.0, 0.0, 2.0, 0.0, t=0.0), vehicle(t=0.2), 10.0, TrackGains())
+    assert c.error_m == pytest.approx(1.4)
+    assert c.north_m_s == pytest.approx(2.0 + 1.4)
+
+
+def test_gains_are_checked() -> None:
+    with pytest.raises(ValueError, match="kp_per_s"):
+        TrackGains(kp_per_s=-1.0)
+    with pytest.raises(ValueError, match="max_speed"):
+        TrackGains(max_speed_m_s=0.0)
+    assert TrackController(TrackGains(feedforward=False)).name == "track kp=1 kd=0 no-ff"
+
+
+# -- closed loop on the shared world ------------------------------------------------------------
+
+
+@dataclasses.dataclass
+class Flight:
+    touchdown_error_m: float | None
+    on_deck: bool
+    t_s: float
+    lags_m: list[float]
+    """Along-track offset of the boat ahead of the vehicle (ground truth), each tick."""
+    heights_m: list[float]
+
+
+def fly(
+    gains: TrackGains,
+    boat_speed_m_s: float = 2.0,
+    duration_s: float = 60.0,
+    seed: int = 0,
+    pixel_sigma_px: float = 3.0,
+    detect_prob: float = 0.9,
+    latency_s: float = 0.1,
+    blind_below_m: float = 1.2,
+    sea_state: int = 1,
+    wind: WindParams | None = None,
+    blackout_s: tuple[float, float] | None = None,
+) -> Flight:
+    """The world (``sitl_stub.world``: the vehicle's velocity loop, tilt, the boat, waves)
+    stepped at 100 Hz; control at 20 Hz. Each tick the camera sees the boat (ground-truth
+    projection, 3 px noise, 10 % dropouts, none below 1.2 m above the deck, as the real
+    detector); a detection reaches the controller ``latency_s`` after its capture and is paired
+    with the pose of its capture time from the pose buffer. The setpoint reaches the vehicle
+    one tick (50 ms) later."""
+    rng = np.random.default_rng(seed)
+    boat = BoatParams(motion=BoatMotion.STRAIGHT, speed_m_s=boat_speed_m_s, sea_state=sea_state)
+    far = PadParams(north_m=1e4, east_m=1e4)
+    params = WorldParams(boat=boat, wind=wind or WindParams(), camera=CAM, pad=far, seed=seed)
+    heading = math.radians(30.0)
+    w = World(params, initial_vehicle((0.0, 0.0, -10.0)), initial_boat(boat, 2.5, -2.0, heading))
+    ctrl = TrackController(gains)
+    filt = TargetFilter()
+    poses = PoseBuffer()
+    pending: deque[tuple[float, float, float]] = deque()
+    cmd = np.zeros(3)
+    next_cmd = np.zeros(3)
+    lags: list[float] = []
+    heights: list[float] = []
+    fwd = np.array([math.cos(heading), math.sin(heading)])
+    for _ in range(round(duration_s * 20)):
+        cmd = next_cmd
+        for _ in range(5):
+            w.step(0.01, cmd, None, True)
+        if w.contact != Contact.AIR:
+            break
+        v = w.vehicle
+        now = w.t_s
+        (n, e, d), (vn, ve, vd) = (float(x) for x in v.pos_m), (float(x) for x in v.vel_m_s)
+        att = (math.degrees(float(a)) for a in (v.roll_rad, v.pitch_rad, v.yaw_rad))
+        poses.add(PoseSample(now, n, e, d, vn, ve, vd, *att))
+        truth = ground_truth(CAM, boat, frame_inputs(w))
+        dark = blackout_s is not None and blackout_s[0] <= now < blackout_s[1]
+        seen = truth.in_view and truth.height_above_deck_m > blind_below_m and not dark
+        if seen and rng.random() < detect_prob:
+            dx = truth.dx_px + pixel_sigma_px * rng.standard_normal()
+            dy = truth.dy_px + pixel_sigma_px * rng.standard_normal()
+            pending.append((now, dx, dy))
+        while pending and pending[0][0] <= now - latency_s + 1e-9:
+            t_cap, dx, dy = pending.popleft()
+            pose = poses.at(t_cap)
+            assert pose is not None
+            h = -pose.down_m - DECK_H + 0.05 * rng.standard_normal()  # altitude − freeboard
+            m = deck_measurement(dx, dy, pose, h, GEOM)
+            if m is not None:
+                filt.update(m)
+        me = poses.newest
+        assert me is not None
+        h_now = -me.down_m - DECK_H
+        next_cmd = np.array(ctrl.command(filt.predict(now), me, h_now).ned)
+        rel = np.array([w.boat.north_m, w.boat.east_m]) - v.pos_m[:2]
+        lags.append(float(rel @ fwd))
+        heights.append(h_now)
+    td = w.touchdowns[-1] if w.touchdowns else None
+    return Flight(
+        None if td is None else td.error_m,
+        bool(td and td.on_deck),
+        w.t_s,
+        lags,
+        heights,
+    )
+
+
+def test_it_lands_on_a_boat_at_2_m_s_within_0_3_m() -> None:
+    f = fly(TrackGains(kp_per_s=1.0, kd=0.0, descent_m_s=0.3))
+    assert f.on_deck, f
+    assert f.touchdown_error_m is not None and f.touchdown_error_m < 0.3, f.touchdown_error_m
+    assert 30.0 < f.t_s < 35.0  # 9.2 m at 0.3 m/s is 31 s, plus the first convergence
+    # While descending it kept up with the boat (after the first 5 s of convergence): measured
+    # 0.03-0.08 m on seeds 0-7.
+    assert max(abs(x) for x in f.lags_m[100:]) < 0.2
+
+
+def test_it_lands_through_wind_waves_and_a_camera_blackout() -> None:
+    """The evaluation's 2 m/s scenario (sea state 3, 4 m/s wind, 0.8 m/s gusts) with a 2 s
+    camera blackout half-way down: the filter's prediction carries the vehicle through."""
+    f = fly(
+        TrackGains(),
+        seed=3,
+        sea_state=3,
+        wind=WindParams(4.0, 120.0, 0.8),
+        blackout_s=(15.0, 17.0),
+    )
+    assert f.on_deck, f
+    assert f.touchdown_error_m is not None and f.touchdown_error_m < 0.3, f.touchdown_error_m
+    during = f.lags_m[300:340]  # ticks at 15-17 s
+    assert max(abs(x) for x in during) < 0.35  # stopping in the dark: 4 m
+
+
+def test_without_the_feed_forward_it_lags_by_v_over_kp() -> None:
+    """The P-law follows a 2 m/s boat v/kp = 2 m behind: outside the descent cone below 8 m,
+    so it never lands; with the feed-forward the same gains ride over the deck."""
+    kp = 1.0
+    p_law = fly(TrackGains(kp_per_s=kp, feedforward=False), duration_s=30.0)
+    lag = float(np.mean(p_law.lags_m[300:]))  # the last 15 s, steady
+    assert lag == pytest.approx(2.0 / kp, rel=0.15), lag
+    assert not p_law.on_deck
+    assert min(p_law.heights_m) > 6.0  # held at the height where the cone is 2 m wide
+    with_ff = fly(TrackGains(kp_per_s=kp), duration_s=30.0)
+    assert abs(float(np.mean(with_ff.lags_m[300:]))) < 0.15
+    # A stiffer P-law lags less but still by about v/kp.
+    stiff = fly(TrackGains(kp_per_s=2.5, feedforward=False), duration_s=20.0)
+    assert float(np.mean(stiff.lags_m[200:])) == pytest.approx(2.0 / 2.5, rel=0.2)
