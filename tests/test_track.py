@@ -9,15 +9,15 @@ from collections import deque
 import numpy as np
 import pytest
 
-from flightapp.estimation import (
-    CameraGeometry,
-    PoseBuffer,
-    PoseSample,
-    TargetEstimate,
-    TargetFilter,
-    deck_measurement,
+from flightapp.estimation import CameraGeometry, PoseSample, TargetEstimate, UpdateStatus
+from flightapp.policy.track import (
+    TargetTracker,
+    TrackController,
+    TrackGains,
+    descent_cone_m,
+    track_command,
 )
-from flightapp.policy.track import TrackController, TrackGains, descent_cone_m, track_command
+from flightapp.vision.detection import Detection
 from sitl_stub.boat import BoatMotion, BoatParams, initial_boat
 from sitl_stub.camera_model import CameraParams
 from sitl_stub.render import frame_inputs, ground_truth
@@ -111,6 +111,31 @@ def test_gains_are_checked() -> None:
     assert TrackController(TrackGains(feedforward=False)).name == "track kp=1 kd=0 no-ff"
 
 
+def test_the_tracker_pairs_detections_with_the_pose_at_capture() -> None:
+    tr = TargetTracker(GEOM, deck_down_m=-0.8)
+    det = Detection(0.0, -32.0, 0.0, 1.0, 640, 480)  # ahead: 32 px = 0.1 of the height
+    assert tr.on_detection(det, 1.0) is None and tr.unpaired == 1  # no pose yet
+    assert tr.command(1.0).ned == (0.0, 0.0, 0.0)
+    tr.on_pose(PoseSample(0.9, 0.0, 0.0, -10.8, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0))
+    tr.on_pose(PoseSample(1.1, 2.0, 0.0, -10.8, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0))
+    res = tr.on_detection(det, 1.0)  # the vehicle was at north 1.0 then, 10 m above the deck
+    assert res is not None and res.status == UpdateStatus.INITIALISED
+    assert tr.last_measurement is not None
+    assert (tr.last_measurement.north_m, tr.last_measurement.height_m) == pytest.approx((2.0, 10.0))
+    c = tr.command(1.1)  # now at north 2.0: right over it, inside the cone
+    assert c.tracking and c.error_m == pytest.approx(0.0, abs=1e-9) and c.descending
+    # A given height wins over deck_down_m; a frame of another size is refused.
+    res = tr.on_detection(det, 1.05, height_above_deck_m=5.0)
+    assert res is not None and tr.last_measurement.height_m == 5.0
+    with pytest.raises(ValueError, match="640x480"):
+        tr.on_detection(Detection(0.0, 0.0, 0.0, 1.0, 320, 240), 1.05)
+    tr.reset()
+    assert len(tr.poses) == 0 and tr.estimate(1.1) is None and tr.unpaired == 0
+    no_height = TargetTracker(GEOM)
+    no_height.on_pose(PoseSample(0.0, 0.0, 0.0, -10.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0))
+    assert no_height.on_detection(det, 0.0) is None and no_height.unpaired == 1
+
+
 # -- closed loop on the shared world ------------------------------------------------------------
 
 
@@ -149,9 +174,7 @@ def fly(
     params = WorldParams(boat=boat, wind=wind or WindParams(), camera=CAM, pad=far, seed=seed)
     heading = math.radians(30.0)
     w = World(params, initial_vehicle((0.0, 0.0, -10.0)), initial_boat(boat, 2.5, -2.0, heading))
-    ctrl = TrackController(gains)
-    filt = TargetFilter()
-    poses = PoseBuffer()
+    tracker = TargetTracker(GEOM, gains, deck_down_m=-DECK_H)
     pending: deque[tuple[float, float, float]] = deque()
     cmd = np.zeros(3)
     next_cmd = np.zeros(3)
@@ -168,7 +191,7 @@ def fly(
         now = w.t_s
         (n, e, d), (vn, ve, vd) = (float(x) for x in v.pos_m), (float(x) for x in v.vel_m_s)
         att = (math.degrees(float(a)) for a in (v.roll_rad, v.pitch_rad, v.yaw_rad))
-        poses.add(PoseSample(now, n, e, d, vn, ve, vd, *att))
+        assert tracker.on_pose(PoseSample(now, n, e, d, vn, ve, vd, *att))
         truth = ground_truth(CAM, boat, frame_inputs(w))
         dark = blackout_s is not None and blackout_s[0] <= now < blackout_s[1]
         seen = truth.in_view and truth.height_above_deck_m > blind_below_m and not dark
@@ -178,16 +201,13 @@ def fly(
             pending.append((now, dx, dy))
         while pending and pending[0][0] <= now - latency_s + 1e-9:
             t_cap, dx, dy = pending.popleft()
-            pose = poses.at(t_cap)
-            assert pose is not None
-            h = -pose.down_m - DECK_H + 0.05 * rng.standard_normal()  # altitude − freeboard
-            m = deck_measurement(dx, dy, pose, h, GEOM)
-            if m is not None:
-                filt.update(m)
-        me = poses.newest
-        assert me is not None
-        h_now = -me.down_m - DECK_H
-        next_cmd = np.array(ctrl.command(filt.predict(now), me, h_now).ned)
+            at_capture = tracker.poses.at(t_cap)
+            assert at_capture is not None
+            h = -at_capture.down_m - DECK_H + 0.05 * rng.standard_normal()  # altitude − freeboard
+            det = Detection(dx, dy, 0.0, 1.0, CAM.width_px, CAM.height_px)
+            assert tracker.on_detection(det, t_cap, h) is not None
+        next_cmd = np.array(tracker.command(now).ned)
+        h_now = -d - DECK_H
         rel = np.array([w.boat.north_m, w.boat.east_m]) - v.pos_m[:2]
         lags.append(float(rel @ fwd))
         heights.append(h_now)

@@ -29,6 +29,8 @@ became lost 4.4 s into the blind final metre, the vehicle stopped 0.1 m above a 
 wave trough, the boat left).
 
 Pure and synchronous: a ``TargetEstimate`` and a ``PoseSample`` in, a ``TrackCommand`` out.
+:class:`TargetTracker` bundles what one flight needs (pose buffer, measurement, filter, this law)
+behind three calls with injected times: ``on_pose``, ``on_detection``, ``command``.
 """
 
 from __future__ import annotations
@@ -36,8 +38,20 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from flightapp.estimation.pose_buffer import PoseSample
-from flightapp.estimation.target_filter import TargetEstimate
+from flightapp.estimation.measurement import (
+    CameraGeometry,
+    DeckMeasurement,
+    MeasurementNoise,
+    deck_measurement,
+)
+from flightapp.estimation.pose_buffer import PoseBuffer, PoseSample
+from flightapp.estimation.target_filter import (
+    FilterParams,
+    TargetEstimate,
+    TargetFilter,
+    UpdateResult,
+)
+from flightapp.vision.detection import Detection
 
 
 @dataclass(frozen=True)
@@ -148,3 +162,93 @@ class TrackController:
         self, estimate: TargetEstimate | None, vehicle: PoseSample, height_m: float | None
     ) -> TrackCommand:
         return track_command(estimate, vehicle, height_m, self.gains)
+
+
+class TargetTracker:
+    """Pose buffer + detection-to-deck measurement + target filter + :func:`track_command`.
+
+    Feed it, in any order but with true times (one clock, seconds):
+
+    - ``on_pose(sample)`` for every telemetry sample (position + attitude, stamped);
+    - ``on_detection(detection, capture_t_s)`` for every detection, with its frame's capture
+      time (it is paired with the pose of that instant and applied at that instant);
+    - ``command(now_s)`` every control tick: the NED velocity setpoint.
+
+    The camera's height above the deck, for the measurement and the descent cone: the caller's
+    ``height_above_deck_m``, else ``deck_down_m − pose.down_m`` when the deck's NED down
+    coordinate is known (``deck_down_m``: in the stub, −0.8 m, the freeboard above the water at
+    z = 0), else the detection is skipped and the cone is the minimum.
+    """
+
+    def __init__(
+        self,
+        camera: CameraGeometry,
+        gains: TrackGains | None = None,
+        filter_params: FilterParams | None = None,
+        noise: MeasurementNoise | None = None,
+        deck_down_m: float | None = None,
+        pose_buffer: PoseBuffer | None = None,
+    ) -> None:
+        self.camera = camera
+        self.controller = TrackController(gains)
+        self.name = self.controller.name
+        self.filter = TargetFilter(filter_params)
+        self.noise = noise
+        self.deck_down_m = deck_down_m
+        self.poses = pose_buffer or PoseBuffer()
+        self.reset()
+
+    def reset(self) -> None:
+        """A new attempt: forget the poses, the estimate and the counters."""
+        self.poses.clear()
+        self.filter.reset()
+        self.last_measurement: DeckMeasurement | None = None
+        self.last_update: UpdateResult | None = None
+        self.unpaired = 0
+        """Detections dropped for want of a pose at their capture time (or of a height)."""
+
+    def _height(self, pose: PoseSample, given: float | None) -> float | None:
+        if given is not None:
+            return given
+        if self.deck_down_m is None:
+            return None
+        return self.deck_down_m - pose.down_m
+
+    def on_pose(self, sample: PoseSample) -> bool:
+        return self.poses.add(sample)
+
+    def on_detection(
+        self, detection: Detection, capture_t_s: float, height_above_deck_m: float | None = None
+    ) -> UpdateResult | None:
+        """Measure and update; None when the detection could not be used (no pose at its
+        capture time, no height, a ray above the horizon)."""
+        cam = self.camera
+        if (detection.image_w_px, detection.image_h_px) != (cam.width_px, cam.height_px):
+            raise ValueError(
+                f"detection from a {detection.image_w_px}x{detection.image_h_px} image, but the "
+                f"tracker's camera is {cam.width_px}x{cam.height_px}"
+            )
+        pose = self.poses.at(capture_t_s)
+        h = None if pose is None else self._height(pose, height_above_deck_m)
+        m = None
+        if pose is not None and h is not None:
+            m = deck_measurement(detection.dx_px, detection.dy_px, pose, h, cam, self.noise)
+        if m is None:
+            self.unpaired += 1
+            return None
+        self.last_measurement = m
+        self.last_update = self.filter.update(m)
+        return self.last_update
+
+    def estimate(self, now_s: float) -> TargetEstimate | None:
+        return self.filter.predict(now_s)
+
+    def command(self, now_s: float, height_above_deck_m: float | None = None) -> TrackCommand:
+        """The setpoint at ``now_s`` from the vehicle's state then (the newest pose when the
+        buffer cannot say) and the estimate predicted to it."""
+        vehicle = self.poses.at(now_s) or self.poses.newest
+        if vehicle is None:
+            cone = descent_cone_m(self.controller.gains, height_above_deck_m)
+            return TrackCommand(0.0, 0.0, 0.0, math.nan, cone, False, False, False)
+        h = self._height(vehicle, height_above_deck_m)
+        return self.controller.command(self.filter.predict(vehicle.t_s), vehicle, h)
