@@ -88,7 +88,7 @@ class TelemetryCache:
     def height_m(self, now_s: float, max_age_s: float = 0.5) -> float | None:
         """Best height above what is below: a fresh rangefinder reading, else relative altitude.
 
-        PX4's relative altitude is noisy for minutes after start (MAVSDK_FACTS §7); over a boat
+        PX4's relative altitude is noisy for minutes after start (docs/FACTS.md §7); over a boat
         it is also the wrong reference (the deck is not at home height), so the rangefinder wins.
         """
         rf = self.rangefinder_m

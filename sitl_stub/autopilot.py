@@ -14,8 +14,15 @@ Modes (arrows are what moves the autopilot between them by itself)::
     AUTO_RTL: CLIMB ─► RETURN ─► DESCEND ─► LAND (one mode, four phases)
     armed, landed ──COM_DISARM_LAND (after a flight) / COM_DISARM_PRFLT (before)──► disarmed
 
-POSCTL/ALTCTL/MANUAL/ACRO/STABILIZED are RC modes; the stub has no RC, so they behave as centred
-sticks in POSCTL: hold the position where they were entered (blind when there is no position).
+POSCTL/ALTCTL/MANUAL/ACRO/STABILIZED are RC modes. With a pilot on the sticks (an RC mode chosen by
+the pilot's switch, the PILOT_MODE fault) they behave as centred sticks in POSCTL: hold the
+position where they were entered. Without RC (an offboard-loss failsafe with ``COM_OBL_RC_ACT``
+0/1/2) PX4 cannot run them: it descends at ``BLIND_DESCENT_M_S`` without position hold, drifting
+with the wind (docs/FACTS.md §7).
+
+After a disarm in OFFBOARD, or after a failsafe that interrupted OFFBOARD, PX4 is back in OFFBOARD
+with the offboard signal lost, and refuses to arm until the mode changes (docs/FACTS.md §7,
+"after a landing in offboard").
 """
 
 from __future__ import annotations
@@ -30,7 +37,7 @@ from numpy.typing import NDArray
 from sitl_stub import guidance
 from sitl_stub.failsafes import FailsafeInputs, FailsafeMonitor, Trigger
 from sitl_stub.guidance import OffboardTarget
-from sitl_stub.modes import ACTION_MODES, FailsafeAction, FlightMode, LandedState
+from sitl_stub.modes import ACTION_MODES, PILOT_MODES, FailsafeAction, FlightMode, LandedState
 from sitl_stub.params import ParamTable
 from sitl_stub.rtl import Rtl
 from sitl_stub.world import LIFTOFF_CLIMB_M_S, Contact, World
@@ -38,9 +45,11 @@ from sitl_stub.world import LIFTOFF_CLIMB_M_S, Contact, World
 FloatArray = NDArray[np.float64]
 
 OFFBOARD_ENTRY_FRESH_S = 0.5
-"""DO_SET_MODE OFFBOARD is refused unless a setpoint arrived this recently (MAVSDK_FACTS §3)."""
+"""DO_SET_MODE OFFBOARD is refused unless a setpoint arrived this recently (docs/FACTS.md §3)."""
 MIN_ARM_BATTERY_FRAC = 0.10
 """PX4 refuses to arm below its critical battery level."""
+BLIND_DESCENT_M_S = 0.6
+"""An RC mode without RC: PX4 descended at about 0.6 m/s with no position hold (PX4 SIH)."""
 
 
 class Severity(enum.IntEnum):
@@ -106,6 +115,10 @@ class Autopilot:
         self._landed_t_s: float | None = None
         self.failsafes = FailsafeMonitor(params)
         self._cmd = np.zeros(3)
+        self.rc_present = False
+        """A pilot with sticks: set once an RC mode switch has come from the pilot."""
+        self._offboard_interrupted = False
+        """A failsafe left OFFBOARD: PX4 returns to it once disarmed."""
 
     # -- queries --------------------------------------------------------------------------
     @property
@@ -127,7 +140,12 @@ class Autopilot:
             return "vehicle in the water"
         if not self.armed and self.world.contact == Contact.AIR:
             return "vehicle not on the ground"
+        if self.mode == FlightMode.OFFBOARD and not self._offboard_signal():
+            return "offboard control signal lost: switch mode first"
         return None
+
+    def _offboard_signal(self) -> bool:
+        return self.t_s - self.setpoint_t_s <= float(self.params.get("COM_OF_LOSS_T"))
 
     def landed(self) -> bool:
         return self.world.contact != Contact.AIR
@@ -173,6 +191,9 @@ class Autopilot:
         self.armed = False
         self.revision += 1
         self._emit("disarmed", f"Disarmed ({reason})", Severity.INFO)
+        if self._offboard_interrupted and self.mode != FlightMode.OFFBOARD:
+            self._enter(FlightMode.OFFBOARD, "failsafe cleared: back to the user's mode")
+        self._offboard_interrupted = False
         return ACCEPTED
 
     def request_takeoff(self, alt_amsl_m: float = math.nan) -> Verdict:
@@ -180,10 +201,16 @@ class Autopilot:
             return self._refuse("Takeoff denied: disarmed")
         if not self.position_ok():
             return self._refuse("Takeoff denied: no valid position")
+        if not self.landed():
+            return self._refuse("Takeoff denied: already flying")
         alt_above_home = float(self.params.get("MIS_TAKEOFF_ALT"))
         if math.isfinite(alt_amsl_m):  # PX4 NAV_TAKEOFF p7 is AMSL; MAVSDK sends NaN
             origin = self.world.params.origin_alt_m
             alt_above_home = alt_amsl_m - origin + float(self.home_ned_m[2])
+        if not alt_above_home > 0.0 or alt_above_home <= self.height_above_home_m():
+            return self._refuse(
+                f"Takeoff denied: altitude {alt_above_home:.1f} m not above the vehicle"
+            )
         pos = self.world.vehicle.pos_m
         self._enter(FlightMode.AUTO_TAKEOFF, "takeoff command")
         self._target = np.array([pos[0], pos[1], self.home_ned_m[2] - alt_above_home])
@@ -210,6 +237,9 @@ class Autopilot:
             return self.request_takeoff()
         if mode in (FlightMode.AUTO_LAND, FlightMode.AUTO_RTL) and not self.armed:
             return self._refuse(f"Switching to {mode.name} denied: disarmed")
+        if source == "rc":
+            self.rc_present = True
+        self._offboard_interrupted = False
         self._enter(mode, "pilot (RC)" if source == "rc" else "mode command")
         return ACCEPTED
 
@@ -267,6 +297,9 @@ class Autopilot:
             height = self.world.height_above_surface_m()
             cruise = self.cruise_override_m_s
             return self.rtl.command(pos, self.home_ned_m, height, cruise, blind), None
+        if self.mode in PILOT_MODES and not self.rc_present:
+            drift = self.world.wind_velocity()
+            return np.array([drift[0], drift[1], BLIND_DESCENT_M_S]), None
         return guidance.hold(pos, self._target, lim, blind=blind), None
 
     # -- progress and failsafes ----------------------------------------------------------------
@@ -330,8 +363,10 @@ class Autopilot:
         else:
             mode = ACTION_MODES[action]
             text = f"Failsafe: {why}, switching to {mode.name}"
+            interrupted = self.mode == FlightMode.OFFBOARD or self._offboard_interrupted
             self._emit("failsafe", text, Severity.CRITICAL, mode)
             self._enter(mode, f"failsafe: {why}")
+            self._offboard_interrupted = interrupted
 
     # -- helpers -----------------------------------------------------------------------------
     def _enter(self, mode: FlightMode, why: str) -> None:

@@ -1,6 +1,6 @@
 """MAV_CMD handling: COMMAND_LONG / COMMAND_INT → autopilot request → MAV_RESULT.
 
-Unset params are NaN from MAVSDK for PX4 (MAVSDK_FACTS §2). Refusals by the autopilot already
+Unset params are NaN from MAVSDK for PX4 (docs/FACTS.md §2). Refusals by the autopilot already
 produce a STATUSTEXT (an autopilot event); refusals decided here carry their text in the reply.
 """
 
@@ -54,6 +54,24 @@ class CommandReply:
 
 def _from(v: Verdict) -> CommandReply:
     return CommandReply(ACCEPTED if v.ok else DENIED)
+
+
+BASE_FLAG_AUTO, BASE_FLAG_GUIDED, BASE_FLAG_STABILIZE, BASE_FLAG_MANUAL_INPUT = 4, 8, 16, 64
+"""MAV_MODE_FLAG bits PX4 reads when the custom-mode flag is not set."""
+
+
+def _mode_from_base_flags(base: int) -> FlightMode | None:
+    """PX4 Commander without MAV_MODE_FLAG_CUSTOM_MODE_ENABLED: AUTO → mission; manual input
+    with GUIDED → POSCTL, with STABILIZE → STABILIZED, alone → MANUAL."""
+    if base & BASE_FLAG_AUTO:
+        return FlightMode.AUTO_MISSION
+    if base & BASE_FLAG_MANUAL_INPUT:
+        if base & BASE_FLAG_GUIDED:
+            return FlightMode.POSCTL
+        if base & BASE_FLAG_STABILIZE:
+            return FlightMode.STABILIZED
+        return FlightMode.MANUAL
+    return None
 
 
 def _int_param(value: float) -> int | None:
@@ -112,11 +130,22 @@ class CommandHandler:
 
     def _set_mode(self, c: Command) -> CommandReply:
         base, main, sub = (_int_param(p) for p in c.params[:3])
-        if base is None or not base & CUSTOM_MODE_ENABLED or main is None:
-            return CommandReply(DENIED, "Mode change denied: only PX4 custom modes are supported")
-        mode = FlightMode.from_main_sub(main, sub or 0)
-        if mode is None:
-            return CommandReply(DENIED, f"Mode change denied: unknown mode {main}.{sub or 0}")
+        if base is None:
+            return CommandReply(DENIED, "Mode change denied: param1 (base mode) is not a number")
+        return self.set_mode(base, main or 0, sub or 0)
+
+    def set_mode(self, base: int, main: int, sub: int) -> CommandReply:
+        """DO_SET_MODE, and SET_MODE (PX4 turns it into the same command with main and sub
+        unpacked from ``custom_mode``). With the custom-mode flag the main/sub pair names the
+        mode; without it PX4 picks one from the base-mode flags (docs/FACTS.md §8)."""
+        if base & CUSTOM_MODE_ENABLED:
+            mode = FlightMode.from_main_sub(main, sub)
+            if mode is None:
+                return CommandReply(DENIED, f"Mode change denied: unknown mode {main}.{sub}")
+        else:
+            mode = _mode_from_base_flags(base)
+            if mode is None:
+                return CommandReply(DENIED, f"Mode change denied: base mode {base} names no mode")
         return _from(self.ap.request_mode(mode))
 
     def _change_speed(self, c: Command) -> CommandReply:

@@ -21,7 +21,7 @@ log = logging.getLogger("sitl_stub.link")
 
 MAX_DATAGRAM = 65535
 MAX_READS_PER_POLL = 2000
-"""Bounds one poll's work; MAVSDK in a tight loop can send ~15 k messages/s (MAVSDK_FACTS §5)."""
+"""Bounds one poll's work; MAVSDK in a tight loop can send ~15 k messages/s (docs/FACTS.md §5)."""
 
 
 class EndpointKind(enum.StrEnum):

@@ -16,7 +16,13 @@ from typing import Any
 from pymavlink.dialects.v20 import common as mavlink2
 
 from sitl_stub.autopilot import Autopilot, Event
-from sitl_stub.commands import MSG_HOME_POSITION, Command, CommandHandler, CommandReply
+from sitl_stub.commands import (
+    CMD_DO_SET_MODE,
+    MSG_HOME_POSITION,
+    Command,
+    CommandHandler,
+    CommandReply,
+)
 from sitl_stub.geo import geo_to_ned
 from sitl_stub.guidance import OffboardTarget
 from sitl_stub.link import UdpLink
@@ -78,6 +84,7 @@ class MavlinkVehicle:
             "HEARTBEAT": self._on_heartbeat,
             "COMMAND_LONG": self._on_command_long,
             "COMMAND_INT": self._on_command_int,
+            "SET_MODE": self._on_set_mode,
             "SET_POSITION_TARGET_LOCAL_NED": self._on_position_target_local,
             "PARAM_REQUEST_READ": self._on_param_read,
             "PARAM_REQUEST_LIST": self._on_param_list,
@@ -166,6 +173,21 @@ class MavlinkVehicle:
         if self._for_us(msg):
             p = (msg.param1, msg.param2, msg.param3, msg.param4, float(msg.x), float(msg.y), msg.z)
             self._command(msg, Command(msg.command, p, is_int=True, frame=msg.frame))
+
+    def _on_set_mode(self, msg: Any) -> None:
+        """SET_MODE (#11, what MAVProxy and older ground stations send). PX4 turns it into a
+        DO_SET_MODE command from the sender, so the answer is that command's ACK."""
+        if msg.target_system not in (0, self.sysid):
+            return
+        main, sub = (msg.custom_mode >> 16) & 0xFF, (msg.custom_mode >> 24) & 0xFF
+        reply = self.commands.set_mode(int(msg.base_mode), main, sub)
+        self._record("set_mode", {"base_mode": msg.base_mode, "custom_mode": msg.custom_mode})
+        self._send(
+            mavlink2.MAVLink_command_ack_message(
+                CMD_DO_SET_MODE, reply.result, 0, 0, msg.get_srcSystem(), msg.get_srcComponent()
+            )
+        )
+        self._after_reply(reply)
 
     def _command(self, msg: Any, cmd: Command) -> None:
         reply = self.commands.handle(cmd)

@@ -1,7 +1,7 @@
 """PX4 flight modes, landed states and failsafe actions, with their MAVLink numbers.
 
 PX4 packs its mode into ``HEARTBEAT.custom_mode = main << 16 | sub << 24``; DO_SET_MODE carries
-``p2 = main`` and ``p3 = sub`` (MAVSDK_FACTS §3 "Mode numbers").
+``p2 = main`` and ``p3 = sub`` (docs/FACTS.md §3 "Mode numbers").
 """
 
 from __future__ import annotations

@@ -6,7 +6,7 @@ import socket
 
 RESERVED_PORTS = frozenset({14540, 14550, 14580, 18570})
 """PX4 SITL's and the ground stations' well-known ports: another vehicle on the host may be
-there, and MAVSDK would merge it into our System (MAVSDK_FACTS)."""
+there, and MAVSDK would merge it into our System (docs/FACTS.md)."""
 
 
 def free_udp_port() -> int:

@@ -19,7 +19,7 @@ DEFAULT_RATES_HZ: dict[int, float] = {
     242: 0.5,  # HOME_POSITION
     245: 5.0,  # EXTENDED_SYS_STATE
 }
-"""MAVSDK_FACTS §3 "Streams the stub sends by default", plus the rangefinder."""
+"""docs/FACTS.md §3 "Streams the stub sends by default", plus the rangefinder."""
 
 MIN_INTERVAL_S = 0.005
 """Faster than the stub's 100 Hz loop makes no sense; 200 Hz caps a silly request."""

@@ -29,7 +29,7 @@ class VehicleParams:
     """Physical and controller limits of the simulated multirotor."""
 
     tau_s: float = 0.25
-    """Velocity response time constant (MAVSDK_FACTS: 3 s at 2 m/s moved 5.46 m: about 0.25 s)."""
+    """Velocity response time constant (docs/FACTS.md: 3 s at 2 m/s moved 5.46 m: about 0.25 s)."""
     max_tilt_rad: float = np.deg2rad(35.0)
     """Tilt limit of the thrust vector (PX4 MPC_TILTMAX_AIR); it bounds horizontal acceleration."""
     max_accel_up_m_s2: float = 4.0

@@ -252,3 +252,77 @@ def test_arming_sets_home_where_the_vehicle_is() -> None:
     assert ap.request_arm().ok
     assert ap.home_revision == rev + 1
     assert np.allclose(ap.home_ned_m, pos(ap))
+
+
+# -- real-PX4 behaviours (docs/FACTS.md §7) ---------------------------------------------
+
+
+def offboard_airborne(**params: float) -> Autopilot:
+    ap = airborne(**params)
+    ap.offboard_setpoint(velocity(0, 0, 0))
+    assert ap.request_mode(FlightMode.OFFBOARD).ok
+    return ap
+
+
+@pytest.mark.parametrize("action", [0, 1, 2])
+def test_offboard_loss_to_an_rc_mode_without_rc_is_a_blind_descent_with_the_wind(
+    action: int,
+) -> None:
+    """docs/FACTS.md §7: POSCTL cannot run without sticks, so PX4 descends
+    at ≈ 0.6 m/s holding no position; a wind carries it off."""
+    ap = offboard_airborne(COM_OBL_RC_ACT=action, MIS_TAKEOFF_ALT=8.0)
+    ap.world.params = replace(ap.world.params, wind=replace(ap.world.params.wind, speed_m_s=3.0))
+    run(ap, 1.5)  # setpoints stop: the failsafe fires after COM_OF_LOSS_T
+    assert ap.mode.name in ("POSCTL", "ALTCTL", "MANUAL")
+    start, h0 = pos(ap), ap.height_above_home_m()
+    run(ap, 4.0)
+    assert h0 - ap.height_above_home_m() == pytest.approx(4 * 0.6, abs=0.5)
+    assert float(np.hypot(*(pos(ap) - start)[:2])) > 2.0  # drifted, no position hold
+
+
+def test_a_pilot_in_posctl_holds_position() -> None:
+    """The pilot's own switch to POSCTL (RC present) is centred sticks: it holds."""
+    ap = offboard_airborne()
+    assert ap.request_mode(FlightMode.POSCTL, source="rc").ok
+    start = pos(ap)
+    run(ap, 4.0)
+    assert np.linalg.norm(pos(ap) - start) < 0.2
+
+
+def test_after_a_disarm_in_offboard_the_vehicle_stays_in_offboard_and_cannot_arm() -> None:
+    """docs/FACTS.md §7: still OFFBOARD, offboard signal lost, not
+    armable until a mode change; a switch to Hold makes it armable at once."""
+    ap = offboard_airborne(MIS_TAKEOFF_ALT=3.0)
+    t0 = ap.t_s
+    while ap.world.contact == Contact.AIR and ap.t_s < t0 + 20.0:
+        ap.offboard_setpoint(velocity(0, 0, 0.8))
+        run(ap, 0.05)
+    assert ap.world.contact != Contact.AIR and ap.request_disarm().ok
+    run(ap, 2.0)  # the setpoint stream has stopped
+    assert ap.mode == FlightMode.OFFBOARD
+    refusal = ap.request_arm()
+    assert not refusal.ok and "offboard" in refusal.reason
+    assert ap.request_mode(FlightMode.AUTO_LOITER).ok
+    assert ap.request_arm().ok
+
+
+def test_after_an_offboard_loss_land_the_vehicle_returns_to_offboard_once_disarmed() -> None:
+    ap = offboard_airborne(COM_OBL_RC_ACT=4, MIS_TAKEOFF_ALT=3.0, COM_DISARM_LAND=1.0)
+    run(ap, 1.5)
+    assert ap.mode == FlightMode.AUTO_LAND
+    run(ap, 15.0)
+    assert not ap.armed
+    assert ap.mode == FlightMode.OFFBOARD and ap.arm_refusal() is not None
+
+
+@pytest.mark.parametrize("alt_amsl_offset_m", [-641.0, -1.0])
+def test_takeoff_below_the_vehicle_or_in_the_air_is_refused(alt_amsl_offset_m: float) -> None:
+    ap = airborne(MIS_TAKEOFF_ALT=5.0)
+    assert not ap.request_takeoff().ok  # already flying
+    ground = make_autopilot()
+    run(ground, WARMUP_S + 0.01)
+    assert ground.request_arm().ok
+    origin = ground.world.params.origin_alt_m
+    verdict = ground.request_takeoff(origin + alt_amsl_offset_m)
+    assert not verdict.ok and "not above" in verdict.reason
+    assert ground.mode != FlightMode.AUTO_TAKEOFF

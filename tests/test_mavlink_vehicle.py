@@ -20,6 +20,7 @@ from pymavlink.dialects.v20 import common as mavlink2
 from sitl_stub.autopilot import Autopilot
 from sitl_stub.link import UdpLink, parse_endpoint
 from sitl_stub.mavlink_vehicle import MavlinkVehicle
+from sitl_stub.modes import FlightMode
 from sitl_stub.params import ParamTable
 from sitl_stub.scenario import Scenario, build_world
 
@@ -159,3 +160,31 @@ def test_offboard_mode_needs_a_fresh_setpoint(bench: Bench) -> None:
         )
     )
     assert acks(bench.command(176, 1, 6, 0))[0].result == mavlink2.MAV_RESULT_ACCEPTED
+
+
+def test_set_mode_message_changes_the_mode_as_px4_does(bench: Bench) -> None:
+    """MAVProxy sends SET_MODE (#11); PX4 unpacks main/sub from custom_mode and answers with a
+    DO_SET_MODE ACK (docs/FACTS.md §8)."""
+    bench.step(1.0)
+    hold = 4 << 16 | 3 << 24  # AUTO.LOITER
+    bench.ap.request_mode(FlightMode.POSCTL)
+    replies = bench.send(mavlink2.MAVLink_set_mode_message(SYSID, 1, hold))
+    assert [a.result for a in acks(replies) if a.command == 176] == [0]
+    assert bench.ap.mode == FlightMode.AUTO_LOITER
+
+
+@pytest.mark.parametrize(
+    ("base_mode", "mode"),
+    [(64 | 8 | 16, FlightMode.POSCTL), (64 | 16, FlightMode.STABILIZED), (64, FlightMode.MANUAL)],
+)
+def test_do_set_mode_without_the_custom_flag_uses_the_base_mode_flags(
+    bench: Bench, base_mode: int, mode: FlightMode
+) -> None:
+    bench.step(1.0)
+    (ack,) = acks(bench.command(176, base_mode, 0, 0))
+    assert ack.result == 0 and bench.ap.mode == mode
+
+
+def test_do_set_mode_to_an_unknown_custom_mode_is_denied(bench: Bench) -> None:
+    (ack,) = acks(bench.command(176, 1, 0, 0))
+    assert ack.result == 2 and bench.ap.mode == FlightMode.AUTO_LOITER

@@ -46,7 +46,7 @@ def airborne_world(alt_m: float = 10.0, **kw: object) -> World:
 def test_velocity_follows_the_command_with_a_first_order_lag() -> None:
     w = airborne_world()
     fly(w, 3.0, (2.0, 0.0, 0.0))
-    # x(t) = v (t - tau (1 - e^{-t/tau})) ~ 2 (3 - 0.25) = 5.5 m (MAVSDK_FACTS measured 5.46 m).
+    # x(t) = v (t - tau (1 - e^{-t/tau})) ~ 2 (3 - 0.25) = 5.5 m (docs/FACTS.md measured 5.46 m).
     assert w.vehicle.pos_m[0] == pytest.approx(5.5, abs=0.15)
     assert w.vehicle.vel_m_s[0] == pytest.approx(2.0, abs=0.02)
     assert abs(w.vehicle.pos_m[1]) < 1e-6

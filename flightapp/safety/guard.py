@@ -1,5 +1,5 @@
 """The proposal itself: present, finite and within the speed limits; and the watchdog for a control
-loop that stops proposing (MAVSDK resends the last setpoint forever, MAVSDK_FACTS §4).
+loop that stops proposing (MAVSDK resends the last setpoint forever, docs/FACTS.md §4).
 
 NaN guard (a model that emits NaN/inf once is glitching; often, it is broken)::
 

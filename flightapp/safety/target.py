@@ -39,7 +39,7 @@ FINAL_EXIT_HYSTERESIS_M = 0.3
 """FINAL ends only this far above ``final_descent_height_m``: a wave under the rangefinder must
 not toggle it."""
 SEARCH_ALT_TOLERANCE_M = 0.3
-"""Counts as "at the search altitude" this close below it (altitude noise, see MAVSDK_FACTS §7)."""
+"""Counts as "at the search altitude" this close below it (altitude noise, see docs/FACTS.md §7)."""
 
 
 class TargetState(StrEnum):
