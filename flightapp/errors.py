@@ -11,6 +11,7 @@
      │    └── WaitTimeout       a condition (mode, altitude, health, disarmed) did not come in time
      ├── CameraError           the camera could not be opened or stopped delivering
      └── ModelError            the policy model is missing, corrupt or does not match
+          └── ModelOutputError  the model answered with a non-finite or out-of-range command
 """
 
 from __future__ import annotations
@@ -50,3 +51,8 @@ class CameraError(FlightappError):
 
 class ModelError(FlightappError):
     """The policy model cannot be used (missing, corrupt, or built for other inputs)."""
+
+
+class ModelOutputError(ModelError):
+    """The model's output is not a finite velocity within its scale (an input to the
+    supervisor's NaN guard, not a crash)."""

@@ -31,6 +31,7 @@ from collections.abc import Awaitable, Callable
 from dataclasses import dataclass, field
 from typing import Any
 
+from flightapp import preflight
 from flightapp.config import AppConfig
 from flightapp.errors import FlightappError, PreflightError, WaitTimeout
 from flightapp.flightlog import FlightLog
@@ -46,13 +47,18 @@ from flightapp.mission_io import (
 from flightapp.policy.interface import Controller
 from flightapp.safety.supervisor import HANDOVER_MODES, Supervisor
 from flightapp.safety.types import Phase as SafetyPhase
-from flightapp.safety.types import Rule, SafetyAction, SafetyDecision, VelocitySetpoint
+from flightapp.safety.types import SafetyAction, SafetyDecision, VelocitySetpoint
 from flightapp.search import ExpandingSquare
 
 log = logging.getLogger("flightapp.mission")
 
 SAFE_STATE_TIMEOUT_S = 10.0
 """Ctrl-C/SIGTERM: how long the shielded hand-over to the autopilot may take."""
+HANDOVER_CONFIRM_S = 5.0
+"""Shutdown: how long to wait for the handover's mode to show in telemetry (within
+``SAFE_STATE_TIMEOUT_S``)."""
+DISARM_CONFIRM_S = 3.0
+"""After our disarm, how long telemetry may take to show it."""
 ABORT_WAIT_S = 300.0
 """After an abort, how long to watch the autopilot's return/land before giving up watching."""
 
@@ -139,6 +145,8 @@ class Mission:
         self._handover_reason = ""
         self._handover_t = math.inf
         self._expected_mode = "OFFBOARD"
+        self.fix_params = False
+        """``flightapp check --fix``: set the recommended failsafe parameters before judging."""
 
     # -- phases -------------------------------------------------------------------------------
     def _enter(self, phase: Phase, reason: str) -> None:
@@ -166,12 +174,14 @@ class Mission:
             await self._shielded_safe_state("stopped by signal")
             self._finish(Outcome.ABORTED, "stopped by signal")
             raise
-        except FlightappError as e:
-            log.error("mission error: %s", e)
-            await self._shielded_safe_state(str(e))
-            self._finish(
-                Outcome.ERROR if self.phase == Phase.PREFLIGHT else Outcome.ABORTED, str(e)
-            )
+        except Exception as e:  # whatever broke, the vehicle is left safe
+            what = str(e) if isinstance(e, FlightappError) else f"{type(e).__name__}: {e}"
+            if isinstance(e, FlightappError):
+                log.error("mission error: %s", what)
+            else:
+                log.exception("unexpected error in the mission")
+            await self._shielded_safe_state(what)
+            self._finish(Outcome.ERROR if self.phase == Phase.PREFLIGHT else Outcome.ABORTED, what)
         return self.result
 
     async def preflight_only(self) -> None:
@@ -186,25 +196,70 @@ class Mission:
         self.flog.event(self.result.duration_s, "result", outcome=outcome.value, reason=reason)
 
     async def _preflight(self) -> None:
-        v, c = self.vehicle, self.cfg
-        try:
-            await v.wait_until(
-                "vehicle health (armable, position, home)", _healthy, c.vehicle.health_timeout_s
-            )
-        except WaitTimeout as e:
-            raise PreflightError(str(e)) from e
-        params = await v.read_failsafe_params()
-        self.flog.event(self.clock.now() - self._t0, "failsafe_params", **params)
-        for warning in failsafe_warnings(c.vehicle.autopilot.value, params):
-            self.flog.event(self.clock.now() - self._t0, "warning", text=warning)
+        await self._wait_ready_to_arm()
+        await self._audit_failsafes()
+        c = self.cfg
         deadline = self.clock.now() + self.safety.camera_timeout_s * 3
         while self.camera.latest() is None:
             if self.clock.now() > deadline:
                 raise PreflightError(f"the camera delivered no frame ({c.camera.source})")
             await self.clock.sleep(0.05)
-        cache = v.cache
+        cache = self.vehicle.cache
         if cache.armed is not None and cache.armed.value:
             raise PreflightError("the vehicle is already armed: refusing to take over a flight")
+
+    async def _wait_ready_to_arm(self) -> None:
+        """Wait for the health flags; a vehicle left disarmed in OFFBOARD (PX4 after a landing in
+        offboard, docs/FACTS.md §7) is first switched to HOLD, or it could never arm."""
+        v, timeout = self.vehicle, self.cfg.vehicle.health_timeout_s
+        deadline = self.clock.now() + timeout
+        left_offboard = False
+        while not preflight.healthy(v.cache):
+            if not left_offboard and _disarmed_in_offboard(v.cache):
+                left_offboard = True
+                await self._leave_offboard("disarmed in OFFBOARD before arming")
+            if self.clock.now() >= deadline:
+                problems = "; ".join(preflight.health_problems(v.cache))
+                raise PreflightError(
+                    f"vehicle health: not ready to arm within {timeout:g} s: {problems}"
+                )
+            await self.clock.sleep(0.05)
+
+    async def _leave_offboard(self, why: str) -> None:
+        """Switch a disarmed vehicle out of OFFBOARD to HOLD (logged; a refusal is logged too)."""
+        self.flog.event(self.clock.now() - self._t0, "leave_offboard", reason=why)
+        try:
+            await self.vehicle.hold()
+        except FlightappError as e:
+            self.flog.event(self.clock.now() - self._t0, "warning", text=f"HOLD refused: {e}")
+
+    async def _leave_offboard_after_landing(self) -> None:
+        """Disarmed on the deck in OFFBOARD, PX4 stays there and refuses the next arming
+        (docs/FACTS.md §7): once the disarm shows in telemetry, switch to HOLD."""
+        with contextlib.suppress(WaitTimeout):
+            await self.vehicle.wait_until("disarmed", _disarmed, DISARM_CONFIRM_S)
+        if _disarmed_in_offboard(self.vehicle.cache):
+            await self._leave_offboard("landed: PX4 would stay in OFFBOARD, unable to arm")
+
+    async def _audit_failsafes(self) -> None:
+        """Read and judge the autopilot's failsafe parameters; refuse what would come down
+        blind over water; with ``fix_params`` first set the recommended values."""
+        v, autopilot = self.vehicle, self.cfg.vehicle.autopilot.value
+        params = await v.read_failsafe_params()
+        self.flog.event(self.clock.now() - self._t0, "failsafe_params", **params)
+        fixes = preflight.recommended_fixes(autopilot, params) if self.fix_params else {}
+        if fixes:
+            self.flog.event(self.clock.now() - self._t0, "failsafe_fix", **fixes)
+            for name, value in fixes.items():
+                log.warning("setting %s = %s (was %s)", name, value, params.get(name))
+                await v.set_param_int(name, value)
+            params = await v.read_failsafe_params()
+            self.flog.event(self.clock.now() - self._t0, "failsafe_params", **params)
+        audit = preflight.failsafe_audit(autopilot, params)
+        for warning in audit.warnings:
+            self.flog.event(self.clock.now() - self._t0, "warning", text=warning)
+        if not audit.ok:
+            raise PreflightError("unsafe failsafe parameters: " + "; ".join(audit.refusals))
 
     async def _arm_and_take_off(self) -> None:
         self._enter(Phase.ARM, "preflight passed")
@@ -214,9 +269,12 @@ class Mission:
         self._enter(Phase.TAKEOFF, "armed")
         alt = self.cfg.mission.takeoff_alt_m
         await self.vehicle.takeoff(alt)
+        # Height above home from the local position (EKF down), not the relative altitude:
+        # PX4's is off by up to 1.7 m for minutes after start (docs/FACTS.md §7).
+        home_down = pos.value.down_m if pos else 0.0
         await self.vehicle.wait_until(
             f"take-off to {alt:g} m",
-            lambda c: bool(c.relative_alt_m and c.relative_alt_m.value >= alt - 0.5),
+            lambda c: bool(c.position and home_down - c.position.value.down_m >= alt - 0.5),
             60.0,
         )
 
@@ -226,18 +284,18 @@ class Mission:
         handover to the autopilot, until the vehicle is disarmed. After a handover the
         supervisor is still consulted every tick: it may escalate HOLD → RETURN → LAND."""
         period = 1.0 / self.cfg.mission.control_rate_hz
-        deadline = self.clock.now() + self.cfg.mission.flight_timeout_s
+        self.supervisor.start_flight_timer(self.cfg.mission.flight_timeout_s)
         next_t = self.clock.now()
         while True:
             now = self._loop_t = self.clock.now()
-            decision = await self._tick(now)
-            if now > deadline and not decision.action.hands_over:
-                decision = SafetyDecision(
-                    SafetyAction.RETURN,
-                    None,
-                    f"flight timeout ({self.cfg.mission.flight_timeout_s:g} s)",
-                    Rule.WATCHDOG,
-                )
+            try:
+                decision = await self._tick(now)
+            except (FlightappError, asyncio.CancelledError):
+                raise
+            except Exception as e:  # a broken part is an input to the supervisor
+                log.exception("fault in a control tick")
+                decision = self.supervisor.on_fault(f"{type(e).__name__}: {e}")
+                self.flog.event(now - self._t0, "fault", error=f"{type(e).__name__}: {e}")
             self._sent_t = None
             try:
                 done = await self._apply(decision, now)
@@ -328,6 +386,7 @@ class Mission:
         if a == SafetyAction.DISARM:
             if not _disarmed(self.vehicle.cache):
                 await self.vehicle.disarm()
+            await self._leave_offboard_after_landing()
             landed_here = self._handed_over is None
             self._enter(Phase.DISARMED, d.reason)
             self._finish(
@@ -383,13 +442,9 @@ class Mission:
             await v.stop_offboard()
 
     def _link_lost(self) -> bool:
-        """The supervisor's link-loss test on the telemetry as it is now."""
-        snap = snapshot_of(self.vehicle.cache, self.clock.now(), self._home_ne)
-        s = self.safety
-        return bool(
-            not snap.link_ok
-            or snap.heartbeat_age_s > s.heartbeat_timeout_s
-            or snap.telemetry_age_s > s.link_lost_s
+        """The supervisor's link-loss rule on the telemetry as it is now."""
+        return self.supervisor.link_lost(
+            snapshot_of(self.vehicle.cache, self.clock.now(), self._home_ne)
         )
 
     async def _shielded_safe_state(self, reason: str) -> None:
@@ -414,6 +469,24 @@ class Mission:
             return
         if d.action.hands_over and d.action != self._handed_over:
             await self._hand_over(d.action)
+            # Confirmed in telemetry, not only sent: the process must not end (and take MAVSDK
+            # with it) while the command is still on its way.
+            wanted = HANDOVER_MODES[d.action]
+            with contextlib.suppress(WaitTimeout):
+                await self.vehicle.wait_until(
+                    f"{wanted} after the shutdown handover",
+                    lambda c: bool(c.flight_mode and c.flight_mode.value == wanted),
+                    HANDOVER_CONFIRM_S,
+                )
+            mode = self.vehicle.cache.flight_mode
+            self.flog.event(
+                self.clock.now() - self._t0,
+                "safe_state_confirmed"
+                if mode and mode.value == wanted
+                else "safe_state_unconfirmed",
+                action=d.action.value,
+                mode=mode.value if mode else None,
+            )
 
     @contextlib.asynccontextmanager
     async def _setpoint_watchdog(self) -> Any:
@@ -484,29 +557,9 @@ def _sp_list(sp: VelocitySetpoint | None) -> list[float | None] | None:
     return [round(sp.north_m_s, 3), round(sp.east_m_s, 3), round(sp.down_m_s, 3), sp.yaw_deg]
 
 
-def _healthy(c: Any) -> bool:
-    h = c.health.value if c.health else None
-    return bool(h and h.armable and h.global_position_ok and h.home_ok and c.position)
+def _disarmed_in_offboard(c: Any) -> bool:
+    return _disarmed(c) and bool(c.flight_mode and c.flight_mode.value == "OFFBOARD")
 
 
 def _disarmed(c: Any) -> bool:
     return bool(c.armed is not None and not c.armed.value)
-
-
-def failsafe_warnings(autopilot: str, params: dict[str, float | int | None]) -> list[str]:
-    """Unsafe or unknown autopilot failsafe settings, in words (logged; they do not stop us)."""
-    out = [f"{k} could not be read" for k, v in params.items() if v is None]
-    if autopilot == "px4":
-        t = params.get("COM_OF_LOSS_T")
-        if t is not None and (not math.isfinite(t) or t > 2.0):
-            out.append(f"COM_OF_LOSS_T = {t}: offboard loss is noticed late (> 2 s)")
-        act = params.get("COM_OBL_RC_ACT")
-        if act in (2, 6, 7):  # manual, terminate, disarm: over water each is a loss
-            out.append(f"COM_OBL_RC_ACT = {act}: offboard loss would drop the vehicle")
-        dll = params.get("NAV_DLL_ACT")
-        if dll == 0:
-            out.append("NAV_DLL_ACT = 0: the autopilot does nothing on data-link loss")
-    else:
-        if params.get("FS_GCS_ENABLE") == 0:
-            out.append("FS_GCS_ENABLE = 0: no failsafe on ground-station link loss")
-    return out

@@ -4,6 +4,7 @@ control tick: the proposed setpoint from the detection, the controller and the d
 from __future__ import annotations
 
 import asyncio
+import logging
 import math
 import time
 from collections.abc import Callable
@@ -13,12 +14,15 @@ from typing import Any, Protocol
 from numpy.typing import NDArray
 
 from flightapp.config import AppConfig
+from flightapp.errors import ModelOutputError
 from flightapp.policy.interface import Controller
 from flightapp.safety.config import SafetyConfig
 from flightapp.safety.types import VehicleSnapshot, VelocitySetpoint
 from flightapp.telemetry import TelemetryCache
 from flightapp.vision.detection import Detection
 from flightapp.vision.frames import Frame
+
+log = logging.getLogger("flightapp.mission")
 
 HEIGHT_GAIN_PER_S = 0.5
 """Climb/descend toward the search height at this rate per metre of error (then limited)."""
@@ -51,6 +55,7 @@ class VehicleLike(Protocol):
     async def start_offboard(self) -> None: ...
     async def stop_offboard(self) -> None: ...
     async def read_failsafe_params(self) -> dict[str, float | int | None]: ...
+    async def set_param_int(self, name: str, value: int) -> None: ...
     async def wait_until(
         self,
         what: str,
@@ -94,7 +99,13 @@ def propose(
             return None
         down = _toward_height(snap, inputs.safety)
         return VelocitySetpoint(search_ne_m_s[0], search_ne_m_s[1], down, heading)
-    hv = controller.act(det, snap.height_m)
+    try:
+        hv = controller.act(det, snap.height_m)
+    except ModelOutputError as e:
+        # Not a crash: a non-finite proposal is the supervisor's NaN guard's input (STOP this
+        # tick, HOLD when it repeats).
+        log.warning("controller output refused: %s", e)
+        return VelocitySetpoint(math.nan, math.nan, math.nan, heading)
     return VelocitySetpoint.from_horizontal(hv, cfg.mission.descent_rate_m_s, heading)
 
 

@@ -52,7 +52,7 @@ RATES_HZ = {
     "battery": 1.0,
     "home": 0.5,
 }
-"""Set explicitly: ArduPilot streams nothing until asked (MAVSDK_FACTS §7); landed state is set
+"""Set explicitly: ArduPilot streams nothing until asked (docs/FACTS.md §7); landed state is set
 after the Action plugin exists, because creating it forces the rate to 1 Hz (§2)."""
 LANDED_STATE_HZ = 5.0
 OFFBOARD_PRESTREAM_S = 0.3
@@ -296,6 +296,13 @@ class MavsdkVehicle:
 
     async def offboard_active(self) -> bool:
         return bool(await self.offboard.is_active())
+
+    async def set_param_int(self, name: str, value: int) -> None:
+        """Set an integer parameter and read it back (``flightapp check --fix``)."""
+        await self._command(f"set {name}", lambda: self.param.set_param_int(name, value))
+        got = await self._command(f"read {name}", lambda: self.param.get_param_int(name))
+        if got != value:
+            raise CommandFailed(f"set {name} = {value}: the autopilot reports {got}")
 
     async def read_failsafe_params(self) -> dict[str, float | int | None]:
         """The autopilot's own failsafe settings (None where it does not know the name)."""

@@ -160,6 +160,10 @@ class InProcessVehicle:
     async def stop_offboard(self) -> None:
         await self.hold()
 
+    async def set_param_int(self, name: str, value: int) -> None:
+        self.commands.append(f"set {name}")
+        self.autopilot.params.set(name, value)
+
     async def read_failsafe_params(self) -> dict[str, float | int | None]:
         p = self.autopilot.params
         return {

@@ -22,7 +22,9 @@ from flightapp.safety.supervisor import Supervisor
 from flightapp.safety.types import SafetyAction, VelocitySetpoint
 from flightapp.telemetry import PositionNed, Stamped, TelemetryCache
 from sitl_stub.inprocess import InProcessCamera, InProcessVehicle
+from sitl_stub.modes import FlightMode
 from sitl_stub.outcome import classify
+from sitl_stub.params import ParamTable
 from sitl_stub.scenario import build_world, load_scenario
 from sitl_stub.world import World
 
@@ -33,16 +35,28 @@ async def inline(fn: Callable[..., Any], *args: Any) -> Any:
     return fn(*args)
 
 
+SAFE_PARAMS = {"COM_OBL_RC_ACT": 5}
+"""The vehicle as ``flightapp check --fix`` leaves it (PX4's default 0 is refused)."""
+
+
 def fly(
     tmp_path: Path,
     scenario: dict[str, Any] | None = None,
     config: dict[str, Any] | None = None,
     during: Callable[[InProcessVehicle, InProcessCamera, Mission], None] | None = None,
+    params: dict[str, float] | None = None,
+    vehicle: InProcessVehicle | None = None,
+    controller: Any = None,
+    fix_params: bool = False,
 ) -> tuple[MissionResult, World, InProcessVehicle, Path]:
-    world = build_world(
-        load_scenario(None, {"boat.north_m": 3.0, "boat.east_m": 2.0, **(scenario or {})})
-    )
-    vehicle = InProcessVehicle(world)
+    if vehicle is None:
+        world = build_world(
+            load_scenario(None, {"boat.north_m": 3.0, "boat.east_m": 2.0, **(scenario or {})})
+        )
+        table = ParamTable()
+        table.apply_overrides(SAFE_PARAMS if params is None else params)
+        vehicle = InProcessVehicle(world, table)
+    world = vehicle.world
     camera = InProcessCamera(vehicle, fps=15.0)
     cfg: AppConfig = load_config(
         None,
@@ -55,12 +69,21 @@ def fly(
             **(config or {}),
         },
     )
-    controller, detector, safety = build_parts(cfg)
+    built, detector, safety = build_parts(cfg)
     flog = FlightLog(tmp_path / "flight")
     supervisor = Supervisor(safety, vehicle.clock.now)
     mission = Mission(
-        cfg, vehicle, camera, detector, controller, supervisor, flog, vehicle.clock, offload=inline
+        cfg,
+        vehicle,
+        camera,
+        detector,
+        controller or built,
+        supervisor,
+        flog,
+        vehicle.clock,
+        offload=inline,
     )
+    mission.fix_params = fix_params
 
     async def main() -> MissionResult:
         task = asyncio.create_task(mission.run())
@@ -125,3 +148,95 @@ def test_a_return_that_cannot_be_delivered_does_not_fall_back_to_hold(
         mission = Mission(cfg, vehicle, camera, detector, controller, supervisor, flog, clock)
         asyncio.run(mission._hand_over(SafetyAction.RETURN))
     assert vehicle.calls == calls
+
+
+# -- preflight on a vehicle as real PX4 leaves it (docs/FACTS.md §7) ---------------------------
+
+
+def test_px4s_default_offboard_loss_action_is_refused_before_arming(tmp_path: Path) -> None:
+    """COM_OBL_RC_ACT 0 (Position) without RC is a blind descent over the water if the app
+    dies: refused, nothing armed, the reason names the parameter and the safe values."""
+    result, _, vehicle, _ = fly(tmp_path, params={})
+    assert result.outcome == Outcome.REFUSED
+    assert "COM_OBL_RC_ACT = 0" in result.reason and "5 (Hold)" in result.reason
+    assert "arm" not in vehicle.commands and not vehicle.autopilot.armed
+
+
+def test_fix_sets_the_recommended_failsafe_and_then_flies(tmp_path: Path) -> None:
+    result, _, vehicle, logdir = fly(tmp_path, params={}, fix_params=True)
+    assert vehicle.autopilot.params.get("COM_OBL_RC_ACT") == 5
+    assert result.outcome == Outcome.LANDED, result.reason
+    events = read_jsonl(logdir / "events.jsonl")
+    assert any(e.get("kind") == "failsafe_fix" for e in events), events[:5]
+
+
+def test_after_landing_the_vehicle_is_left_armable_for_the_next_flight(tmp_path: Path) -> None:
+    """PX4 stays in OFFBOARD after a disarm there and cannot arm until the mode changes; the
+    app switches it to HOLD after the landing, so the vehicle can arm again."""
+    first, _, vehicle, _ = fly(tmp_path / "1")
+    assert first.outcome == Outcome.LANDED, first.reason
+    assert vehicle.autopilot.mode != FlightMode.OFFBOARD
+    assert vehicle.autopilot.arm_refusal() is None
+
+
+def test_a_vehicle_left_disarmed_in_offboard_is_switched_to_hold_before_arming(
+    tmp_path: Path,
+) -> None:
+    world = build_world(load_scenario(None, {"boat.north_m": 3.0, "boat.east_m": 2.0}))
+    table = ParamTable()
+    table.apply_overrides(SAFE_PARAMS)
+    vehicle = InProcessVehicle(world, table)
+    vehicle.autopilot.mode = FlightMode.OFFBOARD  # as PX4 is after a landing in offboard
+    result, _, _, logdir = fly(tmp_path, vehicle=vehicle)
+    assert result.outcome == Outcome.LANDED, result.reason
+    kinds = [e.get("kind") for e in read_jsonl(logdir / "events.jsonl")]
+    assert "leave_offboard" in kinds
+    assert vehicle.commands.index("hold") < vehicle.commands.index("arm")
+
+
+class _Broken:
+    """A controller that breaks after ``after`` calls, with ``error``."""
+
+    name = "broken"
+
+    def __init__(self, error: Exception, after: int = 20) -> None:
+        self.error, self.after, self.calls = error, after, 0
+
+    def reset(self) -> None:
+        pass
+
+    def act(self, detection: Any, height_m: float | None) -> Any:
+        from flightapp.policy.interface import HorizontalVelocity
+
+        self.calls += 1
+        if self.calls > self.after:
+            raise self.error
+        return HorizontalVelocity(0.0, 0.0)
+
+
+def test_an_exception_in_a_tick_ends_in_the_safe_state_not_a_crash(tmp_path: Path) -> None:
+    result, world, vehicle, logdir = fly(tmp_path, controller=_Broken(TypeError("abc")))
+    assert result.outcome == Outcome.ABORTED, result.reason
+    assert "TypeError" in result.reason
+    assert vehicle.autopilot.mode in (FlightMode.AUTO_RTL, FlightMode.AUTO_LAND)
+    ticks = read_jsonl(logdir / "ticks.jsonl")
+    assert any(t["rule"] == "fault" for t in ticks)
+    assert classify(world) != "ditched"
+
+
+def test_a_nan_from_the_model_reaches_the_nan_guard(tmp_path: Path) -> None:
+    from flightapp.errors import ModelOutputError
+
+    result, world, _, logdir = fly(
+        tmp_path,
+        controller=_Broken(ModelOutputError("output [nan nan]")),
+        config={"mission.flight_timeout_s": 40.0},
+    )
+    ticks = read_jsonl(logdir / "ticks.jsonl")
+    guarded = [t for t in ticks if t["rule"] == "nan_guard"]
+    assert guarded and guarded[0]["action"] == "stop", "a NaN this tick: stop"
+    assert any(t["action"] == "hold" for t in guarded), "repeated NaNs: hold"
+    # HOLD hovers until someone acts; the flight timer then escalates it to a return.
+    assert any(t["rule"] == "timeout" and t["action"] == "return" for t in ticks)
+    assert result.outcome == Outcome.ABORTED, result.reason
+    assert classify(world) == "touchdown_pad"

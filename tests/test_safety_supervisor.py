@@ -280,3 +280,69 @@ def test_after_a_handover_a_mission_reporting_ground_is_still_watched() -> None:
     assert h.tick().action == A.RETURN, "the battery still escalates"
     h.vehicle(flight_mode="POSCTL")
     assert h.tick().action == A.RELEASE, "and the pilot is still noticed"
+
+
+# -- the flight timeout, faults and the one link rule -------------------------------------------
+
+
+def test_the_flight_timeout_returns_once_the_timer_runs_out() -> None:
+    h = Harness()
+    h.supervisor.start_flight_timer(2.0)
+    assert h.run(1.9).action == A.CONTINUE
+    d = h.run(0.2)
+    assert d.action == A.RETURN and d.rule == Rule.TIMEOUT and "flight timeout (2 s)" in d.reason
+
+
+def test_the_flight_timeout_never_overrides_the_touchdown_disarm() -> None:
+    h = Harness(detection=centred_detection())
+    h.supervisor.start_flight_timer(0.5)
+    h.vehicle(position_ned_m=(0.0, 0.0, -0.3), height_m=0.3)
+    h.tick()
+    h.vehicle(landed=True, height_m=0.05)
+    d = h.run_until(lambda d: d.action == A.DISARM, timeout_s=2.0)
+    assert h.clock() > 1000.5, "the timer has run out by now"
+    assert d.rule == Rule.TOUCHDOWN
+    assert A.RETURN not in {d.action for d in h.decisions}, "never leave the deck for home"
+
+
+def test_the_flight_timeout_never_overrides_the_pilot() -> None:
+    h = Harness()
+    h.supervisor.start_flight_timer(0.1)
+    h.vehicle(flight_mode="POSCTL")
+    h.run(0.5)
+    assert {d.action for d in h.decisions} == {A.RELEASE}
+
+
+def test_a_fault_in_a_tick_hands_over_like_a_shutdown_and_is_latched() -> None:
+    h = Harness(phase=Phase.ACQUIRE)
+    h.tick()
+    d = h.supervisor.on_fault("TypeError: boom")
+    assert d.action == A.RETURN and d.rule == Rule.FAULT and "TypeError: boom" in d.reason
+    assert h.tick().action == A.RETURN, "latched"
+
+
+def test_a_fault_over_the_deck_lands() -> None:
+    h = Harness(detection=centred_detection())
+    h.vehicle(position_ned_m=(0.0, 0.0, -0.5), height_m=0.5)
+    h.tick()
+    assert h.supervisor.on_fault("ValueError").action == A.LAND
+
+
+@pytest.mark.parametrize(
+    ("fields", "lost"),
+    [
+        ({}, False),
+        ({"link_ok": False}, True),
+        ({"heartbeat_age_s": 3.0}, True),
+        ({"telemetry_age_s": 2.5}, True),
+        ({"telemetry_age_s": 0.8}, False),  # degraded: stop, not lost
+        ({"heartbeat_age_s": math.nan}, True),
+    ],
+)
+def test_link_lost_outside_a_tick_is_the_link_rule(fields: dict[str, object], lost: bool) -> None:
+    h = Harness()
+    snap = healthy_snapshot(h.clock(), **fields)
+    assert h.supervisor.link_lost(snap) is lost
+    h.vehicle(**fields)
+    ruled = h.tick()
+    assert (ruled.rule == Rule.LINK and ruled.action == A.HOLD) is lost

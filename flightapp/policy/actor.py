@@ -23,7 +23,7 @@ import numpy as np
 import onnxruntime as ort
 from numpy.typing import NDArray
 
-from flightapp.errors import ModelError
+from flightapp.errors import ModelError, ModelOutputError
 from flightapp.policy.interface import HorizontalVelocity
 from flightapp.policy.observation import (
     ActionScaling,
@@ -36,10 +36,6 @@ from flightapp.vision.detection import Detection
 METADATA_FORMAT = "flightapp-actor/1"
 INPUT_NAME = "obs"
 OUTPUT_NAME = "velocity_m_s"
-
-
-class ModelOutputError(ModelError):
-    """The model produced a non-finite or out-of-range command (the NaN guard's input)."""
 
 
 def sha256_of(path: Path) -> str:

@@ -6,6 +6,7 @@ then the first rule with an opinion decides::
 
      1 pilot       RELEASE                  a mode we did not ask for (latched)
      2 touchdown   DISARM / RELEASE / HOLD  on the deck; disarmed by someone else; landed elsewhere
+     - timeout     RETURN                   the flight timer ran out (never over RELEASE/DISARM)
      3 link        HOLD / STOP              lost / telemetry stale
      4 nan_guard   STOP / HOLD              NaN/inf in the proposal this tick / repeatedly
      5 estimator   HOLD|RETURN / STOP       unhealthy for the grace period / within it
@@ -23,6 +24,8 @@ After the walk:
 - Handover latch: once a decision hands the vehicle to the autopilot (HOLD, RETURN, LAND), no
   later decision commands offboard again; they can only escalate HOLD → RETURN → LAND. RELEASE
   and DISARM pass the latch. One supervisor per flight.
+- Faults: an exception inside a tick is reported with ``on_fault`` and answered like a shutdown
+  (the safe state for where the vehicle is), latched.
 - Over the deck (target FINAL), HOLD and RETURN become LAND: hovering (or leaving) 0.6 m above a
   moving deck puts the vehicle over the water; the autopilot's land puts it on the deck.
 
@@ -33,6 +36,7 @@ After a handover the vehicle counts as airborne whatever phase is reported.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Collection
 from dataclasses import dataclass, replace
 from typing import Any
@@ -64,6 +68,7 @@ from flightapp.safety.watchdogs import (
     EstimatorState,
     LinkState,
     LinkWatchdog,
+    link_state,
 )
 from flightapp.vision.detection import Detection
 
@@ -121,6 +126,14 @@ class Supervisor:
         self._handover_modes: frozenset[str] = frozenset()
         self._last_final: VelocitySetpoint | None = None
         """The last proposal flown in the final descent: what a blind final descent keeps."""
+        self._deadline = math.inf
+        self._timeout_s = math.inf
+
+    def start_flight_timer(self, timeout_s: float) -> None:
+        """The whole flight must end within ``timeout_s`` from now; then RETURN (a rule like
+        the others: it never overrides the pilot's RELEASE or the touchdown's DISARM)."""
+        self._timeout_s = timeout_s
+        self._deadline = self._clock() + timeout_s
 
     @property
     def attempt(self) -> int:
@@ -165,7 +178,11 @@ class Supervisor:
         verdict, zero = found
         return SafetyDecision(A.STOP, zero, verdict.reason, Rule.WATCHDOG)
 
-    def on_shutdown(self) -> SafetyDecision:
+    def on_fault(self, what: str) -> SafetyDecision:
+        """An exception in a control tick: the same safe state as a shutdown, named as a fault."""
+        return self.on_shutdown(Rule.FAULT, f"fault in the control loop ({what})")
+
+    def on_shutdown(self, rule: Rule = Rule.SHUTDOWN, why: str = "shutdown") -> SafetyDecision:
         """The safe state for Ctrl-C / SIGTERM: over the deck LAND, in the air ``shutdown_action``
         (never weaker than a handover already made), on the ground DISARM; latched."""
         terminal = self._terminal_verdict()
@@ -174,15 +191,21 @@ class Supervisor:
         snap = self._last_snapshot
         if snap is not None and (not snap.armed or snap.landed):
             where = "not armed" if not snap.armed else "armed on the ground"
-            return SafetyDecision(A.DISARM, None, f"shutdown: {where}: disarm", Rule.SHUTDOWN)
+            return SafetyDecision(A.DISARM, None, f"{why}: {where}: disarm", rule)
         if self._target.over_deck:
-            verdict = Verdict(Rule.SHUTDOWN, A.LAND, "shutdown over the deck: landing")
+            verdict = Verdict(rule, A.LAND, f"{why} over the deck: landing")
         elif snap is None:
-            verdict = Verdict(Rule.SHUTDOWN, A.HOLD, "shutdown before any telemetry: holding")
+            verdict = Verdict(rule, A.HOLD, f"{why} before any telemetry: holding")
         else:
             action = self.config.shutdown_action
-            verdict = Verdict(Rule.SHUTDOWN, action, f"shutdown in the air: {action.name}")
+            verdict = Verdict(rule, action, f"{why} in the air: {action.name}")
         return self._hand_over(verdict)
+
+    def link_lost(self, snapshot: VehicleSnapshot) -> bool:
+        """The link-loss rule on a snapshot, outside a tick (the handover's fallback asks)."""
+        ages = [snapshot.telemetry_age_s, snapshot.heartbeat_age_s]
+        tel, hb = (a if math.isfinite(a) else math.inf for a in ages)
+        return link_state(self.config, snapshot.link_ok, tel, hb)[0] == LinkState.LOST
 
     def status(self) -> SupervisorStatus:
         return SupervisorStatus(
@@ -238,6 +261,7 @@ class Supervisor:
         return [
             self._pilot.verdict(),
             self._touchdown.verdict(),
+            self._timeout_verdict(inp.now) if airborne else None,
             self._link.verdict() if airborne else None,
             self._guard.verdict() if offboard else None,
             self._estimator.verdict(inp.now) if airborne else None,
@@ -267,6 +291,11 @@ class Supervisor:
             why = "the autopilot flies" if phase == Phase.TAKEOFF else "nothing to command"
             return SafetyDecision(A.CONTINUE, None, f"{phase.value}: {why}", Rule.NOMINAL)
         return self._continue(inp, phase)
+
+    def _timeout_verdict(self, now: float) -> Verdict | None:
+        if now <= self._deadline:
+            return None
+        return Verdict(Rule.TIMEOUT, A.RETURN, f"flight timeout ({self._timeout_s:g} s)")
 
     def _terminal_verdict(self) -> Verdict | None:
         for verdict in (self._pilot.verdict(), self._touchdown.verdict()):

@@ -5,7 +5,7 @@ Frame of the setpoint. ``VelocitySetpoint`` is NED (north, east, down, absolute 
 
 - the geofence predicts and clamps in NED around home, and the setpoint that was checked is then
   exactly the one that is sent (no rotation by a heading that may have moved in between);
-- MAVSDK resends the last setpoint forever (MAVSDK_FACTS §4): a resent NED velocity keeps its
+- MAVSDK resends the last setpoint forever (docs/FACTS.md §4): a resent NED velocity keeps its
   direction over the ground, a body one turns with any yaw drift and leaves the clamped sector;
 - MAVSDK ``set_velocity_ned`` takes an absolute yaw, and ArduPilot turns to that yaw (it faces
   north if given 0), so the setpoint carries the heading to hold.
@@ -112,6 +112,9 @@ class Rule(StrEnum):
     NOMINAL = "nominal"
     WATCHDOG = "watchdog"
     SHUTDOWN = "shutdown"
+    TIMEOUT = "timeout"
+    FAULT = "fault"
+    """An exception inside a control tick (a programming error or a broken part)."""
 
 
 @dataclass(frozen=True)

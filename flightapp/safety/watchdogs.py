@@ -2,7 +2,7 @@
 battery. Each is a small state machine fed once per tick; ``verdict`` says what it wants.
 
 Link (what can the app still do when the link is bad? Commands may not arrive, and MAVSDK keeps
-resending the last setpoint through the outage, MAVSDK_FACTS §4. So: first replace that setpoint
+resending the last setpoint through the outage, docs/FACTS.md §4. So: first replace that setpoint
 with a stop; if the link is lost, ask for HOLD and rely on the autopilot's own failsafe: PX4
 COM_OF_LOSS_T → COM_OBL_RC_ACT once setpoints stop, NAV_DLL_ACT; ArduPilot GUID_TIMEOUT)::
 
@@ -40,6 +40,24 @@ class LinkState(StrEnum):
     LOST = "lost"
 
 
+def link_state(
+    c: SafetyConfig, link_ok: bool, telemetry_age_s: float, heartbeat_age_s: float
+) -> tuple[LinkState, str]:
+    """The one link-loss rule: the state and why (the supervisor's rule and the mission's
+    handover fallback both ask it)."""
+    if not link_ok:
+        return LinkState.LOST, "MAVSDK reports the vehicle disconnected"
+    if heartbeat_age_s > c.heartbeat_timeout_s:
+        why = f"no heartbeat for {heartbeat_age_s:.1f} s (> {c.heartbeat_timeout_s:g} s)"
+        return LinkState.LOST, why
+    if telemetry_age_s > c.link_lost_s:
+        return LinkState.LOST, f"telemetry {telemetry_age_s:.1f} s old (> {c.link_lost_s:g} s)"
+    if telemetry_age_s > c.telemetry_timeout_s:
+        why = f"telemetry {telemetry_age_s:.2f} s old (> {c.telemetry_timeout_s:g} s)"
+        return LinkState.DEGRADED, why
+    return LinkState.OK, ""
+
+
 class LinkWatchdog:
     def __init__(self, config: SafetyConfig) -> None:
         self.config = config
@@ -48,20 +66,7 @@ class LinkWatchdog:
 
     def update(self, link_ok: bool, telemetry_age_s: float, heartbeat_age_s: float) -> None:
         """Ages are already sanitised: NaN arrives here as inf."""
-        c = self.config
-        if not link_ok:
-            self.state, self._why = LinkState.LOST, "MAVSDK reports the vehicle disconnected"
-        elif heartbeat_age_s > c.heartbeat_timeout_s:
-            self.state = LinkState.LOST
-            self._why = f"no heartbeat for {heartbeat_age_s:.1f} s (> {c.heartbeat_timeout_s:g} s)"
-        elif telemetry_age_s > c.link_lost_s:
-            self.state = LinkState.LOST
-            self._why = f"telemetry {telemetry_age_s:.1f} s old (> {c.link_lost_s:g} s)"
-        elif telemetry_age_s > c.telemetry_timeout_s:
-            self.state = LinkState.DEGRADED
-            self._why = f"telemetry {telemetry_age_s:.2f} s old (> {c.telemetry_timeout_s:g} s)"
-        else:
-            self.state, self._why = LinkState.OK, ""
+        self.state, self._why = link_state(self.config, link_ok, telemetry_age_s, heartbeat_age_s)
 
     def verdict(self) -> Verdict | None:
         if self.state == LinkState.DEGRADED:
