@@ -8,6 +8,10 @@ One frame, in order (see docs/SIMULATION.md, "Camera renderer"):
    polygons at full resolution (``render_boat``);
 4. the camera: slow exposure drift, optional blur, sensor noise, optional JPEG round trip.
 
+With ``RenderParams.appearance`` set, steps 2-3 are ``render_styled``'s instead (domain
+randomisation: boat families, shading, exposure, distractors, foam, lens); with it None (the
+default) the frame is exactly the original look.
+
 Everything except the sensor noise is a function of the inputs and the seed; the noise comes from a
 generator seeded once, so the same seed and the same sequence of inputs give identical frames.
 """
@@ -23,7 +27,9 @@ from numpy.typing import NDArray
 
 from sitl_stub.boat import BoatParams, BoatPose, boat_to_ned, hull_outline
 from sitl_stub.camera_model import CameraParams, CameraPose, project
+from sitl_stub.render_appearance import Appearance
 from sitl_stub.render_boat import BoatPainter, clip_to_rect, polygon_area, polygon_px
+from sitl_stub.render_styled import StyledScene, densify, distort_px, target_model
 from sitl_stub.render_water import Water, WaterFrame
 from sitl_stub.world import PadParams, World
 
@@ -90,6 +96,9 @@ class RenderParams:
     """Diffuse light lost in the boat's shadow (the glints vanish there)."""
     show_pad: bool = False
     """Also draw the launch pad at home (off: the app never needs to see it)."""
+    appearance: Appearance | None = None
+    """Domain randomisation (``render_appearance.sample_appearance``); None: the original look.
+    Pass the same one to ``ground_truth``."""
 
     def __post_init__(self) -> None:
         checks = {
@@ -160,13 +169,27 @@ class GroundTruth:
     """Camera height above the deck centre."""
 
 
-def ground_truth(camera: CameraParams, boat: BoatParams, inputs: FrameInputs) -> GroundTruth:
+def ground_truth(
+    camera: CameraParams,
+    boat: BoatParams,
+    inputs: FrameInputs,
+    appearance: Appearance | None = None,
+) -> GroundTruth:
+    """With an appearance: the target's footprint and deck height, through the lens distortion
+    (distractors are never the target)."""
     pose, bpose = inputs.camera_pose, inputs.boat_pose
-    centre = boat_to_ned(bpose, np.zeros(2), boat.deck_height_m)
+    outline_m, deck_h, k1 = hull_outline(boat), boat.deck_height_m, 0.0
+    if appearance is not None:
+        model = target_model(appearance)
+        outline_m, deck_h, k1 = model.footprint, model.deck_height_m, appearance.distortion_k1
+    centre = boat_to_ned(bpose, np.zeros(2), deck_h)
     uv, front = project(camera, pose, centre)
-    outline = boat_to_ned(bpose, hull_outline(boat), boat.deck_height_m)
+    outline = boat_to_ned(bpose, outline_m, deck_h)
     outline_uv, _ = project(camera, pose, outline)
     poly = polygon_px(camera, pose, outline)
+    if k1 != 0.0:
+        uv, outline_uv = distort_px(camera, k1, uv), distort_px(camera, k1, outline_uv)
+        poly = distort_px(camera, k1, densify(poly))
     total = polygon_area(poly)
     inside = polygon_area(clip_to_rect(poly, camera.width_px, camera.height_px))
     u, v = float(uv[0]), float(uv[1])
@@ -194,6 +217,9 @@ class Renderer:
         self._water = Water(camera, params, boat.sea_state, rng)
         self._painter = BoatPainter(camera, boat, params)
         self._exposure_phase = rng.uniform(0, 2 * np.pi, 2)
+        self._styled: StyledScene | None = None
+        if params.appearance is not None:
+            self._styled = StyledScene(camera, boat, params, params.appearance, self._water)
         self._rng = rng
         self._noise: list[tuple[NDArray[np.uint8], NDArray[np.uint8]]] = []
         if params.noise and params.noise_sigma > 0:
@@ -224,6 +250,8 @@ class Renderer:
         gain = self.exposure(inputs.t_s)
         boat_ne = np.array([bpose.north_m, bpose.east_m])
         water = self._water.render(pose, inputs.t_s, inputs.wind_speed_m_s, gain, boat_ne)
+        if self._styled is not None:
+            return self._camera_effects(self._styled.render(water, inputs, gain))
         img = self._compose(water, pose, bpose, gain)
         light = gain * water.sun
         if p.show_pad:

@@ -8,6 +8,7 @@ the bad value and what was expected. Command-line options override the file. Exa
     sea: {state: 2}
     wind: {speed_m_s: 3.0, from_deg: 270, gust_sigma_m_s: 0.5}
     camera: {fps: 30, hfov_deg: 90}
+    appearance: {randomise: true, family: rib}   # domain randomisation of the picture
     params: {MIS_TAKEOFF_ALT: 8.0, COM_OF_LOSS_T: 1.0}
     faults:
       - {at_s: 40, kind: camera_blackout, duration_s: 3}
@@ -20,12 +21,20 @@ import math
 from pathlib import Path
 from typing import Annotated, Any
 
-from pydantic import BaseModel, ConfigDict, Field, model_validator
+from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
 from flightapp.yamlconfig import load_model
 from sitl_stub.boat import BoatMotion, BoatParams, BoatState, initial_boat
 from sitl_stub.camera_model import CameraParams
 from sitl_stub.modes import FlightMode
+from sitl_stub.render_appearance import (
+    HULL_COLOURS,
+    PAINTS,
+    WATER_COLOURS,
+    Appearance,
+    Family,
+    sample_appearance,
+)
 from sitl_stub.vehicle import VehicleParams, VehicleState, initial_vehicle
 from sitl_stub.wind import WindParams
 from sitl_stub.world import PadParams, World, WorldParams
@@ -138,6 +147,55 @@ class PadConfig(_Strict):
     size_m: Pos = 2.0
 
 
+class AppearanceConfig(_Strict):
+    """Domain randomisation of the camera picture (docs/SIMULATION.md, "Randomised appearance").
+
+    Everything unset and ``randomise: false`` (the default): the renderer's original look. With
+    ``randomise: true`` every key left unset is drawn from ``seed``; keys that are set are kept.
+    With ``randomise: false`` and some keys set, the others take the original boat's values."""
+
+    randomise: bool = False
+    seed: Annotated[int, Field(ge=0)] | None = None
+    """Seed of the draw (default: the scenario's ``seed``)."""
+    family: Family | None = None
+    length_m: Annotated[float, Field(ge=3.0, le=15.0)] | None = None
+    hull: str | None = None
+    """white, light_grey, dark, red, blue."""
+    deck: str | None = None
+    """Deck paint (a ``PAINTS`` name: amber, orange, yellow, red, green, dark_green, blue, navy,
+    steel_blue, teal, grey, white, black, tan, brown) or none (unpainted)."""
+    deck_mark: bool | None = None
+    cabin: str | None = None
+    """A paint name or none."""
+    canopy: str | None = None
+    """A paint name or none."""
+    gloss: Annotated[float, Field(ge=0.0, le=1.0)] | None = None
+    water: str | None = None
+    """original, ocean, teal, green, brown, grey."""
+    water_grey: Annotated[float, Field(ge=10.0, le=200.0)] | None = None
+    exposure: Annotated[float, Field(ge=0.5, le=2.0)] | None = None
+    auto_exposure: Annotated[float, Field(ge=0.0, le=230.0)] | None = None
+    """Target mean grey of the frame; 0 turns the automatic exposure off."""
+    whitecaps: Annotated[float, Field(ge=0.0, le=0.3)] | None = None
+    shoreline: bool | None = None
+    dock: bool | None = None
+    buoys: Annotated[int, Field(ge=0, le=12)] | None = None
+    second_boat: bool | None = None
+    second_boat_speed_m_s: Annotated[float, Field(ge=0.0, le=10.0)] | None = None
+    motion_blur_px: Annotated[float, Field(ge=0.0, le=9.0)] | None = None
+    motion_blur_deg: Finite | None = None
+    distortion_k1: Annotated[float, Field(ge=-0.15, le=0.1)] | None = None
+
+    @field_validator("hull", "deck", "cabin", "canopy", "water")
+    @classmethod
+    def _known_colour(cls, value: str | None, info: Any) -> str | None:
+        table = {"hull": HULL_COLOURS, "water": WATER_COLOURS}.get(info.field_name, PAINTS)
+        allowed = [*table, *([] if info.field_name in ("hull", "water") else ["none"])]
+        if value is not None and value not in allowed:
+            raise ValueError(f"one of {', '.join(allowed)} (got {value!r})")
+        return value
+
+
 class Scenario(_Strict):
     seed: Annotated[int, Field(ge=0)] = 0
     vehicle: VehicleConfig = VehicleConfig()
@@ -146,6 +204,7 @@ class Scenario(_Strict):
     wind: WindConfig = WindConfig()
     camera: CameraConfig = CameraConfig()
     pad: PadConfig = PadConfig()
+    appearance: AppearanceConfig = AppearanceConfig()
     params: dict[str, float] = Field(default_factory=dict)
     """Autopilot parameter overrides by name (e.g. MIS_TAKEOFF_ALT, COM_OF_LOSS_T)."""
     faults: list[Fault] = Field(default_factory=list)
@@ -162,6 +221,18 @@ def load_scenario(path: Path | None, overrides: dict[str, Any] | None = None) ->
     return load_model(Scenario, path, overrides, "scenario", ScenarioError)
 
 
+def scenario_appearance(s: Scenario) -> Appearance | None:
+    """The renderer's appearance for a scenario (``RenderParams.appearance``); None: the
+    original look."""
+    a = s.appearance
+    keys = {k: v for k, v in a.model_dump(exclude={"randomise", "seed"}).items() if v is not None}
+    if not a.randomise and not keys:
+        return None
+    if keys.get("auto_exposure") == 0.0:
+        keys["auto_exposure"] = None
+    return sample_appearance(s.seed if a.seed is None else a.seed, a.randomise, **keys)
+
+
 def world_params(s: Scenario) -> WorldParams:
     b = s.boat
     boat = BoatParams(
@@ -175,6 +246,11 @@ def world_params(s: Scenario) -> WorldParams:
         turn_rate_rad_s=math.radians(b.turn_rate_deg_s),
         sea_state=s.sea.state,
     )
+    appearance = scenario_appearance(s)
+    if appearance is not None:  # the boat's size follows its family (contact, landing)
+        from sitl_stub.render_styled import appearance_boat_params  # OpenCV only when needed
+
+        boat = appearance_boat_params(appearance, boat)
     return WorldParams(
         vehicle=VehicleParams(
             tau_s=s.vehicle.tau_s, battery_capacity_wh=s.vehicle.battery_capacity_wh
