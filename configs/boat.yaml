@@ -1,15 +1,20 @@
 # flightapp land --config configs/boat.yaml
 #
 # Every key is optional: a missing key takes the default shown here. Unknown keys and bad values
-# are errors at start-up (exit code 2; nothing is armed). Units are in the names.
+# are errors at start-up (exit code 2; nothing is connected or armed). Units are in the names.
+# Numbers are numbers (not "10", and not true for 1); no NaN/inf; no YAML aliases or repeated keys.
 # This file flies against the stub: `flightapp sim --mavlink udpout:127.0.0.1:14540` in another
 # terminal. On a drone, change vehicle.url and camera.*.
 
 vehicle:
   url: udpin://0.0.0.0:14540      # MAVSDK URL: udpin://IP:PORT (listen), udpout://IP:PORT,
-                                  # serial:///dev/ttyAMA0:921600 (a Pi's UART to the autopilot)
+                                  # tcpin/tcpout://IP:PORT (IP: an IPv4 address, PORT 1..65535),
+                                  # serial:///dev/ttyAMA0:921600 (a Pi's UART to the autopilot;
+                                  # the baud rate is optional)
   autopilot: px4                  # px4 | ardupilot (which failsafe parameters to read and check)
-  system_id: 1                    # our MAVLink system id (the vehicle's, by convention)
+  system_id: 1                    # the app's own MAVLink system id (what it sends as)
+  target_system_id: null          # the vehicle's MAVLink system id, 1..255; null: the first
+                                  # autopilot seen, then locked to it for the flight
   component_id: 195               # MAV_COMP_ID_ONBOARD_COMPUTER
   connect_timeout_s: 30.0         # no autopilot by then: exit with an error, nothing armed
   health_timeout_s: 60.0          # armable + global position + home, or refuse to arm
@@ -37,7 +42,8 @@ mission:
   control_rate_hz: 20.0           # >= 20
   flight_timeout_s: 600.0         # the whole landing; then return to launch
 
-detector: {}                      # detector parameter overrides (see docs/DETECTOR.md)
+detector: {}                      # detector parameter overrides, checked at start-up: names,
+                                  # types and bounds in flightapp/vision/detector_params.py
 safety:                           # supervisor thresholds: every key and its reason in docs/SAFETY.md
   search_altitude_m: 10.0         # climb back here after losing the boat (a wider view)
   max_frame_age_s: 0.3            # older frames are never steered on

@@ -13,10 +13,8 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
-import enum
 import logging
 import signal
-import typing
 from pathlib import Path
 from typing import Any
 
@@ -29,7 +27,7 @@ from flightapp.policy.interface import Controller
 from flightapp.safety.config import SafetyConfig
 from flightapp.safety.supervisor import Supervisor
 from flightapp.vehicle import MavsdkVehicle, VehicleSettings
-from flightapp.vision.detector import BoatDetector, DetectorParams
+from flightapp.vision.detector import BoatDetector
 from flightapp.vision.sources import open_source
 
 log = logging.getLogger("flightapp")
@@ -43,33 +41,6 @@ EXIT_CODES = {
 }
 
 
-def _dataclass_from(section: str, cls: type, values: dict[str, Any]) -> Any:
-    """Build a parameter dataclass from a config section, naming a bad key or value."""
-    known = set(getattr(cls, "__dataclass_fields__", {}))
-    unknown = sorted(set(values) - known)
-    if unknown:
-        raise ConfigError(
-            f"config: {section}.{unknown[0]}: unknown key (known: {', '.join(sorted(known))})"
-        )
-    hints = typing.get_type_hints(cls)
-    converted = {}
-    for key, value in values.items():
-        hint = hints.get(key)
-        if isinstance(hint, type) and issubclass(hint, enum.Enum) and isinstance(value, str):
-            try:
-                value = hint(value)  # YAML gives the enum's value as text
-            except ValueError:
-                choices = ", ".join(str(m.value) for m in hint)
-                raise ConfigError(
-                    f"config: {section}.{key}: {value!r} is not one of {choices}"
-                ) from None
-        converted[key] = value
-    try:
-        return cls(**converted)
-    except (TypeError, ValueError) as e:
-        raise ConfigError(f"config: {section}: {e}") from e
-
-
 def build_controller(cfg: AppConfig) -> Controller:
     from flightapp.controllers import make_controller
 
@@ -81,18 +52,32 @@ def build_controller(cfg: AppConfig) -> Controller:
 
 def build_parts(cfg: AppConfig) -> tuple[Controller, BoatDetector, SafetyConfig]:
     """Everything that can be checked before touching the vehicle."""
-    detector = BoatDetector(_dataclass_from("detector", DetectorParams, cfg.detector))
-    safety = _dataclass_from("safety", SafetyConfig, cfg.safety)
+    detector = BoatDetector(cfg.detector_params())  # both checked when the config was loaded
+    safety = cfg.safety_config()
     controller = build_controller(cfg)
     if cfg.controller.kind == ControllerKind.ACTOR:
         log.info("controller: %s", controller.name)
     return controller, detector, safety
 
 
+def open_flight_log(root: Path) -> FlightLog:
+    """This flight's log directory under ``log.dir``, created and opened for writing; a
+    ``ConfigError`` naming ``log.dir`` if it cannot be (a file in the way, no permission, a
+    read-only or full disk)."""
+    try:
+        return FlightLog.new(root)
+    except OSError as e:
+        reason = e.strerror or str(e)
+        where = f" ({e.filename})" if e.filename and str(e.filename) != str(root) else ""
+        raise ConfigError(
+            f"config: log.dir: cannot write flight logs in {root}: {reason}{where}"
+        ) from e
+
+
 async def fly(cfg: AppConfig, *, check_only: bool = False) -> tuple[int, MissionResult | None]:
     controller, detector, safety = build_parts(cfg)
     clock = MonotonicClock()
-    flog = FlightLog.new(cfg.log.dir)
+    flog = open_flight_log(cfg.log.dir)  # before the vehicle: a bad log.dir is exit code 2
     v = cfg.vehicle
     settings = VehicleSettings(
         v.url,

@@ -20,6 +20,8 @@ from flightapp.errors import ConfigError
 
 EXIT_OK = 0
 EXIT_USAGE = 2
+EXIT_CONFIG = 2
+"""``flightapp.app.EXIT_CONFIG``, known here without importing the app (MAVSDK, OpenCV)."""
 
 
 def _sim(rest: Sequence[str]) -> int:
@@ -36,11 +38,14 @@ def _sim(rest: Sequence[str]) -> int:
 
 
 def _land(args: argparse.Namespace, *, check_only: bool) -> int:
-    from flightapp.app import EXIT_CONFIG, fly
+    """Load and check the whole config first (before the heavy imports and before anything is
+    opened); ``fly`` then creates the flight log before it connects to the vehicle."""
     from flightapp.config import load_config, parse_set
 
     try:
         cfg = load_config(args.config, parse_set(args.set))
+        from flightapp.app import fly
+
         code, result = asyncio.run(fly(cfg, check_only=check_only))
     except ConfigError as e:
         print(f"flightapp: {e}", file=sys.stderr)
