@@ -19,6 +19,13 @@ frames 1/30 s apart and every detector sees both, the second is scored. Printed,
 
 ``--write-error-model`` fits ``flightapp.vision.error_model`` to ours on these frames and writes
 it (default: the shipped ``flightapp/vision/data/detector_error_model.json``).
+
+``--randomise`` scores ours instead on scenes with the renderer's domain randomisation (seeds
+from ``RANDOMISED_SEED``, 500000): ``--n-per-family`` scenes of each boat family with the hull
+fully in view at 2-20 m, and ``--n-free`` boat-free scenes with distractors in view. Printed:
+recall per family (Wilson 95 % interval), where the other detections landed (a distractor or
+the water), recall by paint, hull colour, brightness, sea state and distractors, and the false
+positives on the boat-free frames.
 """
 
 from __future__ import annotations
@@ -36,6 +43,7 @@ import subprocess  # noqa: E402
 import sys  # noqa: E402
 import time  # noqa: E402
 from collections.abc import Callable  # noqa: E402
+from dataclasses import dataclass  # noqa: E402
 from pathlib import Path  # noqa: E402
 
 import cv2  # noqa: E402
@@ -43,8 +51,18 @@ import numpy as np  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from detector_dataset import REPORT_SEED, TUNE_SEED, render_scene, sample_scenes  # noqa: E402
+from detector_dataset import (  # noqa: E402
+    RANDOMISED_SEED,
+    REPORT_SEED,
+    TUNE_SEED,
+    Scene,
+    distractor_mask,
+    randomised_scenes,
+    render_scene,
+    sample_scenes,
+)
 from detector_scoring import (  # noqa: E402
+    Result,
     Row,
     as_json,
     by_condition,
@@ -59,6 +77,7 @@ from reference_detectors import PaperDetector, ThresholdDetector  # noqa: E402
 from flightapp.vision.detection import Detection  # noqa: E402
 from flightapp.vision.detector import STAGES, BoatDetector, DetectorParams  # noqa: E402
 from flightapp.vision.error_model import DEFAULT_PATH  # noqa: E402
+from sitl_stub.render_appearance import PAINTS, luminance  # noqa: E402
 
 Detect = Callable[[np.ndarray], Detection | None]
 VARIANTS: dict[str, Callable[[], object]] = {
@@ -201,6 +220,106 @@ def aruco_times(n: int, seed: int) -> tuple[float, float, float]:
     return float(np.median(ms)), float(np.percentile(ms, 99)), found / n
 
 
+def wilson(k: int, n: int, z: float = 1.96) -> str:
+    if n == 0:
+        return "–"
+    p = k / n
+    c = (p + z * z / (2 * n)) / (1 + z * z / n)
+    h = z * np.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n)
+    return f"{100 * max(0.0, c - h):.0f}–{100 * min(1.0, c + h):.0f} %"
+
+
+@dataclass(frozen=True)
+class RRow:
+    """One randomised scene: its result and where the detection landed."""
+
+    scene: Scene
+    res: Result
+    where: str
+    """target, distractor, elsewhere (the water) or none."""
+    grey: float
+    """Mean grey of the scored frame."""
+    distractors: float
+    """Share of the frame the distractors cover."""
+
+
+def run_randomised(n_per_family: int, n_free: int, seed: int) -> list[RRow]:
+    out = []
+    for i, scene in enumerate(randomised_scenes(seed, n_per_family, n_free)):
+        sample = render_scene(scene)
+        det_obj = BoatDetector()
+        for f in sample.frames[:-1]:
+            det_obj.detect(f)
+        t = time.perf_counter()
+        det = det_obj.detect(sample.frames[-1])
+        res = score(det, sample, time.perf_counter() - t, {})
+        mask = distractor_mask(scene)
+        where = "none"
+        if det is not None:
+            u, v = int(det.image_w_px / 2 + det.dx_px), int(det.image_h_px / 2 + det.dy_px)
+            on = 0 <= v < mask.shape[0] and 0 <= u < mask.shape[1] and bool(mask[v, u])
+            where = "target" if res.hit else ("distractor" if on else "elsewhere")
+        grey = float(cv2.cvtColor(sample.frames[-1], cv2.COLOR_BGR2GRAY).mean())
+        out.append(RRow(scene, res, where, grey, float(mask.mean())))
+        if (i + 1) % 100 == 0:
+            print(f"  {i + 1} scenes", file=sys.stderr)
+    return out
+
+
+def _conditions(r: RRow) -> dict[str, str]:
+    a = r.scene.appearance
+    assert a is not None
+    deck = a.target.deck_bgr
+    paint = "unpainted" if deck is None else ("amber" if deck == PAINTS["amber"] else "other paint")
+    return {
+        "family": a.target.family.value,
+        "deck": paint,
+        "hull": "white, light grey" if luminance(a.target.hull_bgr) > 150 else "dark, red, blue",
+        "frame mean grey": "<80" if r.grey < 80 else ("80-140" if r.grey < 140 else ">=140"),
+        "exposure": "auto" if a.auto_exposure is not None else "fixed",
+        "sea state": "0-3" if r.scene.sea_state <= 3 else "4-5 (whitecaps)",
+        "distractors in frame": "yes" if r.distractors > 0.002 else "no",
+    }
+
+
+def _line(label: str, group: list[RRow]) -> str:
+    n, hits = len(group), sum(r.where == "target" for r in group)
+    errs = [r.res.err_px for r in group if r.where == "target"]
+    kinds = [str(sum(r.where == w for r in group)) for w in ("distractor", "elsewhere", "none")]
+    med = f"{np.median(errs):.1f}" if errs else "–"
+    rate = pct(hits / n) if n else "–"
+    return f"| {label} | {n} | {rate} ({wilson(hits, n)}) | {med} | " + " | ".join(kinds) + " |"
+
+
+def randomised_report(rows: list[RRow]) -> str:
+    boat = [r for r in rows if r.scene.boat]
+    free = [r for r in rows if not r.scene.boat]
+    head = "| {} | n | recall (95 % CI) | err median px | on a distractor | on water | none |"
+    rule = "|---|---:|---:|---:|---:|---:|---:|"
+    by: dict[str, dict[str, list[RRow]]] = {}
+    for r in boat:
+        for k, v in _conditions(r).items():
+            by.setdefault(k, {}).setdefault(v, []).append(r)
+    out = [head.format("family"), rule]
+    out += [_line(k, g) for k, g in by["family"].items()] + [_line("**all families**", boat)]
+    for key in [k for k in by if k != "family"]:
+        out += ["", head.format(key), rule] + [_line(k, g) for k, g in sorted(by[key].items())]
+    boats = [
+        r
+        for r in free
+        if r.scene.appearance and (r.scene.appearance.second_boat or r.scene.appearance.dock)
+    ]
+    fp = [sum(r.res.detected for r in g) for g in (free, boats)]
+    out += [
+        "",
+        f"Boat-free frames with distractors: {fp[0]} of {len(free)} with a detection "
+        f"({pct(fp[0] / max(len(free), 1))}, {wilson(fp[0], len(free))}); of them, the "
+        f"{len(boats)} with another boat (a second boat or moored ones): {fp[1]}; the "
+        f"{len(free) - len(boats)} with only a shore and/or buoys: {fp[0] - fp[1]}.",
+    ]
+    return "\n".join(out)
+
+
 def machine() -> str:
     lscpu = subprocess.run(["lscpu"], capture_output=True, text=True, check=False).stdout
     model = next(
@@ -222,8 +341,21 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--aruco-frames", type=int, default=200)
     ap.add_argument("--write-error-model", nargs="?", const=DEFAULT_PATH, type=Path)
     ap.add_argument("--json", type=Path, help="write every frame's results here")
+    ap.add_argument("--randomise", action="store_true", help="ours on randomised scenes")
+    ap.add_argument("--n-per-family", type=int, default=50)
+    ap.add_argument("--n-free", type=int, default=100)
     args = ap.parse_args(argv)
     cv2.setNumThreads(1)
+    if args.randomise:
+        cmd = "benchmarks/bench_detector.py " + " ".join(argv if argv is not None else sys.argv[1:])
+        print(f"## Detector on randomised scenes (seeds from {RANDOMISED_SEED})\n")
+        print(f"{datetime.datetime.now(datetime.UTC):%Y-%m-%d %H:%M} UTC; {machine()}.")
+        print(f"Command: `.venv/bin/python {cmd.strip()}`\n")
+        t0 = time.monotonic()
+        rows = run_randomised(args.n_per_family, args.n_free, RANDOMISED_SEED)
+        print(randomised_report(rows))
+        print(f"\nWall time {time.monotonic() - t0:.0f} s.")
+        return 0
     n_boat, n_water = args.n_boat, args.n_water
     if args.quick:
         n_boat, n_water = n_boat // 6, n_water // 6

@@ -5,10 +5,14 @@ A vehicle follows a boat under way (sea state 1 and 3, 5 m/s wind with gusts) an
 the boat drifts in and out of the middle of the view; every frame of the approach is rendered at
 640x480 and timed. Only ``Renderer.render`` is timed, not the world's step. Run::
 
-    .venv/bin/python benchmarks/bench_render.py [--frames N]
+    .venv/bin/python benchmarks/bench_render.py [--frames N] [--randomise]
 
 Prints median and p99 milliseconds per frame and the frame rate those give, for clean frames,
 the defaults (sensor noise, glints, exposure drift) and the defaults plus JPEG artefacts.
+``--randomise`` adds the renderer's domain randomisation: randomised appearances (seeds 0-3,
+a quarter of the frames each: whatever they draw) and one with everything on (shore, dock with
+moored boats, six buoys, a moving second boat, whitecaps, auto-exposure, motion blur and lens
+distortion).
 """
 
 from __future__ import annotations
@@ -27,15 +31,31 @@ import numpy as np  # noqa: E402
 
 from sitl_stub.boat import BoatMotion, BoatParams, initial_boat  # noqa: E402
 from sitl_stub.render import Renderer, RenderParams, frame_inputs  # noqa: E402
+from sitl_stub.render_appearance import sample_appearance  # noqa: E402
 from sitl_stub.vehicle import initial_vehicle  # noqa: E402
 from sitl_stub.wind import WindParams  # noqa: E402
 from sitl_stub.world import World, WorldParams  # noqa: E402
 
 FPS = 30.0
 CONFIGS = {
-    "clean": RenderParams.clean(),
-    "default": RenderParams(),
-    "jpeg q80": RenderParams(jpeg_quality=80),
+    "clean": [RenderParams.clean()],
+    "default": [RenderParams()],
+    "jpeg q80": [RenderParams(jpeg_quality=80)],
+}
+EVERYTHING = {
+    "shoreline": True,
+    "dock": True,
+    "buoys": 6,
+    "second_boat": True,
+    "second_boat_speed_m_s": 3.0,
+    "whitecaps": 0.05,
+    "auto_exposure": 115.0,
+    "motion_blur_px": 6.0,
+    "distortion_k1": -0.1,
+}
+RANDOMISED = {
+    "randomised": [RenderParams(appearance=sample_appearance(seed)) for seed in range(4)],
+    "all on": [RenderParams(appearance=sample_appearance(0, **EVERYTHING))],
 }
 
 
@@ -70,16 +90,19 @@ def time_sequence(params: RenderParams, sea_state: int, frames: int) -> list[flo
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--frames", type=int, default=400, help="frames per sea state")
+    parser.add_argument("--randomise", action="store_true", help="also randomised appearances")
     args = parser.parse_args()
+    configs = {**CONFIGS, **(RANDOMISED if args.randomise else {})}
     cv2.setNumThreads(1)
     print(f"python {platform.python_version()}, numpy {np.__version__}, opencv {cv2.__version__}")
     print(f"640x480, {args.frames} frames per sea state (1 and 3), one thread\n")
     print(f"{'config':<10} {'median ms':>10} {'p99 ms':>8} {'fps (median)':>13} {'fps (p99)':>10}")
-    for name, params in CONFIGS.items():
+    for name, variants in configs.items():
         times = []
         for sea_state in (1, 3):
-            time_sequence(params, sea_state, 10)  # warm-up: caches, first-call costs
-            times += time_sequence(params, sea_state, args.frames)
+            for params in variants:
+                time_sequence(params, sea_state, 10)  # warm-up: caches, first-call costs
+                times += time_sequence(params, sea_state, args.frames // len(variants))
         ms = np.array(times) * 1000.0
         med, p99 = float(np.median(ms)), float(np.percentile(ms, 99))
         print(f"{name:<10} {med:>10.2f} {p99:>8.2f} {1000 / med:>13.0f} {1000 / p99:>10.0f}")

@@ -5,7 +5,9 @@ wind, sun, camera tilt and motion, noise, compression, exposure jump, or no boat
 ``render_scene`` renders a short burst of frames 1/30 s apart (the detector's optical flow needs
 the previous frame) with the ground truth of the last one. ``sample_scenes`` draws scenes over
 the benchmark's conditions from a seed: the tuning set and the held-out report set use disjoint
-seeds (``TUNE_SEED``, ``REPORT_SEED``).
+seeds (``TUNE_SEED``, ``REPORT_SEED``). ``randomised_scenes`` draws scenes with the renderer's
+domain randomisation (``sitl_stub.render_appearance``: boat families, colours, exposure,
+distractors) from ``RANDOMISED_SEED`` on; the default scenes do not use it.
 
 Used by ``benchmarks/bench_detector.py`` and by the rendered-frames test of the detector.
 """
@@ -13,6 +15,7 @@ Used by ``benchmarks/bench_detector.py`` and by the rendered-frames test of the 
 from __future__ import annotations
 
 import math
+from collections.abc import Iterator
 from dataclasses import dataclass, replace
 
 import cv2
@@ -29,11 +32,15 @@ from sitl_stub.boat import (
 )
 from sitl_stub.camera_model import CameraParams, camera_pose, pixel_rays_ned
 from sitl_stub.render import FrameInputs, GroundTruth, Renderer, RenderParams, ground_truth
+from sitl_stub.render_appearance import Appearance, Family, sample_appearance
+from sitl_stub.render_styled import appearance_boat_params, target_model
 
 TUNE_SEED = 1_000
 """Scenes for tuning the detector's parameters."""
 REPORT_SEED = 90_000
 """Held-out scenes for the scored report (never used for tuning)."""
+RANDOMISED_SEED = 500_000
+"""Scenes with a randomised appearance (``randomised_scenes``)."""
 FRAME_DT_S = 1.0 / 30.0
 BURST = 2
 """Frames per sample: the scored one and the one before it (the detectors' change stage)."""
@@ -67,6 +74,8 @@ class Scene:
     """Brightness factor applied to the scored frame only (an auto-exposure step)."""
     cloud_cover: float = 0.0
     t0_s: float = 10.0
+    appearance: Appearance | None = None
+    """The renderer's domain randomisation (None: the original look)."""
 
 
 @dataclass(frozen=True)
@@ -91,18 +100,14 @@ def render_params(s: Scene) -> RenderParams:
         sun_azimuth_deg=s.sun_azimuth_deg,
         sun_elevation_deg=s.sun_elevation_deg,
         cloud_cover=s.cloud_cover,
+        appearance=s.appearance,
     )
 
 
-def render_scene(s: Scene, camera: CameraParams | None = None) -> Sample:
-    cam = camera or CameraParams()
+def _burst(s: Scene, cam: CameraParams, rng: np.random.Generator) -> Iterator[FrameInputs]:
+    """The inputs of the burst's frames, oldest first (the boat steps between them)."""
     moving = s.boat_speed_m_s > 0.3
-    bp = BoatParams(
-        sea_state=s.sea_state,
-        motion=BoatMotion.STRAIGHT if moving else BoatMotion.STATIC,
-        speed_m_s=s.boat_speed_m_s,
-    )
-    rng = np.random.default_rng(s.seed)
+    bp = scene_boat(s)
     waves = make_wave_motion(s.sea_state, rng)
     roll, pitch, yaw = (math.radians(a) for a in (s.roll_deg, s.pitch_deg, s.yaw_deg))
     cam_pos = np.array([0.0, 0.0, -(bp.deck_height_m + s.height_m)])
@@ -122,23 +127,46 @@ def render_scene(s: Scene, camera: CameraParams | None = None) -> Sample:
         back = s.boat_speed_m_s * FRAME_DT_S * n_prev
         h = math.radians(s.heading_deg)
         state = replace(state, north_m=north - back * math.cos(h), east_m=east - back * math.sin(h))
-    renderer = Renderer(cam, bp, render_params(s), seed=s.seed)
     vel = np.asarray(s.vehicle_vel_m_s, np.float64)
-    frames: list[NDArray[np.uint8]] = []
-    inputs: FrameInputs | None = None
     for k in range(BURST):
         t = s.t0_s + (k - n_prev) * FRAME_DT_S
         pos = cam_pos + vel * (k - n_prev) * FRAME_DT_S
-        inputs = FrameInputs(
+        yield FrameInputs(
             t, camera_pose(pos, roll, pitch, yaw), boat_pose(state, waves, t), s.wind_m_s
         )
+        state = step_boat(bp, state, FRAME_DT_S, rng)
+
+
+def scene_boat(s: Scene) -> BoatParams:
+    moving = s.boat_speed_m_s > 0.3
+    bp = BoatParams(
+        sea_state=s.sea_state,
+        motion=BoatMotion.STRAIGHT if moving else BoatMotion.STATIC,
+        speed_m_s=s.boat_speed_m_s,
+    )
+    return bp if s.appearance is None else appearance_boat_params(s.appearance, bp)
+
+
+def scene_truth(s: Scene, camera: CameraParams | None = None) -> GroundTruth:
+    """The scored frame's ground truth, without rendering."""
+    cam = camera or CameraParams()
+    *_, last = _burst(s, cam, np.random.default_rng(s.seed))
+    return ground_truth(cam, scene_boat(s), last, s.appearance)
+
+
+def render_scene(s: Scene, camera: CameraParams | None = None) -> Sample:
+    cam = camera or CameraParams()
+    rng = np.random.default_rng(s.seed)
+    renderer = Renderer(cam, scene_boat(s), render_params(s), seed=s.seed)
+    frames: list[NDArray[np.uint8]] = []
+    inputs: FrameInputs | None = None
+    for k, inputs in enumerate(_burst(s, cam, rng)):
         frame = renderer.render(inputs)
-        if k == n_prev and s.exposure_jump != 1.0:
+        if k == BURST - 1 and s.exposure_jump != 1.0:
             frame = cv2.convertScaleAbs(frame, alpha=s.exposure_jump)
         frames.append(camera_effects(frame, s.noise_sigma, s.jpeg_quality, rng))
-        state = step_boat(bp, state, FRAME_DT_S, rng)
     assert inputs is not None
-    return Sample(s, frames, ground_truth(cam, bp, inputs))
+    return Sample(s, frames, ground_truth(cam, scene_boat(s), inputs, s.appearance))
 
 
 def _noise_bank(
@@ -249,3 +277,87 @@ def sample_scenes(base_seed: int, n_boat: int, n_water: int) -> list[Scene]:
     scenes = [random_scene(rng, base_seed + i) for i in range(n_boat)]
     scenes += [random_scene(rng, base_seed + n_boat + i, boat=False) for i in range(n_water)]
     return scenes
+
+
+# -- randomised appearance (``--randomise``) -------------------------------------------------------
+def _fits(s: Scene) -> bool:
+    t = scene_truth(s)
+    return t.visible_fraction >= 0.999 and 2.0 <= t.height_above_deck_m <= 20.0
+
+
+def randomised_scene(
+    rng: np.random.Generator, seed: int, family: Family | None, boat: bool = True
+) -> Scene:
+    """A ``random_scene`` (sea state 0-5) with a randomised appearance. With a boat of
+    ``family``: its hull fully in view at 2-20 m. Without: distractors on at least 0.5 % of the
+    frame (the boat 1 km away)."""
+    base = replace(random_scene(rng, seed, boat), sea_state=int(rng.integers(0, 6)))
+    f = CameraParams().focal_px
+    if not boat:
+        keys = {
+            "shoreline": bool(rng.random() < 0.5),
+            "dock": bool(rng.random() < 0.4),
+            "buoys": int(rng.integers(1, 7)) if rng.random() < 0.6 else 0,
+            "second_boat": bool(rng.random() < 0.5),
+        }
+        keys["second_boat"] = keys["second_boat"] or not any(keys.values())
+        for _ in range(40):  # until they cover at least 0.5 % of the frame
+            height = float(np.exp(rng.uniform(np.log(4.0), np.log(20.0))))
+            anchor = rng.uniform(-0.4, 0.4, 2) * height
+            app = replace(  # a skiff (never drawn) keeps the smallest circle clear
+                sample_appearance(seed, family="skiff", **keys),
+                anchor_ne_m=(anchor[0], anchor[1]),
+                seed=int(rng.integers(0, 2**31)),
+            )
+            s = replace(base, height_m=height, appearance=app)
+            if distractor_mask(s).mean() > 0.005:
+                return s
+        raise RuntimeError(f"scene {seed}: no distractor in view")
+    app = sample_appearance(seed, family=None if family is None else family.value)
+    radius = float(np.max(np.linalg.norm(target_model(app).footprint, axis=1)))
+    h_min = max(2.0, 1.6 * radius)
+    for attempt in range(60):
+        height = float(np.exp(rng.uniform(np.log(h_min), np.log(20.0))))
+        margin = f * radius / height + 8.0
+        mu, mv = margin / 640, margin / 480
+        if mv >= 0.5:
+            continue
+        s = replace(
+            base,
+            height_m=height,
+            u_frac=float(rng.uniform(mu, 1 - mu)),
+            v_frac=float(rng.uniform(mv, 1 - mv)),
+            appearance=app,
+        )
+        if attempt >= 30:  # a tilt can push a long hull out: level the camera
+            s = replace(s, roll_deg=0.0, pitch_deg=0.0)
+        if _fits(s):
+            return s
+    raise RuntimeError(f"scene {seed}: no placement with the whole hull in view")
+
+
+def randomised_scenes(base_seed: int, n_per_family: int, n_free: int) -> list[Scene]:
+    """``n_per_family`` scenes of each boat family, then ``n_free`` boat-free ones."""
+    rng = np.random.default_rng(base_seed)
+    scenes = []
+    for i, family in enumerate(Family):
+        for k in range(n_per_family):
+            scenes.append(randomised_scene(rng, base_seed + i * n_per_family + k, family))
+    first_free = base_seed + len(Family) * n_per_family
+    scenes += [randomised_scene(rng, first_free + k, None, boat=False) for k in range(n_free)]
+    return scenes
+
+
+def distractor_mask(s: Scene) -> NDArray[np.bool_]:
+    """Pixels of the scored frame that the distractors change (flat renders with and without
+    them), dilated by 2 px; all False without distractors."""
+    a = s.appearance
+    if a is None or not (a.shoreline or a.dock or a.buoys or a.second_boat is not None):
+        return np.zeros((480, 640), bool)
+    a = replace(a, auto_exposure=None)
+    flat = replace(s, noise_sigma=0.0, jpeg_quality=None, exposure_jump=1.0, appearance=a)
+    bare = replace(a, shoreline=False, dock=False, buoys=0, second_boat=None)
+    with_d = render_scene(flat).frames[-1].astype(np.int16)
+    without = render_scene(replace(flat, appearance=bare)).frames[-1].astype(np.int16)
+    diff = (np.abs(with_d - without).max(axis=-1) > 10).astype(np.uint8)
+    return np.asarray(cv2.dilate(diff, np.ones((5, 5), np.uint8)), bool)

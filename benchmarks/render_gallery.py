@@ -5,7 +5,10 @@
 Each picture is one frame of ``sitl_stub.render`` with the default look (noise, glints, exposure
 drift), except ``render_glint_flow.jpg``: a crop of two frames 1/30 s apart, enlarged twice, with
 the Lucas-Kanade tracks of the glints (green, drawn 10x longer) on the second: what the paper's
-detector keys on.
+detector keys on. ``gallery_randomised.png`` is a grid of scenes with the renderer's domain
+randomisation, one row per boat family, drawn as ``bench_detector.py --randomise`` draws them
+(``detector_dataset.randomised_scenes``, seeds from 700000; scored frames, with their noise and
+JPEG), as a 256-colour PNG.
 """
 
 from __future__ import annotations
@@ -16,6 +19,8 @@ from pathlib import Path
 
 import cv2
 import numpy as np
+from detector_dataset import randomised_scenes, render_scene
+from PIL import Image
 
 from sitl_stub.boat import BoatMotion, BoatParams, initial_boat
 from sitl_stub.render import Renderer, RenderParams, frame_inputs
@@ -77,6 +82,34 @@ def glint_flow() -> np.ndarray:
     return np.hstack(pair)
 
 
+GALLERY_SEED = 700_000
+TILE = (176, 132)
+
+
+def randomised_grid(per_family: int = 5) -> np.ndarray:
+    """One row per boat family (its name in the first tile), ``per_family`` scenes each."""
+    rows: list[list[np.ndarray]] = []
+    for k, scene in enumerate(randomised_scenes(GALLERY_SEED, per_family, 0)):
+        if k % per_family == 0:
+            rows.append([])
+        tile = cv2.resize(render_scene(scene).frames[-1], TILE, interpolation=cv2.INTER_AREA)
+        if k % per_family == 0 and scene.appearance is not None:
+            name = scene.appearance.target.family.value
+            cv2.putText(tile, name, (5, 16), cv2.FONT_HERSHEY_SIMPLEX, 0.5, (0, 0, 0), 3)
+            cv2.putText(tile, name, (5, 16), cv2.FONT_HERSHEY_SIMPLEX, 0.5, (255, 255, 255), 1)
+        rows[-1].append(tile)
+    grid = np.vstack([np.hstack(r) for r in rows])
+    grid[:, TILE[0] :: TILE[0]] = 0  # thin separators
+    grid[TILE[1] :: TILE[1], :] = 0
+    return grid
+
+
+def write_png(path: Path, img: np.ndarray) -> None:
+    """A 256-colour PNG (the grid's photographs would be over 1 MB in true colour)."""
+    rgb = Image.fromarray(cv2.cvtColor(img, cv2.COLOR_BGR2RGB))
+    rgb.quantize(256, method=Image.Quantize.MEDIANCUT).save(path, optimize=True)
+
+
 def main() -> None:
     OUT.mkdir(parents=True, exist_ok=True)
     pictures = {
@@ -93,6 +126,9 @@ def main() -> None:
     for name, img in pictures.items():
         cv2.imwrite(str(OUT / name), img, JPEG)
         print(OUT / name, f"{(OUT / name).stat().st_size / 1024:.0f} KiB")
+    grid = OUT / "gallery_randomised.png"
+    write_png(grid, randomised_grid())
+    print(grid, f"{grid.stat().st_size / 1024:.0f} KiB")
 
 
 if __name__ == "__main__":

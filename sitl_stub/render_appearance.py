@@ -76,7 +76,7 @@ PAINTS: dict[str, Colour] = {
 }
 WATER_COLOURS: dict[str, Colour] = {
     "original": (78.0, 70.0, 28.0),
-    "ocean": (125.0, 72.0, 20.0),
+    "ocean": (118.0, 76.0, 32.0),
     "teal": (105.0, 100.0, 40.0),
     "green": (70.0, 105.0, 60.0),
     "brown": (60.0, 95.0, 115.0),

@@ -20,7 +20,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from sitl_stub.boat import BoatPose, boat_to_ned
-from sitl_stub.camera_model import CameraParams, CameraPose, project
+from sitl_stub.camera_model import CameraParams, CameraPose
 from sitl_stub.render_boat import NEAR_M, fill, polygon_px, polygons_px, scale_colour
 from sitl_stub.render_boats import BoatModel, Part
 
@@ -31,6 +31,7 @@ Colour = tuple[float, float, float]
 AMBIENT = 0.42
 DIRECT = 0.62
 SPECULAR_SIGMA_RAD = 0.09
+LOD_PX = 12.0
 SPECULAR_PEAK = 220.0
 """Grey levels a fully glossy top adds at the centre of its highlight, at exposure 1."""
 
@@ -95,19 +96,21 @@ class StyledBoat:
         g = np.exp(-0.5 * (np.arange(-r, r + 1) / sigma) ** 2).astype(np.float32)
         self._blob = np.outer(g, g)
 
-    def in_view(self, pose: CameraPose, bpose: BoatPose, margin_m: float = 0.0) -> bool:
-        """Whether a sphere around the boat (plus ``margin_m``) can touch the image."""
+    def apparent_px(self, pose: CameraPose, bpose: BoatPose, margin_m: float = 0.0) -> float:
+        """Radius in pixels of a sphere around the boat (plus ``margin_m``) if it can touch the
+        image (inf when the camera is inside it), else 0."""
         centre = boat_to_ned(bpose, np.zeros(2), 0.5 * self.height)
         pc = (centre - pose.pos_m) @ pose.cam_to_ned
         r = self.radius + self.height + margin_m
         if pc[2] < -r:
-            return False
+            return 0.0
         if pc[2] <= r:
-            return True
+            return float("inf")
         cam, f = self.camera, self.camera.focal_px
-        reach = f * r / (pc[2] - r) if pc[2] > r else np.inf
+        reach = f * r / (pc[2] - r)
         u, v = cam.cx + f * pc[0] / pc[2], cam.cy + f * pc[1] / pc[2]
-        return bool(-reach < u < cam.width_px + reach and -reach < v < cam.height_px + reach)
+        inside = -reach < u < cam.width_px + reach and -reach < v < cam.height_px + reach
+        return float(reach) if inside else 0.0
 
     # -- shading ---------------------------------------------------------------------------
     def _rotate(self, bpose: BoatPose, v: F64) -> F64:
@@ -158,28 +161,32 @@ class StyledBoat:
         self, img: NDArray[np.uint8], pose: CameraPose, bpose: BoatPose, scale: float, sun: float
     ) -> None:
         """``scale``: exposure times the light level; ``sun``: 1 in sunshine, less under a cloud
-        (the direct term and the highlights scale with it)."""
-        if not self.in_view(pose, bpose):
+        (the direct term and the highlights scale with it). A boat under ``LOD_PX`` pixels
+        across is drawn without its sides and highlights."""
+        size = self.apparent_px(pose, bpose)
+        if size <= 0.0:
             return
+        detailed = size >= LOD_PX
         top, n_top = self.top_light(bpose)
         top_k = AMBIENT + (top - AMBIENT) * sun
         shadows = self._deck_shadows(bpose)
         m = len(self.outline)
-        pts = boat_to_ned(
-            bpose, np.concatenate([self.outline, self.outline]), np.concatenate([self.z0, self.z1])
-        )
+        both = np.concatenate([self.outline, self.outline])
+        pts = boat_to_ned(bpose, both, np.concatenate([self.z0, self.z1]))
         nw = self._rotate(bpose, self.normals)
         mid = (pts[self.quads[:, 2]] + pts[self.quads[:, 3]]) / 2
         facing = self.has_sides & (np.sum((pose.pos_m[:2] - mid[:, :2]) * nw, axis=1) > 0)
+        facing &= detailed
         light = AMBIENT + DIRECT * sun * np.maximum(0.0, nw @ self.sun[:2])
         pieces = [(i, piece) for i, lst in enumerate(shadows) for piece in lst]
         extra = [boat_to_ned(bpose, piece, self.model.parts[i].z1) for i, piece in pieces]
         allpts = np.concatenate([pts, *extra]) if extra else pts
         pc = (allpts - pose.pos_m) @ pose.cam_to_ned
         fast = bool(np.all(pc[:, 2] >= NEAR_M))
+        src = allpts
         if fast:
             f, cam = self.camera.focal_px, self.camera
-            uv = np.column_stack(
+            src = np.column_stack(
                 [cam.cx + f * pc[:, 0] / pc[:, 2], cam.cy + f * pc[:, 1] / pc[:, 2]]
             )
         polys: list[F64] = []
@@ -189,50 +196,54 @@ class StyledBoat:
         by_part: dict[int, list[int]] = {}
         for k, (i, _) in enumerate(pieces):
             by_part.setdefault(i, []).append(k)
-        src = uv if fast else allpts
         for i, (part, (a, b)) in enumerate(zip(self.model.parts, self.spans, strict=True)):
             for q in np.nonzero(facing[a:b])[0] + a:
                 polys.append(src[self.quads[q]])
                 colours.append(scale_colour(part.bgr, float(light[q]) * scale))
             polys.append(src[m + a : m + b])
             colours.append(scale_colour(part.bgr, top_k * scale))
-            if part.gloss > 0:
+            if part.gloss > 0 and detailed:
                 tops.append((len(polys) - 1, part))
             for k in by_part.get(i, []):
                 polys.append(src[starts[k] : starts[k] + len(extra[k])])
                 colours.append(scale_colour(part.bgr, AMBIENT * scale))
         px = polys if fast else polygons_px(self.camera, pose, polys)
         for poly, colour in zip(px, colours, strict=True):
-            fill(img, poly, colour, antialias=True)
-        if sun > 0.05:
-            for idx, part in tops:
-                self._highlight(img, pose, bpose, part, px[idx], n_top, part.gloss * sun * scale)
+            if len(poly) >= 3:
+                pts_i = np.round((poly - 0.5) * 16.0).astype(np.int32)
+                cv2.fillPoly(img, [pts_i], colour, lineType=cv2.LINE_AA, shift=4)
+        if sun > 0.05 and tops:
+            d = self.sun - 2.0 * float(self.sun @ n_top) * n_top  # camera -> surface -> sun
+            if d[2] > 0.05:
+                for idx, part in tops:
+                    strength = part.gloss * sun * scale
+                    self._highlight(img, pose, bpose.heave_m + part.z1, px[idx], d, strength)
 
     def _highlight(
         self,
         img: NDArray[np.uint8],
         pose: CameraPose,
-        bpose: BoatPose,
-        part: Part,
+        height_m: float,
         poly: F64,
-        normal: F64,
+        d: F64,
         strength: float,
     ) -> None:
+        """Adds the highlight of a top at ``height_m`` whose mirror direction is ``d``."""
         if len(poly) < 3 or strength <= 0.01:
             return
-        d = self.sun - 2.0 * float(self.sun @ normal) * normal  # camera -> surface -> sun
-        if d[2] <= 0.05:
+        t = (-height_m - pose.pos_m[2]) / d[2]
+        pc = t * d @ pose.cam_to_ned
+        if pc[2] <= NEAR_M:
             return
-        plane = boat_to_ned(bpose, np.zeros(2), part.z1)
-        t = (plane[2] - pose.pos_m[2]) / d[2]
-        uv, front = project(self.camera, pose, pose.pos_m + t * d)
-        if not front:
-            return
+        f, cam = self.camera.focal_px, self.camera
         r = self._blob.shape[0] // 2
-        u, v = round(float(uv[0])), round(float(uv[1]))
-        x0, y0 = max(u - r, int(poly[:, 0].min()) - 1, 0), max(v - r, int(poly[:, 1].min()) - 1, 0)
-        x1 = min(u + r + 1, int(poly[:, 0].max()) + 2, img.shape[1])
-        y1 = min(v + r + 1, int(poly[:, 1].max()) + 2, img.shape[0])
+        u, v = round(cam.cx + f * pc[0] / pc[2]), round(cam.cy + f * pc[1] / pc[2])
+        lo, hi = poly.min(axis=0), poly.max(axis=0)
+        x0, y0 = max(u - r, int(lo[0]) - 1, 0), max(v - r, int(lo[1]) - 1, 0)
+        x1, y1 = (
+            min(u + r + 1, int(hi[0]) + 2, img.shape[1]),
+            min(v + r + 1, int(hi[1]) + 2, img.shape[0]),
+        )
         if x1 <= x0 or y1 <= y0:
             return
         mask = np.zeros((y1 - y0, x1 - x0), np.float32)
@@ -248,7 +259,7 @@ class StyledBoat:
         if self.sun[2] > -0.05:
             return
         reach = self.height * np.hypot(self.sun[0], self.sun[1]) / -self.sun[2]
-        if not self.in_view(pose, bpose, reach):
+        if self.apparent_px(pose, bpose, reach) <= 0.0:
             return
         both = np.concatenate([self.outline, self.outline])
         pts = boat_to_ned(bpose, both, np.concatenate([self.z0, self.z1]))

@@ -97,7 +97,7 @@ class Shore:
 def _dock_model(length: float, width: float, top: Colour) -> BoatModel:
     """A pier along +x from x = 0, with pilings along both sides."""
     parts = [Part(box(0.0, length, width / 2), 0.0, 0.9, top)]
-    for x in np.arange(1.0, length, 4.0):
+    for x in np.arange(1.0, length, 5.0):
         for side in (-1, 1):
             piling = box(float(x) - 0.12, float(x) + 0.12, 0.12, side * (width / 2 + 0.1))
             parts.append(Part(piling, 0.0, 1.2, (50.0, 60.0, 70.0)))
