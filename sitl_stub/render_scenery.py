@@ -83,7 +83,7 @@ class Shore:
 
     def polygons(self) -> list[tuple[F64, Colour, float]]:
         along = np.array([-self.inland[1], self.inland[0]])
-        s = np.linspace(-SHORE_REACH_M, SHORE_REACH_M, 61)
+        s = np.linspace(-SHORE_REACH_M, SHORE_REACH_M, 41)
         wiggle = self.wave_amp_m * np.sin(self.wave_k * s + self.phase)
         line = self.point_ne_m + s[:, None] * along + wiggle[:, None] * self.inland
         out = []
@@ -276,13 +276,18 @@ class Scenery:
 
     # -- drawing ---------------------------------------------------------------------------
     def shore_px(self, pose: CameraPose) -> list[tuple[F64, Colour, float]]:
-        """The shore's bands projected (full-resolution pixels), with colour and opacity."""
+        """The shore's bands projected (full-resolution pixels) and cut to the image (2 px
+        margin), with colour and opacity."""
         if not self.shore_polys:
             return []
-        polys = polygons_px(self.camera, pose, [p for p, _, _ in self.shore_polys])
-        return [
-            (q, c, a) for q, (_, c, a) in zip(polys, self.shore_polys, strict=True) if len(q) > 2
-        ]
+        cam = self.camera
+        polys = polygons_px(cam, pose, [p for p, _, _ in self.shore_polys])
+        out = []
+        for q, (_, c, a) in zip(polys, self.shore_polys, strict=True):
+            q = clip_box(q, -2.0, -2.0, cam.width_px + 2.0, cam.height_px + 2.0)
+            if len(q) > 2:
+                out.append((q, c, a))
+        return out
 
     @staticmethod
     def draw_shore(
@@ -291,9 +296,7 @@ class Scenery:
         """The bands on the low-resolution sea (BGR float), ``light`` on the colours."""
         h, w = bgr.shape[:2]
         for poly, colour, alpha in bands:
-            small = clip_box(poly * scale, -1.0, -1.0, w + 1.0, h + 1.0)
-            if len(small) < 3:
-                continue
+            small = poly * scale
             x0, y0 = np.maximum(np.floor(small.min(axis=0)).astype(int) - 1, 0)
             x1, y1 = np.minimum(np.ceil(small.max(axis=0)).astype(int) + 1, [w, h])
             pts = np.round((small - [x0, y0] - 0.5) * 16).astype(np.int32)

@@ -274,7 +274,7 @@ class StyledScene:
         area = float(cam.width_px * cam.height_px)
         land, covered = 0.0, 0.0
         for poly, colour, alpha in shore:
-            a = polygon_area(clip_box(poly, 0, 0, cam.width_px, cam.height_px)) / area * alpha
+            a = polygon_area(poly) / area * alpha  # already cut to the image
             land, covered = land + a * luminance(colour) * light, covered + a
         boat = footprint_px(cam, pose, bpose, self.model)
         f_boat = polygon_area(clip_box(boat, 0, 0, cam.width_px, cam.height_px)) / area
