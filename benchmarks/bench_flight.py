@@ -296,7 +296,8 @@ def main() -> int:
     ap.add_argument("--keep", type=Path, help="keep the flight's files in this directory")
     args = ap.parse_args()
     app_sets = {"log.plots": "false", **(QUICK_APP if args.quick else {})}
-    stub_sets = QUICK_STUB if args.quick else {}
+    # The vehicle as `flightapp check --fix` leaves it (PX4's default 0 is refused).
+    stub_sets = {"params.COM_OBL_RC_ACT": "5", **(QUICK_STUB if args.quick else {})}
     tmp = tempfile.TemporaryDirectory(prefix="bench_flight_")
     work = args.keep or Path(tmp.name)
     work.mkdir(parents=True, exist_ok=True)

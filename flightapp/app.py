@@ -74,7 +74,10 @@ def open_flight_log(root: Path) -> FlightLog:
         ) from e
 
 
-async def fly(cfg: AppConfig, *, check_only: bool = False) -> tuple[int, MissionResult | None]:
+async def fly(
+    cfg: AppConfig, *, check_only: bool = False, fix_params: bool = False
+) -> tuple[int, MissionResult | None]:
+    """Fly (or check); ``fix_params``: set the recommended failsafe parameters first."""
     controller, detector, safety = build_parts(cfg)
     clock = MonotonicClock()
     flog = open_flight_log(cfg.log.dir)  # before the vehicle: a bad log.dir is exit code 2
@@ -86,6 +89,7 @@ async def fly(cfg: AppConfig, *, check_only: bool = False) -> tuple[int, Mission
         v.autopilot.value,
         v.connect_timeout_s,
         v.command_timeout_s,
+        v.target_system_id,
     )
     with flog:
         try:
@@ -94,6 +98,7 @@ async def fly(cfg: AppConfig, *, check_only: bool = False) -> tuple[int, Mission
                 mission = Mission(
                     cfg, vehicle, camera, detector, controller, supervisor, flog, clock
                 )
+                mission.fix_params = fix_params
                 if check_only:
                     await mission.preflight_only()
                     return EXIT_LANDED, None
@@ -120,8 +125,20 @@ async def _run_cancellable(mission: Mission) -> MissionResult:
     task = asyncio.current_task()
     loop = asyncio.get_running_loop()
     run = asyncio.ensure_future(mission.run())
+    stopping = False
+
+    def on_signal(signum: int) -> None:
+        # The first signal starts the shielded safe-state handover; a second (``timeout`` and
+        # systemd send SIGTERM twice) must not cut it short, so it is only logged.
+        nonlocal stopping
+        if stopping:
+            log.warning("signal %d again: still handing the vehicle over", signum)
+            return
+        stopping = True
+        run.cancel()
+
     for sig in (signal.SIGINT, signal.SIGTERM):
-        loop.add_signal_handler(sig, run.cancel)
+        loop.add_signal_handler(sig, on_signal, sig)
     try:
         return await run
     except asyncio.CancelledError:

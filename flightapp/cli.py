@@ -46,7 +46,8 @@ def _land(args: argparse.Namespace, *, check_only: bool) -> int:
         cfg = load_config(args.config, parse_set(args.set))
         from flightapp.app import fly
 
-        code, result = asyncio.run(fly(cfg, check_only=check_only))
+        fix = bool(getattr(args, "fix", False))
+        code, result = asyncio.run(fly(cfg, check_only=check_only, fix_params=fix))
     except ConfigError as e:
         print(f"flightapp: {e}", file=sys.stderr)
         return EXIT_CONFIG
@@ -60,7 +61,9 @@ def _land(args: argparse.Namespace, *, check_only: bool) -> int:
     return code
 
 
-def _add_flight_parser(sub: argparse._SubParsersAction, name: str, help_text: str) -> None:
+def _add_flight_parser(
+    sub: argparse._SubParsersAction, name: str, help_text: str
+) -> argparse.ArgumentParser:
     p = sub.add_parser(name, help=help_text)
     p.add_argument("--config", type=Path, required=True, help="YAML config (configs/boat.yaml)")
     p.add_argument(
@@ -71,6 +74,7 @@ def _add_flight_parser(sub: argparse._SubParsersAction, name: str, help_text: st
         help="override a config key, e.g. --set vehicle.url=udpin://0.0.0.0:14550",
     )
     p.add_argument("--log-level", default="INFO", choices=["DEBUG", "INFO", "WARNING", "ERROR"])
+    return p
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -81,7 +85,13 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"flightapp {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     _add_flight_parser(sub, "land", "take off, find the boat, land on it (exit codes: README)")
-    _add_flight_parser(sub, "check", "everything up to arming, without arming")
+    check = _add_flight_parser(sub, "check", "everything up to arming, without arming")
+    check.add_argument(
+        "--fix",
+        action="store_true",
+        help="set the recommended failsafe parameters (printed and logged) where the audit "
+        "refuses the vehicle's, then check again",
+    )
     sub.add_parser(
         "sim",
         help="run the MAVLink vehicle stub with its rendered camera (see `flightapp sim -h`)",

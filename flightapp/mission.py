@@ -197,6 +197,7 @@ class Mission:
 
     async def _preflight(self) -> None:
         await self._wait_ready_to_arm()
+        await self._check_one_vehicle()
         await self._audit_failsafes()
         c = self.cfg
         deadline = self.clock.now() + self.safety.camera_timeout_s * 3
@@ -224,6 +225,20 @@ class Mission:
                     f"vehicle health: not ready to arm within {timeout:g} s: {problems}"
                 )
             await self.clock.sleep(0.05)
+
+    async def _check_one_vehicle(self) -> None:
+        """Refuse an ambiguous link: several autopilots and none chosen, or telemetry that two
+        vehicles with one system id would send (MAVSDK merges them into one)."""
+        conflict = self.vehicle.cache.recent_conflict(self.clock.now())
+        if conflict is not None:
+            raise PreflightError(
+                f"conflicting telemetry ({conflict}): two vehicles with the same system id?"
+            )
+        ids = await self.vehicle.autopilot_ids()
+        if len(ids) > 1 and self.cfg.vehicle.target_system_id is None:
+            raise PreflightError(
+                f"autopilots with system ids {ids} on the link: set vehicle.target_system_id"
+            )
 
     async def _leave_offboard(self, why: str) -> None:
         """Switch a disarmed vehicle out of OFFBOARD to HOLD (logged; a refusal is logged too)."""
@@ -388,11 +403,13 @@ class Mission:
                 await self.vehicle.disarm()
             await self._leave_offboard_after_landing()
             landed_here = self._handed_over is None
+            reason = d.reason if landed_here else self._handover_reason
+            conflicts = self.vehicle.cache.conflict_total
+            if landed_here and conflicts:  # a landing we cannot vouch for is not claimed
+                landed_here = False
+                reason = f"{d.reason}, but {conflicts} telemetry conflicts this flight"
             self._enter(Phase.DISARMED, d.reason)
-            self._finish(
-                Outcome.LANDED if landed_here else Outcome.ABORTED,
-                d.reason if landed_here else self._handover_reason,
-            )
+            self._finish(Outcome.LANDED if landed_here else Outcome.ABORTED, reason)
             return True
         if a != self._handed_over:  # a first handover, or an escalation (HOLD → RETURN → LAND)
             if self._handed_over is None:

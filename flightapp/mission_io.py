@@ -56,6 +56,7 @@ class VehicleLike(Protocol):
     async def stop_offboard(self) -> None: ...
     async def read_failsafe_params(self) -> dict[str, float | int | None]: ...
     async def set_param_int(self, name: str, value: int) -> None: ...
+    async def autopilot_ids(self) -> list[int]: ...
     async def wait_until(
         self,
         what: str,
@@ -147,6 +148,7 @@ def snapshot_of(cache: TelemetryCache, now: float, home_ne: tuple[float, float])
         link_ok=bool(cache.connected is None or cache.connected.value),
         telemetry_age_s=math.inf if newest is None else now - newest,
         heartbeat_age_s=_heartbeat_age(cache, now),
+        telemetry_conflict=cache.recent_conflict(now),
     )
 
 

@@ -15,6 +15,18 @@ from typing import Generic, TypeVar
 
 T = TypeVar("T")
 
+MAX_SPEED_M_S = 30.0
+"""No multirotor we fly moves faster (PX4's MPC_XY_VEL_MAX defaults to 12 m/s)."""
+JUMP_SLACK_M = 3.0
+"""Estimator resets and GPS glitches move the local position by a few metres at once."""
+RESET_AFTER = 20
+"""Refused positions in a row after which the new one is believed (a real, large reset)."""
+FLIP_WINDOW_S = 1.5
+"""A heartbeat value back to what it was within this long: two senders with one id (our own
+mode changes are never undone that fast)."""
+CONFLICT_MEMORY_S = 30.0
+"""A conflict counts this long after it was last seen."""
+
 
 @dataclass(frozen=True)
 class Stamped(Generic[T]):
@@ -79,6 +91,65 @@ class TelemetryCache:
     status_texts: collections.deque[Stamped[str]] = field(
         default_factory=lambda: collections.deque(maxlen=50)
     )
+    conflicts: collections.deque[Stamped[str]] = field(
+        default_factory=lambda: collections.deque(maxlen=20)
+    )
+    """Telemetry that no single vehicle could send (refused or flagged), newest last."""
+    conflict_total: int = 0
+    _refused_in_row: int = 0
+    _previous: dict[str, Stamped[object]] = field(default_factory=dict)
+    _changed: dict[str, Stamped[object]] = field(default_factory=dict)
+
+    def offer_position(self, new: Stamped[PositionNed]) -> bool:
+        """Take a position unless it jumps further than a vehicle can move; True if taken."""
+        old = self.position
+        if old is not None and self._refused_in_row < RESET_AFTER:
+            dt = max(new.t_s - old.t_s, 0.0)
+            jump = math.dist(
+                (old.value.north_m, old.value.east_m, old.value.down_m),
+                (new.value.north_m, new.value.east_m, new.value.down_m),
+            )
+            if not jump <= MAX_SPEED_M_S * dt + JUMP_SLACK_M:  # NaN is refused too
+                self._refused_in_row += 1
+                self.note_conflict(f"position jumped {jump:.1f} m in {dt:.2f} s", new.t_s)
+                return False
+        self._refused_in_row = 0
+        self.position = new
+        return True
+
+    def offer_flipping(self, attr: str, new: Stamped[object]) -> None:
+        """Set ``attr`` (armed, flight_mode); a value that returns to the one before the last
+        change within ``FLIP_WINDOW_S`` is a conflict (set all the same: nothing better)."""
+        current = getattr(self, attr)
+        if current is None or current.value != new.value:
+            before = self._previous.get(attr)
+            since = self._changed.get(attr)  # when the current value first arrived
+            if (
+                current is not None
+                and before is not None
+                and since is not None
+                and before.value == new.value
+                and new.t_s - since.t_s <= FLIP_WINDOW_S
+            ):
+                self.note_conflict(
+                    f"{attr} flipped {before.value} → {current.value} → {new.value} "
+                    f"within {new.t_s - since.t_s:.2f} s",
+                    new.t_s,
+                )
+            if current is not None:
+                self._previous[attr] = current
+            self._changed[attr] = new
+        setattr(self, attr, new)
+
+    def note_conflict(self, text: str, t_s: float) -> None:
+        self.conflict_total += 1
+        self.conflicts.append(Stamped(text, t_s))
+
+    def recent_conflict(self, now_s: float) -> str | None:
+        """The newest conflict if it is recent (two vehicles with one system id?), else None."""
+        if self.conflicts and now_s - self.conflicts[-1].t_s <= CONFLICT_MEMORY_S:
+            return self.conflicts[-1].value
+        return None
 
     def newest_s(self) -> float | None:
         """Arrival time of the newest position or attitude message (the fast streams)."""

@@ -85,6 +85,9 @@ class VehicleSettings:
     autopilot: str = "px4"
     connect_timeout_s: float = 30.0
     command_timeout_s: float = 5.0
+    target_system_id: int | None = None
+    """The vehicle's system id; None: the first autopilot seen (then locked: MAVSDK gives a
+    System only that id's messages)."""
 
 
 class MavsdkVehicle:
@@ -97,6 +100,8 @@ class MavsdkVehicle:
         self._mavsdk: Mavsdk | None = None
         self._system: System | None = None
         self._tasks: list[asyncio.Task[None]] = []
+        self.target_system_id: int | None = None
+        """The system id this adapter is locked to, once connected."""
         self.action: ActionAsync
         self.offboard: OffboardAsync
         self.telemetry: TelemetryAsync
@@ -126,10 +131,9 @@ class MavsdkVehicle:
             await self._mavsdk.add_any_connection(s.url)
         except MavsdkConnectionError as e:
             raise VehicleError(f"cannot open connection {s.url!r}: {e}") from e
-        system = await self._mavsdk.first_autopilot(timeout_s=s.connect_timeout_s)
-        if system is None:
-            raise ConnectTimeout(f"no autopilot on {s.url} within {s.connect_timeout_s:g} s")
+        system = await self._find_autopilot()
         self._system = system
+        self.target_system_id = await system.get_system_id()
         self.action, self.offboard = ActionAsync(system), OffboardAsync(system)
         self.telemetry, self.param = TelemetryAsync(system), ParamAsync(system)
         await self._set_rates()
@@ -137,6 +141,41 @@ class MavsdkVehicle:
         self.cache.connected = Stamped(True, self._clock())
         self._start_subscriptions(system)
         log.info("connected to the autopilot on %s", s.url)
+
+    async def _find_autopilot(self) -> System:
+        """The configured vehicle, or the first autopilot seen when none is configured."""
+        assert self._mavsdk is not None
+        s = self.settings
+        if s.target_system_id is None:
+            system = await self._mavsdk.first_autopilot(timeout_s=s.connect_timeout_s)
+            if system is None:
+                raise ConnectTimeout(f"no autopilot on {s.url} within {s.connect_timeout_s:g} s")
+            return system
+        deadline = self._clock() + s.connect_timeout_s
+        while True:
+            for system in await self._mavsdk.get_systems():
+                if await system.has_autopilot() and await system.get_system_id() == (
+                    s.target_system_id
+                ):
+                    return system
+            if self._clock() >= deadline:
+                seen = await self.autopilot_ids()
+                raise ConnectTimeout(
+                    f"no autopilot with system id {s.target_system_id} on {s.url} within "
+                    f"{s.connect_timeout_s:g} s (autopilots seen: {seen or 'none'}); "
+                    "see vehicle.target_system_id"
+                )
+            await asyncio.sleep(0.1)
+
+    async def autopilot_ids(self) -> list[int]:
+        """System ids of every autopilot heard on the connection so far."""
+        if self._mavsdk is None:
+            return []
+        ids = []
+        for system in await self._mavsdk.get_systems():
+            if await system.has_autopilot():
+                ids.append(await system.get_system_id())
+        return sorted(ids)
 
     async def _set_rates(self) -> None:
         rates = {**RATES_HZ, "landed_state": LANDED_STATE_HZ}
@@ -182,11 +221,11 @@ class MavsdkVehicle:
                 c_setter(c, "landed_state", lambda s: s.name),
             ),
             ("in_air", tel.subscribe_in_air, c_setter(c, "in_air", bool)),
-            ("armed", tel.subscribe_armed, c_setter(c, "armed", bool)),
+            ("armed", tel.subscribe_armed, c_flipping(c, "armed", bool)),
             (
                 "flight_mode",
                 tel.subscribe_flight_mode,
-                c_setter(c, "flight_mode", lambda m: m.name),
+                c_flipping(c, "flight_mode", lambda m: m.name),
             ),
             (
                 "health",
@@ -350,11 +389,25 @@ def c_setter(
 
 
 def c_position(cache: TelemetryCache) -> Callable[[Any, float], None]:
+    """Local position, refused (and counted as a conflict) when it jumps further than any
+    vehicle can move: two vehicles with one system id interleave their positions."""
+
     def sink(pv: Any, t_s: float) -> None:
         p, v = pv.position, pv.velocity
-        cache.position = Stamped(
-            PositionNed(p.north_m, p.east_m, p.down_m, v.north_m_s, v.east_m_s, v.down_m_s), t_s
-        )
+        new = PositionNed(p.north_m, p.east_m, p.down_m, v.north_m_s, v.east_m_s, v.down_m_s)
+        cache.offer_position(Stamped(new, t_s))
+
+    return sink
+
+
+def c_flipping(
+    cache: TelemetryCache, attr: str, convert: Callable[[Any], Any]
+) -> Callable[[Any, float], None]:
+    """A heartbeat-derived value (armed, mode) that is also checked for flip-flopping back to
+    the value it had moments ago: two vehicles with one system id (a conflict)."""
+
+    def sink(value: Any, t_s: float) -> None:
+        cache.offer_flipping(attr, Stamped(convert(value), t_s))
 
     return sink
 

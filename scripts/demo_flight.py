@@ -63,12 +63,14 @@ def stop(proc: subprocess.Popen[str], timeout_s: float = 15.0) -> None:
             proc.wait()
 
 
-def land(out: Path, port: int, camera_url: str, config: Path, extra: list[str]) -> int:
+def run_app(
+    command: list[str], out: Path, port: int, camera_url: str, config: Path, extra: list[str]
+) -> int:
     cmd = [
         sys.executable,
         "-m",
         "flightapp",
-        "land",
+        *command,
         "--config",
         str(config),
         "--set",
@@ -151,9 +153,12 @@ def main() -> int:
     )
     print(f"stub running; watch the camera at {camera_url.removesuffix('/stream')}/", flush=True)
     try:
-        code = land(
-            args.out, port, camera_url, args.config, [a for kv in args.set for a in ("--set", kv)]
-        )
+        sets = [a for kv in args.set for a in ("--set", kv)]
+        # As on a new PX4: the check refuses the default offboard-loss action (a blind descent
+        # without RC), --fix sets Hold; then the landing.
+        code = run_app(["check", "--fix"], args.out, port, camera_url, args.config, sets)
+        if code == 0:
+            code = run_app(["land"], args.out, port, camera_url, args.config, sets)
     finally:
         stop(proc)
     summary = summarise(args.out, code)

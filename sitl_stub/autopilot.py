@@ -223,8 +223,10 @@ class Autopilot:
         return ACCEPTED
 
     def request_mode(self, mode: FlightMode, source: str = "command") -> Verdict:
-        """DO_SET_MODE (``source="command"``) or the pilot's RC switch (``source="rc"``)."""
+        """DO_SET_MODE (``source="command"``) or the pilot's RC switch (``source="rc"``). An
+        accepted request is the user's intention: a failsafe no longer returns to OFFBOARD."""
         if mode == self.mode:
+            self._offboard_interrupted = False
             return ACCEPTED
         if mode == FlightMode.OFFBOARD:
             if self.t_s - self.setpoint_t_s > OFFBOARD_ENTRY_FRESH_S:

@@ -160,6 +160,9 @@ class InProcessVehicle:
     async def stop_offboard(self) -> None:
         await self.hold()
 
+    async def autopilot_ids(self) -> list[int]:
+        return [1]
+
     async def set_param_int(self, name: str, value: int) -> None:
         self.commands.append(f"set {name}")
         self.autopilot.params.set(name, value)

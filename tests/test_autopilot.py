@@ -326,3 +326,14 @@ def test_takeoff_below_the_vehicle_or_in_the_air_is_refused(alt_amsl_offset_m: f
     verdict = ground.request_takeoff(origin + alt_amsl_offset_m)
     assert not verdict.ok and "not above" in verdict.reason
     assert ground.mode != FlightMode.AUTO_TAKEOFF
+
+
+def test_a_mode_request_during_a_failsafe_becomes_the_users_intention() -> None:
+    """The app asks for RTL while a failsafe already returns: once landed and disarmed the
+    vehicle stays out of OFFBOARD (the user no longer wants it)."""
+    ap = offboard_airborne(COM_OBL_RC_ACT=3, MIS_TAKEOFF_ALT=3.0, COM_DISARM_LAND=1.0)
+    run(ap, 1.5)
+    assert ap.mode == FlightMode.AUTO_RTL
+    assert ap.request_mode(FlightMode.AUTO_RTL).ok
+    run(ap, 40.0)
+    assert not ap.armed and ap.mode != FlightMode.OFFBOARD

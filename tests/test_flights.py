@@ -39,11 +39,15 @@ CONFIG = ROOT / "configs" / "boat.yaml"
 
 pytestmark = pytest.mark.flight
 
+SAFE_PARAMS = {"params.COM_OBL_RC_ACT": "5"}
+"""The vehicle as ``flightapp check --fix`` leaves it: PX4's default offboard-loss action 0 is a
+blind descent without RC, which the preflight refuses (docs/FACTS.md §7)."""
 STUB_SETS = {
     "boat.north_m": "3",
     "boat.east_m": "2",
     "params.RTL_RETURN_ALT": "4",
     "params.RTL_DESCEND_ALT": "2",
+    **SAFE_PARAMS,
 }
 """The boat close to home; RTL at the height it is at (short returns)."""
 APP_SETS = {
@@ -153,6 +157,7 @@ def flightapp(
     camera_url: str | None,
     sets: dict[str, str] | None = None,
     name: str = "app",
+    extra: list[str] | None = None,
 ) -> Iterator[FlightApp]:
     """Start ``python -m flightapp COMMAND`` with the test config; always end it."""
     workdir = tmp_path / name
@@ -164,7 +169,7 @@ def flightapp(
         **({"camera.source": camera_url} if camera_url else {}),
         **(sets or {}),
     }
-    cmd = [sys.executable, "-m", "flightapp", command, "--config", str(CONFIG)]
+    cmd = [sys.executable, "-m", "flightapp", command, "--config", str(CONFIG), *(extra or [])]
     for key, value in overrides.items():
         cmd += ["--set", f"{key}={value}"]
     with (workdir / "output.txt").open("wb") as out:
@@ -405,6 +410,35 @@ def test_the_pilot_taking_over_stops_the_app_commanding(
     assert snap["autopilot"]["setpoints"]["in_offboard"] == offboard_before
 
 
+@pytest.mark.timeout(180)
+def test_a_second_vehicle_with_the_same_id_is_never_taken_for_a_landing(
+    tmp_path: Path, stub_factory: StubFactory
+) -> None:
+    """A second stub with our vehicle's system id appears mid-descent, disarmed on the ground
+    (MAVSDK merges both into one System). Before: the app took its "disarmed, landed" for a
+    touchdown on the deck and exited 0 while the vehicle hovered at 9–11 m. Now its telemetry
+    conflicts (positions that jump, armed/mode flip-flopping): the app holds and never claims a
+    landing; the pilot then brings the vehicle home."""
+    stub = stub_factory(camera=True, sets=STUB_SETS)
+    with fly(tmp_path, stub) as app:
+        app.wait_tick("a descent below 5 m", descending_below(5.0), 90)
+        intruder = stub_factory(
+            "--sysid", str(stub.sysid), "--mavlink", f"udpout:127.0.0.1:{stub.port}"
+        )
+        code = app.wait_exit(60)
+    intruder.stop()
+    assert code != 0, app.output()[-3000:]
+    assert app.summary()["outcome"] != "landed", app.summary()
+    snap = stub.snapshot()
+    assert snap["outcome"] != "touchdown_deck" or snap["armed"] is False
+    ticks = app.ticks()
+    assert any(t["rule"] == "conflict" for t in ticks), "the app saw the conflict"
+    assert not any(t["action"] == "disarm" for t in ticks)
+    stub.post_fault({"kind": "pilot_mode", "mode": "RTL"})
+    snap = wait_stub(stub, "disarmed after RTL", disarmed, 90)
+    assert_safe_end(snap)
+
+
 @pytest.mark.timeout(150)
 def test_sigint_mid_descent_leaves_the_vehicle_safe(
     tmp_path: Path, stub_factory: StubFactory
@@ -432,10 +466,11 @@ def test_sigint_mid_descent_leaves_the_vehicle_safe(
 def test_link_loss_mid_descent_ends_safe(tmp_path: Path, stub_factory: StubFactory) -> None:
     """Nothing passes either way for 7 s. The autopilot is set up as the preflight asks
     (``NAV_DLL_ACT`` 2: return on data-link loss after ``COM_DL_LOSS_T`` 5 s, the smallest PX4
-    accepts); its offboard-loss failsafe (``COM_OF_LOSS_T`` 1 s → ``COM_OBL_RC_ACT`` 0,
-    position hold) acts first. The app notices the loss (HOLD), its commands time out, and its
-    shutdown RETURN too; 7 s puts the link's return inside the app's old HOLD fallback, which
-    used to override the autopilot's RTL with a hover before exiting (fixed in mission.py).
+    accepts); its offboard-loss failsafe (``COM_OF_LOSS_T`` 1 s → ``COM_OBL_RC_ACT`` 5,
+    Hold, as the preflight demands) acts first. The app notices the loss (HOLD), its commands
+    time out, and its shutdown RETURN too; 7 s puts the link's return inside the app's old HOLD
+    fallback, which used to override the autopilot's RTL with a hover before exiting (fixed in
+    mission.py).
     The vehicle must never be taken back to OFFBOARD, nor weakened once it returns."""
     stub = stub_factory(
         camera=True,
@@ -450,7 +485,10 @@ def test_link_loss_mid_descent_ends_safe(tmp_path: Path, stub_factory: StubFacto
     assert_safe_end(snap)
     assert snap["outcome"] == "touchdown_pad"
     cut_t = next(e["t_s"] for e in snap["events"] if e["kind"] == "fault")
-    after = [e["mode"] for e in mode_events(snap) if e["t_s"] >= cut_t]
+    disarm_t = next(e["t_s"] for e in snap["events"] if e["kind"] == "disarmed")
+    # Once disarmed, PX4 (and the stub) returns to OFFBOARD by itself when a failsafe had
+    # interrupted it and no mode command got through (docs/FACTS.md §7): judge the flight.
+    after = [e["mode"] for e in mode_events(snap) if cut_t <= e["t_s"] < disarm_t]
     assert after and after[0] in ("POSCTL", "AUTO_LOITER"), after  # offboard loss: hold
     assert "OFFBOARD" not in after, after
     assert "AUTO_RTL" in after, after
@@ -464,7 +502,7 @@ def test_link_loss_mid_descent_ends_safe(tmp_path: Path, stub_factory: StubFacto
 # -- check, and a bad config -------------------------------------------------------------------
 @pytest.mark.timeout(60)
 def test_check_passes_against_a_healthy_stub(tmp_path: Path, stub_factory: StubFactory) -> None:
-    stub = stub_factory(camera=True)
+    stub = stub_factory(camera=True, sets=SAFE_PARAMS)
     with flightapp(tmp_path, "check", f"udpin://127.0.0.1:{stub.port}", stub.camera_url) as app:
         code = app.wait_exit(45)
     assert code == 0, app.output()[-3000:]
@@ -474,6 +512,28 @@ def test_check_passes_against_a_healthy_stub(tmp_path: Path, stub_factory: StubF
     checks = [e for e in app.events() if e["kind"] == "check"]
     assert [e["result"] for e in checks] == ["passed"]
     assert not any(e["kind"] == "phase" and e["to"] == "arm" for e in app.events())
+
+
+@pytest.mark.timeout(90)
+def test_check_refuses_px4s_default_offboard_loss_action_and_fix_sets_it(
+    tmp_path: Path, stub_factory: StubFactory
+) -> None:
+    """A stub with PX4's defaults: ``COM_OBL_RC_ACT`` 0 would descend blind over the water if
+    the app died (docs/FACTS.md §7). ``check`` refuses it (exit 4, naming the parameter and the
+    safe values); ``check --fix`` sets 5 (Hold) and passes; nothing is ever armed."""
+    stub = stub_factory(camera=True)
+    url = f"udpin://127.0.0.1:{stub.port}"
+    with flightapp(tmp_path, "check", url, stub.camera_url, name="refused") as app:
+        code = app.wait_exit(45)
+    assert code == 4, app.output()[-3000:]
+    assert "COM_OBL_RC_ACT = 0" in app.output() and "5 (Hold)" in app.output()
+    with flightapp(tmp_path, "check", url, stub.camera_url, name="fixed", extra=["--fix"]) as app:
+        code = app.wait_exit(45)
+    assert code == 0, app.output()[-3000:]
+    fixes = [e for e in app.events() if e["kind"] == "failsafe_fix"]
+    assert fixes and fixes[0]["COM_OBL_RC_ACT"] == 5
+    snap = stub.snapshot()
+    assert snap["outcome"] == "never_flew" and not snap["armed"]
 
 
 @pytest.mark.timeout(90)

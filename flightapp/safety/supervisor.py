@@ -5,6 +5,7 @@ Each tick every machine is updated first (so timers stay true even while a highe
 then the first rule with an opinion decides::
 
      1 pilot       RELEASE                  a mode we did not ask for (latched)
+     - conflict    HOLD                     telemetry two vehicles with one id would send
      2 touchdown   DISARM / RELEASE / HOLD  on the deck; disarmed by someone else; landed elsewhere
      - timeout     RETURN                   the flight timer ran out (never over RELEASE/DISARM)
      3 link        HOLD / STOP              lost / telemetry stale
@@ -260,6 +261,7 @@ class Supervisor:
         over_deck = self._target.over_deck
         return [
             self._pilot.verdict(),
+            self._conflict_verdict() if airborne else None,
             self._touchdown.verdict(),
             self._timeout_verdict(inp.now) if airborne else None,
             self._link.verdict() if airborne else None,
@@ -292,6 +294,19 @@ class Supervisor:
             return SafetyDecision(A.CONTINUE, None, f"{phase.value}: {why}", Rule.NOMINAL)
         return self._continue(inp, phase)
 
+    def _conflict_verdict(self) -> Verdict | None:
+        """Before the touchdown rule: a disarmed vehicle on the ground that shares our
+        vehicle's id must not be taken for our landing."""
+        snap = self._last_snapshot
+        if snap is None or snap.telemetry_conflict is None:
+            return None
+        return Verdict(
+            Rule.CONFLICT,
+            A.HOLD,
+            f"conflicting telemetry ({snap.telemetry_conflict}): a second vehicle with the same "
+            "system id? holding; nothing it reports can be trusted",
+        )
+
     def _timeout_verdict(self, now: float) -> Verdict | None:
         if now <= self._deadline:
             return None
@@ -304,7 +319,8 @@ class Supervisor:
         return None
 
     def _hand_over(self, verdict: Verdict) -> SafetyDecision:
-        if self._target.over_deck and verdict.action in (A.HOLD, A.RETURN):
+        trusted = verdict.rule != Rule.CONFLICT  # "over the deck" may be the other vehicle's
+        if trusted and self._target.over_deck and verdict.action in (A.HOLD, A.RETURN):
             verdict = Verdict(
                 verdict.rule,
                 A.LAND,

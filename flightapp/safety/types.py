@@ -113,6 +113,8 @@ class Rule(StrEnum):
     WATCHDOG = "watchdog"
     SHUTDOWN = "shutdown"
     TIMEOUT = "timeout"
+    CONFLICT = "conflict"
+    """Telemetry from two vehicles with one system id."""
     FAULT = "fault"
     """An exception inside a control tick (a programming error or a broken part)."""
 
@@ -150,6 +152,9 @@ class VehicleSnapshot:
     """Age of the newest position/velocity message at ``t_s``; large = stale."""
     heartbeat_age_s: float
     """Age of the newest vehicle HEARTBEAT at ``t_s``."""
+    telemetry_conflict: str | None = None
+    """Recent telemetry no single vehicle could have sent (positions that jump, armed or mode
+    flip-flopping): two vehicles with one system id. None: none seen lately."""
 
     @property
     def altitude_m(self) -> float:
