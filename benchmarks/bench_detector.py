@@ -22,7 +22,8 @@ it (default: the shipped ``flightapp/vision/data/detector_error_model.json``).
 
 ``--randomise`` scores ours instead on scenes with the renderer's domain randomisation (seeds
 from ``RANDOMISED_SEED``, 500000): ``--n-per-family`` scenes of each boat family with the hull
-fully in view at 2-20 m, and ``--n-free`` boat-free scenes with distractors in view. Printed:
+fully in view at 2-20 m, and ``--n-free`` boat-free scenes with distractors in view
+(``--original-colours``: the same boats, in the same places, in the original look). Printed:
 recall per family (Wilson 95 % interval), where the other detections landed (a distractor or
 the water), recall by paint, hull colour, brightness, sea state and distractors, and the false
 positives on the boat-free frames.
@@ -43,7 +44,7 @@ import subprocess  # noqa: E402
 import sys  # noqa: E402
 import time  # noqa: E402
 from collections.abc import Callable  # noqa: E402
-from dataclasses import dataclass  # noqa: E402
+from dataclasses import dataclass, replace  # noqa: E402
 from pathlib import Path  # noqa: E402
 
 import cv2  # noqa: E402
@@ -77,7 +78,7 @@ from reference_detectors import PaperDetector, ThresholdDetector  # noqa: E402
 from flightapp.vision.detection import Detection  # noqa: E402
 from flightapp.vision.detector import STAGES, BoatDetector, DetectorParams  # noqa: E402
 from flightapp.vision.error_model import DEFAULT_PATH  # noqa: E402
-from sitl_stub.render_appearance import PAINTS, luminance  # noqa: E402
+from sitl_stub.render_appearance import PAINTS, luminance, sample_appearance  # noqa: E402
 
 Detect = Callable[[np.ndarray], Detection | None]
 VARIANTS: dict[str, Callable[[], object]] = {
@@ -243,9 +244,23 @@ class RRow:
     """Share of the frame the distractors cover."""
 
 
-def run_randomised(n_per_family: int, n_free: int, seed: int) -> list[RRow]:
+def plain(scene: Scene) -> Scene:
+    """The same scene and boat (family, size, gear) in the original colours on the original
+    water at exposure 1, without distractors, blur or distortion."""
+    a = scene.appearance
+    assert a is not None
+    family, length = a.target.family.value, a.target.length_m
+    look = sample_appearance(scene.seed, randomise=False, family=family, length_m=length)
+    look = replace(look, target=replace(look.target, detail_seed=a.target.detail_seed))
+    return replace(scene, appearance=look)
+
+
+def run_randomised(n_per_family: int, n_free: int, seed: int, original: bool) -> list[RRow]:
     out = []
-    for i, scene in enumerate(randomised_scenes(seed, n_per_family, n_free)):
+    scenes = randomised_scenes(seed, n_per_family, n_free)
+    if original:
+        scenes = [plain(s) for s in scenes if s.boat]
+    for i, scene in enumerate(scenes):
         sample = render_scene(scene)
         det_obj = BoatDetector()
         for f in sample.frames[:-1]:
@@ -310,6 +325,8 @@ def randomised_report(rows: list[RRow]) -> str:
         if r.scene.appearance and (r.scene.appearance.second_boat or r.scene.appearance.dock)
     ]
     fp = [sum(r.res.detected for r in g) for g in (free, boats)]
+    if not free:
+        return "\n".join(out)
     out += [
         "",
         f"Boat-free frames with distractors: {fp[0]} of {len(free)} with a detection "
@@ -344,6 +361,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--randomise", action="store_true", help="ours on randomised scenes")
     ap.add_argument("--n-per-family", type=int, default=50)
     ap.add_argument("--n-free", type=int, default=100)
+    ap.add_argument(
+        "--original-colours",
+        action="store_true",
+        help="with --randomise: the same boats in the original colours (a control)",
+    )
     args = ap.parse_args(argv)
     cv2.setNumThreads(1)
     if args.randomise:
@@ -352,7 +374,9 @@ def main(argv: list[str] | None = None) -> int:
         print(f"{datetime.datetime.now(datetime.UTC):%Y-%m-%d %H:%M} UTC; {machine()}.")
         print(f"Command: `.venv/bin/python {cmd.strip()}`\n")
         t0 = time.monotonic()
-        rows = run_randomised(args.n_per_family, args.n_free, RANDOMISED_SEED)
+        rows = run_randomised(
+            args.n_per_family, args.n_free, RANDOMISED_SEED, args.original_colours
+        )
         print(randomised_report(rows))
         print(f"\nWall time {time.monotonic() - t0:.0f} s.")
         return 0
