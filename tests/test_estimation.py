@@ -215,6 +215,26 @@ def test_detection_wrapper_and_refusals() -> None:
     assert deck_measurement(0.0, -200.0, sample(0.0, pitch_deg=80.0), 5.0, GEOM) is None
 
 
+def test_detections_at_the_image_border_are_distrusted_or_refused() -> None:
+    """A boat cut off by the border: its visible contour's centre is pulled inwards (the error
+    model clamps it to the border), so the pixel noise there is large and at the border the
+    detection is refused."""
+    pose = sample(0.0)
+    no_rule = MeasurementNoise(edge_band_px=0.0, edge_reject_px=0.0)
+    for dx, dy, axis in ((300.0, 0.0, 1), (0.0, -220.0, 0)):  # 20 px from the right / top
+        near = deck_measurement(dx, dy, pose, 10.0, GEOM)
+        plain = deck_measurement(dx, dy, pose, 10.0, GEOM, no_rule)
+        assert near is not None and plain is not None
+        assert (near.north_m, near.east_m) == (plain.north_m, plain.east_m)
+        # The axis across that border: 30 px of noise instead of 4; the other axis unchanged.
+        assert near.covariance[axis, axis] > 4 * plain.covariance[axis, axis]
+        other = 1 - axis
+        assert near.covariance[other, other] == pytest.approx(plain.covariance[other, other])
+    for dx, dy in ((319.0, 0.0), (-320.0, 10.0), (0.0, 239.0), (50.0, -237.0)):
+        assert deck_measurement(dx, dy, pose, 10.0, GEOM) is None, (dx, dy)
+    assert deck_measurement(319.0, 0.0, pose, 10.0, GEOM, no_rule) is not None
+
+
 def test_the_measurement_covariance_grows_with_height_and_pixel_noise() -> None:
     pose = sample(0.0, roll_deg=5.0)
 

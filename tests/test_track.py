@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+import argparse
 import dataclasses
 import math
 from collections import deque
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -48,7 +50,7 @@ def vehicle(
 
 
 def test_feed_forward_plus_position_and_velocity_terms() -> None:
-    g = TrackGains(kp_per_s=0.8, kd=0.3)
+    g = TrackGains(kp_per_s=0.8, kd=0.3, max_lead_m_s=math.inf)
     c = track_command(estimate(1.0, -2.0, 2.0, 0.5), vehicle(vn=1.0, ve=1.5), 5.0, g)
     assert c.tracking and not c.saturated
     assert c.north_m_s == pytest.approx(2.0 + 0.8 * 1.0 + 0.3 * (2.0 - 1.0))
@@ -60,10 +62,27 @@ def test_feed_forward_plus_position_and_velocity_terms() -> None:
 
 
 def test_the_command_is_clipped_as_a_vector_to_the_speed_limit() -> None:
-    c = track_command(estimate(30.0, 40.0, 1.0, 1.0), vehicle(), 10.0, TrackGains())
+    g = TrackGains(max_lead_m_s=math.inf)
+    c = track_command(estimate(30.0, 40.0, 1.0, 1.0), vehicle(), 10.0, g)
     assert c.saturated
     assert math.hypot(c.north_m_s, c.east_m_s) == pytest.approx(5.0)
     assert c.east_m_s / c.north_m_s == pytest.approx(41.0 / 31.0)  # direction kept
+
+
+def test_the_command_leads_the_vehicles_velocity_by_at_most_max_lead() -> None:
+    """The demanded acceleration (and the camera's tilt) is bounded: the command stays within
+    max_lead of what the vehicle flies now, in the direction the law asks for."""
+    g = TrackGains(max_lead_m_s=0.75)
+    c = track_command(estimate(3.0, 4.0), vehicle(vn=1.0, ve=0.0), 10.0, g)
+    free = track_command(estimate(3.0, 4.0), vehicle(vn=1.0, ve=0.0), 10.0,
+                         dataclasses.replace(g, max_lead_m_s=math.inf))  # fmt: skip
+    assert c.saturated and not free.saturated
+    lead = (c.north_m_s - 1.0, c.east_m_s)
+    assert math.hypot(*lead) == pytest.approx(0.75)
+    want = (free.north_m_s - 1.0, free.east_m_s)
+    assert lead[1] / lead[0] == pytest.approx(want[1] / want[0])
+    small = track_command(estimate(0.2, 0.0, 1.0), vehicle(vn=1.0), 10.0, g)
+    assert not small.saturated and small.north_m_s == pytest.approx(1.2)
 
 
 def test_descent_only_inside_the_cone() -> None:
@@ -98,7 +117,8 @@ def test_in_the_final_approach_a_lost_estimate_is_still_flown() -> None:
 
 def test_the_estimate_is_moved_to_the_vehicles_time() -> None:
     """An estimate 0.2 s old of a deck at 2 m/s: the offset is taken 0.4 m further on."""
-    c = track_command(estimate(1.0, 0.0, 2.0, 0.0, t=0.0), vehicle(t=0.2), 10.0, TrackGains())
+    g = TrackGains(max_lead_m_s=math.inf)
+    c = track_command(estimate(1.0, 0.0, 2.0, 0.0, t=0.0), vehicle(t=0.2), 10.0, g)
     assert c.error_m == pytest.approx(1.4)
     assert c.north_m_s == pytest.approx(2.0 + 1.4)
 
@@ -144,6 +164,8 @@ class Flight:
     touchdown_error_m: float | None
     on_deck: bool
     t_s: float
+    refused: int
+    """Detections the tracker refused (at the image border)."""
     lags_m: list[float]
     """Along-track offset of the boat ahead of the vehicle (ground truth), each tick."""
     heights_m: list[float]
@@ -175,6 +197,7 @@ def fly(
     heading = math.radians(30.0)
     w = World(params, initial_vehicle((0.0, 0.0, -10.0)), initial_boat(boat, 2.5, -2.0, heading))
     tracker = TargetTracker(GEOM, gains, deck_down_m=-DECK_H)
+    refused = 0
     pending: deque[tuple[float, float, float]] = deque()
     cmd = np.zeros(3)
     next_cmd = np.zeros(3)
@@ -205,7 +228,8 @@ def fly(
             assert at_capture is not None
             h = -at_capture.down_m - DECK_H + 0.05 * rng.standard_normal()  # altitude − freeboard
             det = Detection(dx, dy, 0.0, 1.0, CAM.width_px, CAM.height_px)
-            assert tracker.on_detection(det, t_cap, h) is not None
+            if tracker.on_detection(det, t_cap, h) is None:
+                refused += 1  # at the image border
         next_cmd = np.array(tracker.command(now).ned)
         h_now = -d - DECK_H
         rel = np.array([w.boat.north_m, w.boat.east_m]) - v.pos_m[:2]
@@ -216,6 +240,7 @@ def fly(
         None if td is None else td.error_m,
         bool(td and td.on_deck),
         w.t_s,
+        refused,
         lags,
         heights,
     )
@@ -261,3 +286,56 @@ def test_without_the_feed_forward_it_lags_by_v_over_kp() -> None:
     # A stiffer P-law lags less but still by about v/kp.
     stiff = fly(TrackGains(kp_per_s=2.5, feedforward=False), duration_s=20.0)
     assert float(np.mean(stiff.lags_m[200:])) == pytest.approx(2.0 / 2.5, rel=0.2)
+
+
+# -- in the evaluation environment -------------------------------------------------------------
+
+
+def test_the_track_agent_lands_in_the_fast_environment_on_a_2_m_s_boat() -> None:
+    """``LandingEnv.step_velocity`` + ``TrackAgent``: the error model's detections, every
+    substep's pose, sea state 3 and wind; the P-controller loses this boat (EVALUATION.md)."""
+    from flightapp.policy.env import EnvConfig, LandingEnv, Placement
+    from flightapp.policy.evaluation import TrackAgent, run_attempt, scenario_env
+
+    cfg = scenario_env(EnvConfig(control_period_s=0.1, extra_latency_s=0.05), "boat 2 m/s", "fast")
+    env = LandingEnv(cfg)
+    agent = TrackAgent(cfg)
+    p = Placement((3.0, -2.5), math.radians(200.0), 2.0, world_seed=5, sea_state=3,
+                  wind_speed_m_s=4.0, wind_from_deg=70.0)  # fmt: skip
+    _, info = env.reset(seed=1, options={"placement": p})
+    assert info["pose"].t_s == info["t_s"] and info["detections"][-1][0] == info["t_s"]
+    _, _, _, _, info = env.step_velocity(agent.act_ned(info))
+    assert len(info["poses"]) == 6  # 0.1 s: 2 camera frames x 3 substeps of 17 ms
+    assert [t for t, _ in info["detections"]] == [info["t_s"]]
+    with pytest.raises(ValueError, match="non-finite"):
+        env.step_velocity((math.nan, 0.0, 0.0))
+    result = run_attempt(env, agent, p, seed=1)
+    assert result["outcome"] == "deck" and result["error_m"] < 0.3, result
+    assert agent.last is not None and agent.last.tracking
+
+
+def test_flightapp_evaluate_runs_the_tracking_controller(tmp_path: Path) -> None:
+    import json
+
+    from flightapp.policy import cli
+
+    root = Path(__file__).resolve().parents[1]
+    parser = argparse.ArgumentParser(prog="flightapp")
+    cli.add_parsers(parser.add_subparsers(dest="command", required=True))
+    out = tmp_path / "eval.json"
+    args = parser.parse_args(
+        [
+            *("evaluate", "--mode", "fast", "--tests", "2", "--attempts", "1"),
+            *("--scenario", "boat 1 m/s", "--controller", "p+track", "--out", str(out)),
+            *("--model", str(root / "models/actor.onnx"), "--track-set", "kp_per_s=0.8"),
+            *("--baseline", str(root / "configs/baseline.yaml")),
+        ]
+    )
+    assert cli.run(args) == cli.EXIT_OK
+    report = json.loads(out.read_text())
+    assert set(report["results"]) == {"boat 1 m/s / p-controller", "boat 1 m/s / track"}
+    assert report["track_gains"]["kp_per_s"] == 0.8
+    assert report["results"]["boat 1 m/s / track"]["summary"]["tests"] == 2
+    bad = parser.parse_args(["evaluate", "--model", str(root / "models/actor.onnx"),
+                             "--controller", "track", "--track-set", "kp=1"])  # fmt: skip
+    assert cli.run(bad) == cli.EXIT_USAGE

@@ -16,6 +16,10 @@ north and east::
 rangefinder reads the deck's freeboard more; the caller subtracts it). The vehicle's position is
 the camera's: its offset from the centre of mass is small against the height, as in the stub.
 
+Near the image border the boat is likely cut off and the detected centre pulled inwards: within
+``edge_band_px`` of a border the pixel noise on that axis is ``edge_sigma_px``, and within
+``edge_reject_px`` the detection is refused.
+
 Covariance: the input errors (pixel noise per axis, roll/pitch and yaw error, height error) are
 propagated through the same function by a numerical Jacobian, ``R = J Σ Jᵀ``, plus a floor per
 axis for what the inputs do not cover (the detector's centre is a contour's, not the deck's; the
@@ -77,6 +81,15 @@ class MeasurementNoise:
     floor_sigma_m: float = 0.1
     """Added per axis: what the inputs leave out (the contour's centre vs. the deck's centre,
     the deck moving with the boat's roll and pitch)."""
+    edge_band_px: float = 48.0
+    """A detection this close to an image border (per axis) is probably of a boat partly out
+    of the frame, whose visible contour's centre is pulled inwards: its pixel sigma on that
+    axis is ``edge_sigma_px`` instead."""
+    edge_sigma_px: float = 30.0
+    edge_reject_px: float = 4.0
+    """Closer than this to a border the detection is refused (``deck_measurement`` gives
+    None): the boat is cut off there (the detector's error model clamps such detections to the
+    border, whatever the true centre)."""
 
     def __post_init__(self) -> None:
         for name in (
@@ -86,6 +99,9 @@ class MeasurementNoise:
             "height_sigma_m",
             "height_sigma_frac",
             "floor_sigma_m",
+            "edge_band_px",
+            "edge_sigma_px",
+            "edge_reject_px",
         ):
             v = getattr(self, name)
             if not (math.isfinite(v) and v >= 0):
@@ -152,11 +168,22 @@ def deck_measurement(
     """The deck's position in local NED from a pixel offset (from the image centre, +dx right,
     +dy down), the pose at capture and the camera's height above the deck; see the module
     docstring. None when it cannot be computed (a non-finite input, no positive height, a ray
-    at or above the horizon)."""
+    at or above the horizon) or should not be trusted (within ``edge_reject_px`` of the image
+    border)."""
     n = noise or MeasurementNoise()
     h = height_above_deck_m
     if not (all(math.isfinite(v) for v in (dx_px, dy_px, h)) and pose.is_finite() and h > 0):
         return None
+    to_border_x = camera.width_px / 2 - abs(dx_px)
+    to_border_y = camera.height_px / 2 - abs(dy_px)
+    if min(to_border_x, to_border_y) < n.edge_reject_px:
+        return None
+    sx = (
+        max(n.pixel_sigma_px, n.edge_sigma_px) if to_border_x < n.edge_band_px else n.pixel_sigma_px
+    )
+    sy = (
+        max(n.pixel_sigma_px, n.edge_sigma_px) if to_border_y < n.edge_band_px else n.pixel_sigma_px
+    )
     f = camera.focal_px
     x0 = np.array(
         [
@@ -183,7 +210,7 @@ def deck_measurement(
         return None
     tilt, yaw = math.radians(n.tilt_sigma_deg), math.radians(n.yaw_sigma_deg)
     sigma_h = math.hypot(n.height_sigma_m, n.height_sigma_frac * h)
-    sigmas = np.array([n.pixel_sigma_px, n.pixel_sigma_px, tilt, tilt, yaw, sigma_h])
+    sigmas = np.array([sx, sy, tilt, tilt, yaw, sigma_h])
     cov = jac @ np.diag(sigmas**2) @ jac.T + n.floor_sigma_m**2 * np.eye(2)
     cov = 0.5 * (cov + cov.T)
     return DeckMeasurement(

@@ -57,8 +57,10 @@ class FilterParams:
     """q: white-acceleration power spectral density per axis (m²/s³). Over T seconds it lets the
     velocity wander by sqrt(q·T): 0.32 m/s in 1 s. A boat turning at 2 m/s on a 20 m radius
     accelerates 0.2 m/s²; larger q follows manoeuvres sooner and passes more noise."""
-    init_velocity_sigma_m_s: float = 3.0
-    """1-sigma of the velocity at initialisation, per axis."""
+    init_velocity_sigma_m_s: float = 2.0
+    """1-sigma of the velocity at initialisation, per axis: boats up to ~4 m/s at 2 sigma.
+    Wider lets the first two fixes, 0.1 s apart, set a velocity of metres per second from
+    their noise alone; it also makes a young track lost sooner without measurements."""
     gate_chi2: float = CHI2_2DOF_999
     """Mahalanobis gate on the NIS (2 dof); ``math.inf`` accepts everything."""
     reinit_after: int = 5

@@ -8,6 +8,7 @@ also runs on its own (``python -m flightapp.policy.cli train ...``). torch is im
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import datetime
 import json
 import os
@@ -23,6 +24,14 @@ EXIT_OK = 0
 EXIT_USAGE = 2
 DEFAULT_MODEL = Path("models/actor.onnx")
 DEFAULT_BASELINE = Path("configs/baseline.yaml")
+CONTROLLER_SETS = {
+    "both": ("actor", "p-controller"),
+    "actor": ("actor",),
+    "p": ("p-controller",),
+    "track": ("track",),
+    "p+track": ("p-controller", "track"),
+    "all": ("actor", "p-controller", "track"),
+}
 
 
 def _overrides(pairs: Sequence[str]) -> dict[str, Any]:
@@ -47,7 +56,9 @@ def add_parsers(subparsers: Any) -> None:
     ex.add_argument("--config", type=Path, default=Path("configs/train.yaml"))
     ex.add_argument("--out", type=Path, default=DEFAULT_MODEL)
 
-    ev = subparsers.add_parser("evaluate", help="the paper's protocol: actor vs P-controller")
+    ev = subparsers.add_parser(
+        "evaluate", help="the paper's protocol: actor vs P-controller (vs the tracking controller)"
+    )
     ev.add_argument("--model", type=Path, default=DEFAULT_MODEL)
     ev.add_argument("--baseline", type=Path, default=DEFAULT_BASELINE)
     ev.add_argument("--mode", choices=("pixels", "fast"), default="pixels")
@@ -60,7 +71,19 @@ def add_parsers(subparsers: Any) -> None:
         default=[],
         help="paper, 'boat 0.5 m/s', 'boat 1 m/s', 'boat 2 m/s' (default: all)",
     )
-    ev.add_argument("--controller", choices=("both", "actor", "p"), default="both")
+    ev.add_argument(
+        "--controller",
+        choices=tuple(CONTROLLER_SETS),
+        default="both",
+        help="both = actor and p; track = the target filter + tracking controller",
+    )
+    ev.add_argument(
+        "--track-set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override a TrackGains field of the tracking controller (kp_per_s=1.5, ...)",
+    )
     ev.add_argument("--out", type=Path, default=Path("out/evaluation.json"))
     ev.add_argument("--markdown", type=Path, help="also write the tables as Markdown here")
     ev.add_argument(
@@ -121,6 +144,7 @@ def _evaluate(args: argparse.Namespace) -> int:
     from flightapp.policy.actor import OnnxActor
     from flightapp.policy.evaluation import (
         SCENARIOS,
+        TrackAgent,
         actor_env_config,
         make_baseline,
         run_protocol,
@@ -134,6 +158,8 @@ def _evaluate(args: argparse.Namespace) -> int:
     if args.tune_baseline:
         return _tune(base, args)
     gains = load_gains(args.baseline)
+    wanted = CONTROLLER_SETS[args.controller]
+    track_overrides = _overrides(args.track_set)
     scenarios = args.scenario or list(SCENARIOS)
     report: dict[str, Any] = {
         "date_utc": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
@@ -148,15 +174,19 @@ def _evaluate(args: argparse.Namespace) -> int:
         "baseline_gains": vars(gains),
         "results": {},
     }
+    if "track" in wanted:
+        report["track_gains"] = dataclasses.asdict(_track_gains(base, track_overrides))
     for name in scenarios:
         if name not in SCENARIOS:
             raise ValueError(f"--scenario {name!r}: known scenarios are {sorted(SCENARIOS)}")
         cfg = scenario_env(base, name, args.mode)
         controllers: dict[str, Any] = {}
-        if args.controller in ("both", "actor"):
+        if "actor" in wanted:
             controllers["actor"] = actor
-        if args.controller in ("both", "p"):
+        if "p-controller" in wanted:
             controllers["p-controller"] = make_baseline(cfg, gains)
+        if "track" in wanted:
+            controllers["track"] = TrackAgent(cfg, _track_gains(cfg, track_overrides))
         for label, ctrl in controllers.items():
             print(f"== {name} / {label} ({args.mode}, {args.tests} tests)", flush=True)
 
@@ -183,6 +213,19 @@ def _evaluate(args: argparse.Namespace) -> int:
         args.markdown.write_text(report_markdown(report))
         print(f"wrote {args.markdown}")
     return EXIT_OK
+
+
+def _track_gains(cfg: Any, overrides: dict[str, Any]) -> Any:
+    """The tracking controller's gains for an environment: its descent rate and blind height,
+    then the ``--track-set`` overrides (a bad key is a usage error naming it)."""
+    from flightapp.policy.track import TrackGains
+
+    known = {f.name for f in dataclasses.fields(TrackGains)}
+    for key in overrides:
+        if key not in known:
+            raise ValueError(f"--track-set {key}: not a TrackGains field ({sorted(known)})")
+    defaults = {"descent_m_s": cfg.descent_m_s, "commit_below_m": cfg.blind_below_m}
+    return TrackGains(**(defaults | overrides))
 
 
 def _tune(base: Any, args: argparse.Namespace) -> int:

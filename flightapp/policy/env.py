@@ -14,6 +14,14 @@ Two observation modes:
 One step (``control_period_s``): the action [-1, 1]² is scaled to a
 horizontal velocity in the level body frame, the descent rate is constant, and the world advances
 in substeps of at most ``max_substep_s``; the command reaches the vehicle ``latency_s`` late.
+``step_velocity`` is the same step under a NED velocity (m/s, down positive) instead of an action,
+for controllers that fly their own estimate and descent rule (``flightapp.policy.track``); its
+observation carries the command, normalised and clipped, as the last action.
+
+Besides the observation, ``info`` has what the flying app would have: ``pose`` (the vehicle's
+state now, a ``flightapp.estimation.PoseSample``, as telemetry), ``poses`` (one per substep since
+the last step, in time order), ``detections`` (``(capture time, Detection or None)`` for every
+camera frame since the last step: pixels mode sees ``frames_per_step`` frames a step) and ``t_s``.
 
 Episode (the paper's rules; ``terminated`` vs ``truncated`` as Gymnasium defines them):
 
@@ -36,6 +44,7 @@ import gymnasium as gym
 import numpy as np
 from numpy.typing import NDArray
 
+from flightapp.estimation.pose_buffer import PoseSample
 from flightapp.policy.env_config import (
     Detector,
     EnvConfig,
@@ -123,6 +132,8 @@ class LandingEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         self.placement = placement
         self.world = self._build_world(placement)
         self._commands: list[tuple[float, NDArray[np.float64]]] = [(-1.0, np.zeros(3))]
+        self._poses: list[PoseSample] = [self.vehicle_pose()]
+        self._detections: list[tuple[float, Detection | None]] = []
         self.builder.reset()
         self.steps, self.prev_d_px = 0, None
         self.speed_sum = 0.0
@@ -135,7 +146,7 @@ class LandingEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         # Acquire: hover until the detector reports the boat (a stateful detector needs frames).
         obs, detection = None, None
         for _ in range(20):
-            detection = self._detect()
+            detection = self._detect_frame()
             obs = self.builder.observe(detection, self.height_m())
             if obs is not None:
                 break
@@ -164,9 +175,44 @@ class LandingEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         cy, sy = math.cos(yaw), math.sin(yaw)
         north = cy * v.forward_m_s - sy * v.right_m_s
         east = sy * v.forward_m_s + cy * v.right_m_s
+        self._new_step()
         self._advance(np.array([north, east, c.descent_m_s]))
         self.steps += 1
         self.speed_sum += math.hypot(v.forward_m_s, v.right_m_s)
+        return self._conclude(change)
+
+    def step_velocity(
+        self, ned_m_s: tuple[float, float, float] | NDArray[np.floating]
+    ) -> tuple[NDArray[np.float32], float, bool, bool, dict[str, Any]]:
+        """One step under a velocity command in local NED (m/s, down positive) instead of an
+        action: no action scaling, no hold on a held observation, the controller's own descent
+        rate. Observation, reward and termination are those of ``step``; the observation's last
+        action is the command in the level body frame over ``max_speed_m_s``, clipped."""
+        assert self.world is not None, "call reset() first"
+        cmd = np.asarray(ned_m_s, dtype=np.float64).reshape(3)
+        if not np.all(np.isfinite(cmd)):
+            raise ValueError(f"step_velocity: non-finite command {cmd.tolist()}")
+        yaw = float(self.world.vehicle.yaw_rad)
+        cy, sy = math.cos(yaw), math.sin(yaw)
+        fwd, right = cy * cmd[0] + sy * cmd[1], -sy * cmd[0] + cy * cmd[1]
+        a = self.scaling.to_command(HorizontalVelocity(float(fwd), float(right)))
+        change = float(np.abs(a - self.builder.last_action).sum())
+        self.builder.record_action(a)
+        self._new_step()
+        self._advance(cmd)
+        self.steps += 1
+        self.speed_sum += math.hypot(float(cmd[0]), float(cmd[1]))
+        return self._conclude(change)
+
+    def _new_step(self) -> None:
+        self._poses, self._detections = [], []
+
+    def _conclude(
+        self, change: float
+    ) -> tuple[NDArray[np.float32], float, bool, bool, dict[str, Any]]:
+        """After the world advanced: detect, observe, score, end or go on."""
+        assert self.world is not None
+        c, w = self.config, self.world
         detection: Detection | None = None
         outcome = None
         if w.contact != Contact.AIR:
@@ -174,7 +220,7 @@ class LandingEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
             outcome = "deck" if td.on_deck else f"touchdown_{td.surface.value}"
             obs, d_px = self._last_obs(), 0.0 if td.on_deck else LOST_D_PX
         else:
-            detection = self._detect()
+            detection = self._detect_frame()
             seen = self.builder.observe(detection, self.height_m())
             if seen is None:
                 outcome, obs, d_px = "lost", self._last_obs(), LOST_D_PX
@@ -212,14 +258,31 @@ class LandingEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
                 while len(self._commands) > 1 and self._commands[1][0] <= due:
                     self._commands.pop(0)
                 w.step(dt, self._commands[0][1], None, True)
+                self._poses.append(self.vehicle_pose())
                 if w.contact != Contact.AIR:
                     return
             if c.mode == "pixels" and frame < frames - 1:
-                self._detect()  # the detector sees every frame; the step uses the newest
+                self._detect_frame()  # the detector sees every frame; the step uses the newest
 
     def truth(self) -> GroundTruth:
         assert self.world is not None
         return ground_truth(self.camera, self.world.params.boat, frame_inputs(self.world))
+
+    def vehicle_pose(self) -> PoseSample:
+        """The vehicle's state now, as the app's telemetry has it (NED, m, m/s, degrees)."""
+        assert self.world is not None
+        v = self.world.vehicle
+        n, e, d = (float(x) for x in v.pos_m)
+        vn, ve, vd = (float(x) for x in v.vel_m_s)
+        roll, pitch, yaw = (math.degrees(float(a)) for a in (v.roll_rad, v.pitch_rad, v.yaw_rad))
+        return PoseSample(self.world.t_s, n, e, d, vn, ve, vd, roll, pitch, yaw)
+
+    def _detect_frame(self) -> Detection | None:
+        """``_detect`` on the frame of this instant, remembered with its capture time."""
+        assert self.world is not None
+        detection = self._detect()
+        self._detections.append((self.world.t_s, detection))
+        return detection
 
     def _detect(self) -> Detection | None:
         c, w = self.config, self.world
@@ -256,6 +319,9 @@ class LandingEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
             "outcome": outcome,
             "is_success": outcome == "deck",
             "mean_speed_m_s": self.speed_sum / max(self.steps, 1),
+            "pose": self.vehicle_pose(),
+            "poses": list(self._poses),
+            "detections": list(self._detections),
         }
         if outcome is not None and outcome.startswith(("deck", "touchdown")):
             info["touchdown_error_m"] = w.touchdowns[-1].error_m

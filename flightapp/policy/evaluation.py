@@ -5,7 +5,9 @@ Protocol (the paper's "Assessment"): ``tests`` tests; in each, the boat is place
 each a restart of the simulation from the same placement with a new world seed (the paper: "only
 the simulation is restarted"); an attempt is an episode of at most 2000 steps. Table I counts the
 attempt that landed (0 = never). Success is a touchdown on the deck (world ground truth). The
-learned actor and the P-controller are run on the same placements and seeds.
+learned actor, the P-controller and the tracking controller (``TrackAgent``: the target filter and
+``flightapp.policy.track``, flying NED velocities through ``LandingEnv.step_velocity``) are run on
+the same placements and seeds.
 """
 
 from __future__ import annotations
@@ -17,15 +19,19 @@ import statistics
 import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import Any
+from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
+from flightapp.estimation.measurement import CameraGeometry, MeasurementNoise
+from flightapp.estimation.target_filter import FilterParams
 from flightapp.policy.actor import OnnxActor
 from flightapp.policy.baseline import PController, PGains
 from flightapp.policy.env import EnvConfig, LandingEnv, Placement
 from flightapp.policy.interface import Controller
 from flightapp.policy.observation import ActionScaling
+from flightapp.policy.track import TargetTracker, TrackCommand, TrackGains
+from sitl_stub.boat import BoatParams
 
 
 def _scenario(speed: float, sea: int, wind: float, gust: float) -> dict[str, Any]:
@@ -81,15 +87,66 @@ def placements(cfg: EnvConfig, tests: int, seed: int) -> list[Placement]:
     return out
 
 
+@runtime_checkable
+class NedController(Protocol):
+    """A controller that flies NED velocities from the environment's ``info`` (its poses and
+    every frame's detection with its capture time) and sets its own descent rate."""
+
+    name: str
+
+    def reset(self) -> None: ...
+
+    def act_ned(self, info: dict[str, Any]) -> tuple[float, float, float]: ...
+
+
+class TrackAgent:
+    """The tracking controller on the target filter (``flightapp.policy.track.TargetTracker``),
+    fed as the mission would feed it: every pose (the environment's substeps, as telemetry) and
+    every camera frame's detection at its capture time. The camera's height above the deck is
+    the altitude above the water minus the boat's freeboard."""
+
+    def __init__(
+        self,
+        cfg: EnvConfig,
+        gains: TrackGains | None = None,
+        filter_params: FilterParams | None = None,
+        noise: MeasurementNoise | None = None,
+    ) -> None:
+        g = gains or TrackGains(descent_m_s=cfg.descent_m_s, commit_below_m=cfg.blind_below_m)
+        camera = CameraGeometry(cfg.image_w_px, cfg.image_h_px, cfg.hfov_deg)
+        deck_down_m = -BoatParams().deck_height_m
+        self.tracker = TargetTracker(camera, g, filter_params, noise, deck_down_m=deck_down_m)
+        self.name = self.tracker.name
+        self.last: TrackCommand | None = None
+
+    def reset(self) -> None:
+        self.tracker.reset()
+        self.last = None
+
+    def act_ned(self, info: dict[str, Any]) -> tuple[float, float, float]:
+        tr = self.tracker
+        for pose in info["poses"]:
+            tr.on_pose(pose)
+        tr.on_pose(info["pose"])  # the same instant as the last substep's: ignored then
+        for t_s, detection in info["detections"]:
+            if detection is not None:
+                tr.on_detection(detection, t_s)
+        self.last = tr.command(info["t_s"])
+        return self.last.ned
+
+
 def run_attempt(
-    env: LandingEnv, controller: Controller, placement: Placement, seed: int
+    env: LandingEnv, controller: Controller | NedController, placement: Placement, seed: int
 ) -> dict[str, Any]:
     """Fly one episode; returns the outcome judged on the world's ground truth."""
     controller.reset()
     _, info = env.reset(seed=seed, options={"placement": placement})
     while True:
-        v = controller.act(info["detection"], info["height_m"])
-        _, _, terminated, truncated, info = env.step(env.action_for(v))
+        if isinstance(controller, NedController):
+            _, _, terminated, truncated, info = env.step_velocity(controller.act_ned(info))
+        else:
+            v = controller.act(info["detection"], info["height_m"])
+            _, _, terminated, truncated, info = env.step(env.action_for(v))
         if terminated or truncated:
             break
     return {
@@ -101,7 +158,7 @@ def run_attempt(
 
 
 def run_protocol(
-    controller: Controller,
+    controller: Controller | NedController,
     cfg: EnvConfig,
     tests: int = 100,
     attempts: int = 10,

@@ -4,10 +4,20 @@ Horizontal (local NED, m/s)::
 
     v_cmd = v_deck + kp · (p_deck − p_vehicle) + kd · (v_deck − v_vehicle)
 
-clipped (as a vector) to ``max_speed_m_s``. The first term is the feed-forward: the vehicle moves
+clipped (as a vector) to ``max_speed_m_s``, and to within ``max_lead_m_s`` of the vehicle's own
+velocity. The first term is the feed-forward: the vehicle moves
 with the boat, and the position term only has to remove the offset. Without it (a P-law on the
 offset, ``feedforward=False``) a boat at speed v is followed with a steady lag of v/kp, since the
 offset is what makes the vehicle move: 2 m at 2 m/s with kp = 1/s, off a 2.6 m deck.
+
+The lead limit bounds the acceleration the autopilot's velocity loop asks for (about lead / τ:
+with the stub's τ = 0.25 s, 0.75 m/s is 3 m/s², a tilt of 17°) and so the tilt of the body-fixed
+camera: rolling right to go right turns the camera *left*, away from the boat it is chasing, and a
+boat 20° off the axis leaves the 90° image at the tilt limit (35°). Without it a 4 m initial
+offset at kp = 1/s asks for a step of 4 m/s and the vehicle tilts 35° on the first step; too
+tight a limit and a boat running away at 2 m/s leaves the image before the vehicle catches up.
+Fast-mode evaluation, 2 m/s boat, success on the first attempt (seeds 77–79, not the report's):
+lead 0.2 m/s 35 %, 0.3 65 %, 0.5 92–95 %, 0.75 98–100 %, 1.0 95–100 %, no limit 93 %.
 
 Vertical (down positive): the descent rate while the horizontal error is inside a cone,
 
@@ -69,6 +79,9 @@ class TrackGains:
     max_speed_m_s: float = 5.0
     """Horizontal speed limit: the boat's speed plus room to correct; below PX4's
     ``MPC_XY_VEL_MAX`` (12 m/s), which clips anything faster anyway."""
+    max_lead_m_s: float = 0.75
+    """How far the command may differ from the vehicle's velocity (a vector limit): bounds the
+    demanded acceleration and the camera's tilt (module docstring); ``math.inf``: no limit."""
     descent_m_s: float = 0.3
     """Descent rate inside the cone (the mission's ``descent_rate_m_s``)."""
     cone_min_m: float = 0.5
@@ -86,6 +99,8 @@ class TrackGains:
                 raise ValueError(f"TrackGains.{name}: {v!r} must be finite and >= 0")
         if not (math.isfinite(self.max_speed_m_s) and self.max_speed_m_s > 0):
             raise ValueError(f"TrackGains.max_speed_m_s: {self.max_speed_m_s!r} must be > 0")
+        if not self.max_lead_m_s > 0:
+            raise ValueError(f"TrackGains.max_lead_m_s: {self.max_lead_m_s!r} must be > 0")
 
 
 @dataclass(frozen=True)
@@ -101,7 +116,7 @@ class TrackCommand:
     """The horizontal error allowed for descending at this height."""
     descending: bool
     saturated: bool
-    """The horizontal command was clipped to ``max_speed_m_s``."""
+    """The horizontal command was clipped to ``max_speed_m_s`` or ``max_lead_m_s``."""
     tracking: bool
     """False: no usable estimate, the command is a stop and hold."""
     committed: bool = False
@@ -143,6 +158,12 @@ def track_command(
     saturated = speed > g.max_speed_m_s
     if saturated:
         vn, ve = vn * g.max_speed_m_s / speed, ve * g.max_speed_m_s / speed
+    lead_n, lead_e = vn - vehicle.vn_m_s, ve - vehicle.ve_m_s
+    lead = math.hypot(lead_n, lead_e)
+    if lead > g.max_lead_m_s:
+        saturated = True
+        k = g.max_lead_m_s / lead
+        vn, ve = vehicle.vn_m_s + k * lead_n, vehicle.ve_m_s + k * lead_e
     error = math.hypot(rel_n, rel_e)
     descending = error <= cone
     down = g.descent_m_s if descending else 0.0
