@@ -277,6 +277,31 @@ def build_model(look: BoatLook) -> BoatModel:
     )
 
 
+def dock_model(length: float, width: float, top: Colour) -> BoatModel:
+    """A pier along +x from x = 0, with pilings along both sides."""
+    parts = [Part(box(0.0, length, width / 2), 0.0, 0.9, top)]
+    for x in np.arange(1.0, length, 5.0):
+        for side in (-1, 1):
+            piling = box(float(x) - 0.12, float(x) + 0.12, 0.12, side * (width / 2 + 0.1))
+            parts.append(Part(piling, 0.0, 1.2, (50.0, 60.0, 70.0)))
+    foot = box(0.0, length, width / 2 + 0.3)
+    return BoatModel(tuple(parts), length, width, 0.0, 0.0, 0.9, 0.0, foot)
+
+
+def buoy_model(radius: float, colour: Colour) -> BoatModel:
+    outline = disc(0.0, 0.0, radius, 8)
+    return BoatModel(
+        (Part(outline, 0.0, 0.6 * radius + 0.2, colour, gloss=0.4),),
+        2 * radius,
+        2 * radius,
+        0.0,
+        0.0,
+        0.5,
+        0.0,
+        outline,
+    )
+
+
 def model_boat_params(model: BoatModel, base: BoatParams) -> BoatParams:
     """``base`` with this boat's size: what the world's contact physics should use."""
     return replace(

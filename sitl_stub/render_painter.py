@@ -57,6 +57,21 @@ def clip_convex(subject: F64, clip: F64) -> F64:
     return out
 
 
+def clip_box(poly: F64, x0: float, y0: float, x1: float, y1: float) -> F64:
+    """Sutherland-Hodgman clip of a polygon (N, 2) to a rectangle, vectorised per side."""
+    for axis, bound, below in ((0, x0, False), (0, x1, True), (1, y0, False), (1, y1, True)):
+        if len(poly) < 3:
+            return np.zeros((0, 2))
+        d = (bound - poly[:, axis]) if below else (poly[:, axis] - bound)
+        d_next = np.roll(d, -1)
+        nxt = np.roll(poly, -1, axis=0)
+        inside, cross = d >= 0, (d >= 0) != (d_next >= 0)
+        t = np.where(cross, d / np.where(cross, d - d_next, 1.0), 0.0)[:, None]
+        both = np.stack([poly, poly + (nxt - poly) * t], axis=1).reshape(-1, 2)
+        poly = both[np.stack([inside, cross], axis=1).reshape(-1)]
+    return poly
+
+
 def _normals(outline: F64) -> F64:
     """Outward unit normals (N, 2) of the edges i -> i+1 of a convex outline."""
     edge = np.roll(outline, -1, axis=0) - outline

@@ -21,8 +21,14 @@ from sitl_stub.boat import BoatParams, BoatPose
 from sitl_stub.camera_model import CameraParams, CameraPose
 from sitl_stub.render_appearance import Appearance, BoatLook, Colour, Family
 from sitl_stub.render_boat import BoatPainter, polygons_px
-from sitl_stub.render_boats import BoatModel, Part, box, build_model, disc, model_boat_params
-from sitl_stub.render_painter import StyledBoat
+from sitl_stub.render_boats import (
+    BoatModel,
+    build_model,
+    buoy_model,
+    dock_model,
+    model_boat_params,
+)
+from sitl_stub.render_painter import StyledBoat, clip_box
 
 if TYPE_CHECKING:
     from sitl_stub.render import RenderParams
@@ -94,31 +100,6 @@ class Shore:
         return out
 
 
-def _dock_model(length: float, width: float, top: Colour) -> BoatModel:
-    """A pier along +x from x = 0, with pilings along both sides."""
-    parts = [Part(box(0.0, length, width / 2), 0.0, 0.9, top)]
-    for x in np.arange(1.0, length, 5.0):
-        for side in (-1, 1):
-            piling = box(float(x) - 0.12, float(x) + 0.12, 0.12, side * (width / 2 + 0.1))
-            parts.append(Part(piling, 0.0, 1.2, (50.0, 60.0, 70.0)))
-    foot = box(0.0, length, width / 2 + 0.3)
-    return BoatModel(tuple(parts), length, width, 0.0, 0.0, 0.9, 0.0, foot)
-
-
-def _buoy_model(radius: float, colour: Colour) -> BoatModel:
-    outline = disc(0.0, 0.0, radius, 8)
-    return BoatModel(
-        (Part(outline, 0.0, 0.6 * radius + 0.2, colour, gloss=0.4),),
-        2 * radius,
-        2 * radius,
-        0.0,
-        0.0,
-        0.5,
-        0.0,
-        outline,
-    )
-
-
 class Scenery:
     """Places and draws the distractors of one appearance."""
 
@@ -169,7 +150,7 @@ class Scenery:
             self._place_dock(rng, centre, inland, dist, taken)
         for _ in range(a.buoys):
             r = float(rng.uniform(0.3, 0.6))
-            model = _buoy_model(r, BUOY[int(rng.integers(0, len(BUOY)))])
+            model = buoy_model(r, BUOY[int(rng.integers(0, len(BUOY)))])
             ne = self._free_spot(rng, centre, r + 0.5, taken, 1.0, 20.0)
             if ne is not None:
                 self._add(model, ne, 0.0, np.zeros(2), 0.08)
@@ -208,7 +189,7 @@ class Scenery:
         root = centre + (dist if a.shoreline else dist + length) * inland + side * offset * along
         heading = float(np.arctan2(-inland[1], -inland[0]))  # from the root out to sea
         top = DOCK_TOP[int(rng.integers(0, len(DOCK_TOP)))]
-        self._add(_dock_model(length, width, top), root, heading, np.zeros(2), 0.0)
+        self._add(dock_model(length, width, top), root, heading, np.zeros(2), 0.0)
         out = _unit(heading)
         for k in range(int(rng.integers(2, 5))):
             look = BoatLook(
@@ -308,21 +289,6 @@ class Scenery:
                 layer = roi.copy()
                 cv2.fillPoly(layer, [pts], c, shift=4)
                 cv2.addWeighted(layer, alpha, roi, 1 - alpha, 0.0, dst=roi)
-
-
-def clip_box(poly: F64, x0: float, y0: float, x1: float, y1: float) -> F64:
-    """Sutherland-Hodgman clip of a polygon (N, 2) to a rectangle, vectorised per side."""
-    for axis, bound, below in ((0, x0, False), (0, x1, True), (1, y0, False), (1, y1, True)):
-        if len(poly) < 3:
-            return np.zeros((0, 2))
-        d = (bound - poly[:, axis]) if below else (poly[:, axis] - bound)
-        d_next = np.roll(d, -1)
-        nxt = np.roll(poly, -1, axis=0)
-        inside, cross = d >= 0, (d >= 0) != (d_next >= 0)
-        t = np.where(cross, d / np.where(cross, d - d_next, 1.0), 0.0)[:, None]
-        both = np.stack([poly, poly + (nxt - poly) * t], axis=1).reshape(-1, 2)
-        poly = both[np.stack([inside, cross], axis=1).reshape(-1)]
-    return poly
 
 
 def _unit(angle: float) -> F64:

@@ -33,8 +33,8 @@ from sitl_stub.render_appearance import Appearance, Colour, luminance
 from sitl_stub.render_boat import BoatPainter, polygon_area
 from sitl_stub.render_boats import BoatModel, build_model, model_boat_params
 from sitl_stub.render_foam import Whitecaps, whitecap_coverage
-from sitl_stub.render_painter import StyledBoat, footprint_px
-from sitl_stub.render_scenery import Placed, Scenery, clip_box
+from sitl_stub.render_painter import StyledBoat, clip_box, footprint_px
+from sitl_stub.render_scenery import Placed, Scenery
 from sitl_stub.render_water import Water, WaterFrame, sun_direction_ned
 
 if TYPE_CHECKING:
