@@ -130,7 +130,8 @@ class Mission:
         self.phase = Phase.PREFLIGHT
         self.result = MissionResult(Outcome.ERROR, "not run")
         self._t0 = clock.now()
-        self._home_ne: tuple[float, float] = (0.0, 0.0)
+        self._home_ned: tuple[float, float, float] = (0.0, 0.0, 0.0)
+        """The local position where the vehicle armed: positions and heights are from here."""
         self._last_frame_seq = -1
         self._detection: Any = None
         self._detection_t: float | None = None
@@ -280,13 +281,14 @@ class Mission:
         self._enter(Phase.ARM, "preflight passed")
         await self.vehicle.arm()
         pos = self.vehicle.cache.position
-        self._home_ne = (pos.value.north_m, pos.value.east_m) if pos else (0.0, 0.0)
+        if pos is not None:
+            self._home_ned = (pos.value.north_m, pos.value.east_m, pos.value.down_m)
         self._enter(Phase.TAKEOFF, "armed")
         alt = self.cfg.mission.takeoff_alt_m
         await self.vehicle.takeoff(alt)
         # Height above home from the local position (EKF down), not the relative altitude:
         # PX4's is off by up to 1.7 m for minutes after start (docs/FACTS.md §7).
-        home_down = pos.value.down_m if pos else 0.0
+        home_down = self._home_ned[2]
         await self.vehicle.wait_until(
             f"take-off to {alt:g} m",
             lambda c: bool(c.position and home_down - c.position.value.down_m >= alt - 0.5),
@@ -337,7 +339,7 @@ class Mission:
         # fresh telemetry would look as if it came from the future.
         now = self.clock.now()
         cache = self.vehicle.cache
-        snap = snapshot_of(cache, now, self._home_ne)
+        snap = snapshot_of(cache, now, self._home_ned)
         det_age = None if self._detection_t is None else now - self._detection_t
         fresh = det_age is not None and det_age <= self.safety.max_frame_age_s
         if fresh and self.phase == Phase.ACQUIRE:
@@ -461,7 +463,7 @@ class Mission:
     def _link_lost(self) -> bool:
         """The supervisor's link-loss rule on the telemetry as it is now."""
         return self.supervisor.link_lost(
-            snapshot_of(self.vehicle.cache, self.clock.now(), self._home_ne)
+            snapshot_of(self.vehicle.cache, self.clock.now(), self._home_ned)
         )
 
     async def _shielded_safe_state(self, reason: str) -> None:

@@ -116,15 +116,20 @@ def _toward_height(snap: VehicleSnapshot, safety: SafetyConfig) -> float:
     return max(-safety.climb_speed_m_s, min(safety.max_descent_speed_m_s, down))
 
 
-def snapshot_of(cache: TelemetryCache, now: float, home_ne: tuple[float, float]) -> VehicleSnapshot:
-    """The supervisor's view of the vehicle, from the telemetry cache (positions from home)."""
+def snapshot_of(
+    cache: TelemetryCache, now: float, home_ned: tuple[float, float, float]
+) -> VehicleSnapshot:
+    """The supervisor's view of the vehicle, from the telemetry cache. Positions are the local
+    position (the autopilot's EKF) from home, the point where the vehicle armed; PX4's relative
+    altitude is not used: it is off by up to 1.7 m for minutes after start (docs/FACTS.md §7)."""
     nan = math.nan
     p = cache.position.value if cache.position else None
-    pos = (p.north_m - home_ne[0], p.east_m - home_ne[1], p.down_m) if p else (nan, nan, nan)
+    pos = (
+        (p.north_m - home_ned[0], p.east_m - home_ned[1], p.down_m - home_ned[2])
+        if p
+        else (nan, nan, nan)
+    )
     vel = (p.vn_m_s, p.ve_m_s, p.vd_m_s) if p else (nan, nan, nan)
-    if cache.relative_alt_m is not None and p is not None:
-        # Altitude above home from the relative altitude; NED down stays the EKF's otherwise.
-        pos = (pos[0], pos[1], -cache.relative_alt_m.value)
     att = cache.attitude.value if cache.attitude else None
     h = cache.health.value if cache.health else None
     b = cache.battery.value if cache.battery else None
@@ -136,7 +141,7 @@ def snapshot_of(cache: TelemetryCache, now: float, home_ne: tuple[float, float])
         position_ned_m=pos,
         velocity_ned_m_s=vel,
         heading_deg=att.yaw_deg if att else None,
-        height_m=cache.height_m(now),
+        height_m=cache.height_m(now, home_ned[2]),
         armed=bool(cache.armed and cache.armed.value),
         flight_mode=mode,
         in_air=bool(cache.in_air and cache.in_air.value),

@@ -156,19 +156,25 @@ class TelemetryCache:
         stamps = [s.t_s for s in (self.position, self.attitude) if s is not None]
         return max(stamps) if stamps else None
 
-    def height_m(self, now_s: float, max_age_s: float = 0.5) -> float | None:
-        """Best height above what is below: a fresh rangefinder reading, else relative altitude.
+    def height_m(
+        self, now_s: float, home_down_m: float | None = None, max_age_s: float = 0.5
+    ) -> float | None:
+        """Best height above what is below: a fresh rangefinder reading, else the local
+        position's height above home (``home_down_m``: the local down where it armed).
 
-        PX4's relative altitude is noisy for minutes after start (docs/FACTS.md §7); over a boat
-        it is also the wrong reference (the deck is not at home height), so the rangefinder wins.
+        Never PX4's relative altitude: it is off by up to 1.7 m for minutes after start and
+        differed from the rangefinder by 1.7 m in a descent (docs/FACTS.md §7). Over a boat the
+        fallback is the wrong reference too (the deck is not at home height), so the
+        rangefinder wins whenever it is fresh.
         """
         rf = self.rangefinder_m
         if rf is not None and rf.age_s(now_s) <= max_age_s and math.isfinite(rf.value):
             return rf.value
-        ra = self.relative_alt_m
-        if ra is not None and ra.age_s(now_s) <= max_age_s and math.isfinite(ra.value):
-            return ra.value
-        return None
+        p = self.position
+        if home_down_m is None or p is None or p.age_s(now_s) > max_age_s:
+            return None
+        height = home_down_m - p.value.down_m
+        return height if math.isfinite(height) else None
 
 
 def finite_or_none(x: float | None) -> float | None:

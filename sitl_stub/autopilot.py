@@ -35,6 +35,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from sitl_stub import guidance
+from sitl_stub.baro import RelativeAltitudeError
 from sitl_stub.failsafes import FailsafeInputs, FailsafeMonitor, Trigger
 from sitl_stub.guidance import OffboardTarget
 from sitl_stub.modes import ACTION_MODES, PILOT_MODES, FailsafeAction, FlightMode, LandedState
@@ -114,6 +115,7 @@ class Autopilot:
         self._took_off = False
         self._landed_t_s: float | None = None
         self.failsafes = FailsafeMonitor(params)
+        self.relative_alt_error = RelativeAltitudeError(world.params.seed)
         self._cmd = np.zeros(3)
         self.rc_present = False
         """A pilot with sticks: set once an RC mode switch has come from the pilot."""
@@ -162,6 +164,11 @@ class Autopilot:
 
     def height_above_home_m(self) -> float:
         return float(self.home_ned_m[2] - self.world.vehicle.pos_m[2])
+
+    def relative_altitude_m(self) -> float:
+        """What PX4 reports as the relative altitude: the height above home plus its error in
+        the first minutes (``sitl_stub.baro``)."""
+        return self.height_above_home_m() + self.relative_alt_error.error_m(self.t_s)
 
     def take_events(self) -> list[Event]:
         out, self.events = self.events, []

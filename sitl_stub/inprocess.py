@@ -99,7 +99,7 @@ class InProcessVehicle:
         home = ap.home_ned_m
         pos = v.pos_m - home
         c.position = Stamped(PositionNed(*map(float, pos), *map(float, v.vel_m_s)), t)
-        c.relative_alt_m = Stamped(ap.height_above_home_m(), t)
+        c.relative_alt_m = Stamped(ap.relative_altitude_m(), t)
         c.rangefinder_m = Stamped(w.height_above_surface_m(), t)
         c.attitude = Stamped(
             Attitude(*np.degrees([float(v.roll_rad), float(v.pitch_rad), float(v.yaw_rad)])), t

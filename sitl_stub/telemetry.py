@@ -193,7 +193,7 @@ class Telemetry:
     def global_position_int(self) -> mavlink2.MAVLink_message:
         v = self.world.vehicle
         g = ned_to_geo(self.world, *(float(c) for c in v.pos_m))
-        rel_mm = int(self.ap.height_above_home_m() * 1000)
+        rel_mm = int(self.ap.relative_altitude_m() * 1000)
         vel = [round(float(c) * 100) for c in v.vel_m_s]
         return mavlink2.MAVLink_global_position_int_message(
             self.boot_ms(),
@@ -235,7 +235,7 @@ class Telemetry:
             amsl,
             amsl,
             local,
-            self.ap.height_above_home_m(),
+            self.ap.relative_altitude_m(),
             math.nan,
             self.world.height_above_surface_m(),
         )

@@ -337,3 +337,17 @@ def test_a_mode_request_during_a_failsafe_becomes_the_users_intention() -> None:
     assert ap.request_mode(FlightMode.AUTO_RTL).ok
     run(ap, 40.0)
     assert not ap.armed and ap.mode != FlightMode.OFFBOARD
+
+
+def test_relative_altitude_is_off_by_metres_for_the_first_minutes_then_settles() -> None:
+    """docs/FACTS.md §7: PX4's relative altitude jumped ±1.5 m for ~2 minutes (−2.4 m on the
+    ground) and differed from the rangefinder by up to 1.7 m; the local position stays true."""
+    ap = make_autopilot()
+    errors = [ap.relative_alt_error.error_m(t) for t in np.arange(0.0, 120.0, 0.5)]
+    assert max(abs(e) for e in errors) > 0.5
+    assert max(abs(e) for e in errors) <= 1.7
+    assert abs(ap.relative_alt_error.error_m(200.0)) <= 0.2
+    other = Autopilot(build_world(Scenario(seed=1)), ParamTable(), warmup_s=WARMUP_S)
+    assert [other.relative_alt_error.error_m(t) for t in (10.0, 50.0)] != [
+        ap.relative_alt_error.error_m(t) for t in (10.0, 50.0)
+    ], "seeded: another scenario seed, another error"

@@ -50,7 +50,7 @@ async def test_a_flight_through_the_adapter(stub_factory: StubFactory) -> None:
         await v.arm()
         await v.takeoff(3.0)
         await v.wait_until(
-            "3 m", lambda c: bool(c.relative_alt_m and c.relative_alt_m.value > 2.7), 15.0
+            "3 m", lambda c: bool(c.position and c.position.value.down_m < -2.7), 15.0
         )
         start = stub.snapshot()["vehicle_ned_m"]
         await v.start_offboard()
