@@ -28,6 +28,7 @@ from mavsdk.asyncio.plugins.param import ParamAsync, ParamError
 from mavsdk.asyncio.plugins.telemetry import TelemetryAsync, TelemetryError
 
 from flightapp.errors import CommandFailed, ConnectTimeout, VehicleError, WaitTimeout
+from flightapp.linkguard import LinkGuard, guarded_url
 from flightapp.safety.types import VelocitySetpoint
 from flightapp.telemetry import (
     Attitude,
@@ -88,6 +89,8 @@ class VehicleSettings:
     target_system_id: int | None = None
     """The vehicle's system id; None: the first autopilot seen (then locked: MAVSDK gives a
     System only that id's messages)."""
+    link_guard: bool = True
+    """UDP links go through ``flightapp.linkguard`` (only whole MAVLink frames reach MAVSDK)."""
 
 
 class MavsdkVehicle:
@@ -100,6 +103,7 @@ class MavsdkVehicle:
         self._mavsdk: Mavsdk | None = None
         self._system: System | None = None
         self._tasks: list[asyncio.Task[None]] = []
+        self.guard: LinkGuard | None = None
         self.target_system_id: int | None = None
         """The system id this adapter is locked to, once connected."""
         self.action: ActionAsync
@@ -127,8 +131,15 @@ class MavsdkVehicle:
     async def _connect(self) -> None:
         assert self._mavsdk is not None
         s = self.settings
+        url = s.url
+        if s.link_guard and guarded_url(s.url) is not None:
+            try:
+                self.guard = await LinkGuard(s.url).__aenter__()
+            except OSError as e:
+                raise VehicleError(f"cannot open connection {s.url!r}: {e}") from e
+            url = self.guard.inner_url
         try:
-            await self._mavsdk.add_any_connection(s.url)
+            await self._mavsdk.add_any_connection(url)
         except MavsdkConnectionError as e:
             raise VehicleError(f"cannot open connection {s.url!r}: {e}") from e
         system = await self._find_autopilot()
@@ -194,6 +205,9 @@ class MavsdkVehicle:
         if self._mavsdk is not None:
             m, self._mavsdk = self._mavsdk, None
             await m.__aexit__(None, None, None)
+        if self.guard is not None:
+            g, self.guard = self.guard, None
+            await g.__aexit__(None, None, None)
 
     # -- telemetry ------------------------------------------------------------------------------
     def _start_subscriptions(self, system: System) -> None:

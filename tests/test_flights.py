@@ -21,6 +21,7 @@ from __future__ import annotations
 import contextlib
 import json
 import math
+import random
 import signal
 import socket
 import subprocess
@@ -437,6 +438,52 @@ def test_a_second_vehicle_with_the_same_id_is_never_taken_for_a_landing(
     stub.post_fault({"kind": "pilot_mode", "mode": "RTL"})
     snap = wait_stub(stub, "disarmed after RTL", disarmed, 90)
     assert_safe_end(snap)
+
+
+def _malformed_mavlink(sysid: int, count: int, seed: int) -> list[bytes]:
+    """Frames in the vehicle's name, cut short or with bytes overwritten (length byte too)."""
+    from pymavlink.dialects.v20 import common as mavlink2
+
+    mav = mavlink2.MAVLink(None, srcSystem=sysid, srcComponent=1)
+    frames = [
+        mavlink2.MAVLink_heartbeat_message(2, 12, 129, 6 << 16, 4, 3).pack(mav),
+        mavlink2.MAVLink_attitude_message(0, 0.1, 0.1, 0.1, 0, 0, 0).pack(mav),
+        mavlink2.MAVLink_local_position_ned_message(0, 1, 2, -3, 0, 0, 0).pack(mav),
+    ]
+    rng = random.Random(seed)
+    out = []
+    for i in range(count):
+        f = bytearray(rng.choice(frames))
+        if i % 2:
+            f = f[: rng.randrange(1, len(f))]
+        else:
+            for _ in range(rng.randint(1, 4)):
+                f[rng.randrange(len(f))] = rng.randrange(256)
+        out.append(bytes(f))
+    return out
+
+
+@pytest.mark.timeout(150)
+def test_malformed_mavlink_at_the_apps_port_is_not_a_lost_link(
+    tmp_path: Path, stub_factory: StubFactory
+) -> None:
+    """2,000 cut or mutated frames sent to the app's port mid-descent. Before the link guard
+    they desynchronised MAVSDK's parser, the vehicle's heartbeats were swallowed and the app
+    abandoned the landing ("link lost: no heartbeat for 2.5 s", 2 of 2 runs). Now they are
+    dropped before MAVSDK and the landing goes on to the deck."""
+    stub = stub_factory(camera=True, sets=STUB_SETS)
+    with fly(tmp_path, stub) as app:
+        app.wait_tick("a descent below 5 m", descending_below(5.0), 90)
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as fuzzer:
+            for datagram in _malformed_mavlink(stub.sysid, 2000, seed=1):
+                fuzzer.sendto(datagram, ("127.0.0.1", stub.port))
+                time.sleep(0.002)
+        code = app.wait_exit(90)
+        snap = wait_stub(stub, "disarmed", disarmed, 30)
+    assert code == 0, app.output()[-3000:]
+    assert snap["outcome"] == "touchdown_deck"
+    assert not any(t["rule"] == "link" for t in app.ticks())
+    assert "malformed datagrams dropped" in app.output()
 
 
 @pytest.mark.timeout(150)
