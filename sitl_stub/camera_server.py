@@ -36,7 +36,7 @@ import numpy as np
 from pydantic import ValidationError
 
 from sitl_stub.render import FrameInputs, Renderer, RenderParams, frame_inputs, ground_truth
-from sitl_stub.scenario import Fault, FaultKind, Scenario
+from sitl_stub.scenario import Fault, FaultKind, Scenario, scenario_appearance
 from sitl_stub.world import World
 
 log = logging.getLogger("sitl_stub.camera")
@@ -88,10 +88,11 @@ class CameraService:
         cam = scenario.camera
         self._period_s = 1.0 / cam.fps
         self._jpeg_quality = cam.jpeg_quality
+        self._appearance = scenario_appearance(scenario)
         self._renderer = Renderer(
             world.params.camera,
             world.params.boat,
-            RenderParams(noise_sigma=cam.noise_sigma),
+            RenderParams(noise_sigma=cam.noise_sigma, appearance=self._appearance),
             scenario.seed,
         )
         self._camera = world.params.camera
@@ -174,7 +175,7 @@ class CameraService:
 
     def _render(self, snap: Snapshot) -> EncodedFrame:
         image = self._renderer.render(snap.inputs)
-        truth = ground_truth(self._camera, self._boat, snap.inputs)
+        truth = ground_truth(self._camera, self._boat, snap.inputs, self._appearance)
         self._record(image)
         ok, buf = cv2.imencode(".jpg", image, [cv2.IMWRITE_JPEG_QUALITY, self._jpeg_quality])
         if not ok:

@@ -200,3 +200,26 @@ def test_recording_writes_a_readable_video(scenario: Scenario, tmp_path: Path) -
         n += 1
     cap.release()
     assert n >= 5
+
+
+def test_the_stubs_camera_renders_the_scenarios_appearance(
+    scenario: Scenario, tmp_path: Path
+) -> None:
+    """``appearance:`` keys reach the served frames (not only the world's boat size)."""
+
+    def one_frame(s: Scenario) -> np.ndarray:
+        world = build_world(s)
+        lock = threading.Lock()
+        cam = CameraService(s, world, "127.0.0.1", 0, None, world_lock=lock)
+        cam.start()
+        try:
+            with Ticker(world, cam, lock):
+                frames = asyncio.run(take(cam.url, 3))
+        finally:
+            cam.stop()
+        return frames[-1].image.astype(np.float64)
+
+    styled = scenario.model_copy(
+        update={"appearance": scenario.appearance.model_copy(update={"randomise": True})}
+    )
+    assert np.abs(one_frame(styled) - one_frame(scenario)).mean() > 5.0
