@@ -757,6 +757,7 @@ class Flight:
         }
         self.stub: StubProcess | None = None
         self.intruder: StubProcess | None = None
+        self._intruder_stopped = False
         self.app: App | None = None
         self.relay: FreezeRelay | None = None
         self.schedule: list[Scheduled] = []
@@ -945,7 +946,8 @@ class Flight:
             self.note(f"POST /fault {json.dumps(fault)}")
 
     def _stop_intruder(self) -> None:
-        if self.intruder is not None:
+        if self.intruder is not None and not self._intruder_stopped:
+            self._intruder_stopped = True
             self.intruder.stop()
             self.registry.discard(self.intruder.proc)
             self.note("second vehicle stopped")
@@ -1405,7 +1407,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         "tree": str(tree),
         "tree_commit": tree_commit(args.commit),
     }
-    signal.signal(signal.SIGTERM, signal.default_int_handler)  # SIGTERM: as Ctrl-C
+    # Ctrl-C and SIGTERM stop the campaign (also when started in the background, where a shell
+    # leaves SIGINT ignored)
+    signal.signal(signal.SIGINT, signal.default_int_handler)
+    signal.signal(signal.SIGTERM, signal.default_int_handler)
     t0 = time.monotonic()
     doc = run_campaign(
         plans, args.workers, args.out, workroot, meta, not args.no_progress, tree=tree
