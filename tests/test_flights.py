@@ -60,7 +60,7 @@ APP_SETS = {
 SAFE_RESTS = {"touchdown_deck", "touchdown_hull", "touchdown_pad"}
 """Where a flight may end safely: anywhere solid. ``ditched`` and ``airborne`` are failures."""
 APP_STOP_S = 20.0
-"""SIGINT → exit: the shielded safe state may take ``mission.SAFE_STATE_TIMEOUT_S`` (10 s)."""
+"""SIGINT → exit: the shielded safe state may take ``handover.SAFE_STATE_TIMEOUT_S`` (10 s)."""
 
 
 # -- the app as a subprocess ----------------------------------------------------------------------

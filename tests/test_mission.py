@@ -146,7 +146,7 @@ def test_a_return_that_cannot_be_delivered_does_not_fall_back_to_hold(
         supervisor = Supervisor(safety, clock.now)
         camera: Any = None  # not used by a handover
         mission = Mission(cfg, vehicle, camera, detector, controller, supervisor, flog, clock)
-        asyncio.run(mission._hand_over(SafetyAction.RETURN))
+        asyncio.run(mission._handover.give(SafetyAction.RETURN, "test", clock.now()))
     assert vehicle.calls == calls
 
 
@@ -240,3 +240,27 @@ def test_a_nan_from_the_model_reaches_the_nan_guard(tmp_path: Path) -> None:
     assert any(t["rule"] == "timeout" and t["action"] == "return" for t in ticks)
     assert result.outcome == Outcome.ABORTED, result.reason
     assert classify(world) == "touchdown_pad"
+
+
+class _Counting:
+    """The flying controller, counting its resets."""
+
+    def __init__(self, inner: Any) -> None:
+        self.inner, self.name, self.resets = inner, inner.name, 0
+
+    def reset(self) -> None:
+        self.resets += 1
+        self.inner.reset()
+
+    def act(self, detection: Any, height_m: float | None) -> Any:
+        return self.inner.act(detection, height_m)
+
+
+def test_the_controller_is_reset_when_each_landing_attempt_begins(tmp_path: Path) -> None:
+    cfg = load_config(None)
+    built, _, _ = build_parts(cfg)
+    spy = _Counting(built)
+    result, _, _, logdir = fly(tmp_path, controller=spy)
+    assert result.outcome == Outcome.LANDED, result.reason
+    attempts = [e for e in read_jsonl(logdir / "events.jsonl") if e.get("kind") == "attempt"]
+    assert attempts and spy.resets == len(attempts) == result.attempts

@@ -1,0 +1,116 @@
+"""Giving the vehicle to the autopilot (HOLD, RETURN, LAND), and the safe state on a signal or an
+error. The supervisor decides; this carries it out and remembers what was handed over.
+
+- A zero setpoint goes first (MAVSDK would keep resending the last one).
+- A refused RETURN or LAND falls back to HOLD, but not while the link is lost: then the command
+  was not refused but undelivered, and a HOLD sent into the same link would arrive, if ever,
+  after the autopilot's own link-loss failsafe has acted, and override its RETURN with a hover
+  (seen against the stub: RTL → HOLD, then the app exited).
+- The shutdown's safe state runs shielded, under a timeout, and waits until the mode shows in
+  telemetry: the process must not end (taking MAVSDK with it) while the command is on its way.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import math
+from collections.abc import Callable
+
+from flightapp.errors import FlightappError, WaitTimeout
+from flightapp.mission_io import VehicleLike
+from flightapp.mission_preflight import EventLog, disarmed
+from flightapp.safety.supervisor import HANDOVER_MODES, Supervisor
+from flightapp.safety.types import SafetyAction, SafetyDecision, VelocitySetpoint
+
+SAFE_STATE_TIMEOUT_S = 10.0
+"""Ctrl-C/SIGTERM: how long the shielded hand-over to the autopilot may take."""
+HANDOVER_CONFIRM_S = 5.0
+"""Shutdown: how long to wait for the handover's mode to show in telemetry (within
+``SAFE_STATE_TIMEOUT_S``)."""
+
+
+class Handover:
+    def __init__(
+        self,
+        vehicle: VehicleLike,
+        supervisor: Supervisor,
+        event: EventLog,
+        link_lost: Callable[[], bool],
+    ) -> None:
+        self.vehicle, self.supervisor, self.event = vehicle, supervisor, event
+        self._link_lost = link_lost
+        self.action: SafetyAction | None = None
+        """What the vehicle was last handed over with (None: the app still commands it)."""
+        self.reason = ""
+        self.since_t = math.inf
+        """When the first handover happened (mission clock)."""
+
+    async def give(self, action: SafetyAction, reason: str, now: float) -> None:
+        """A first handover, or an escalation (HOLD → RETURN → LAND); the same again is a no-op."""
+        if action == self.action:
+            return
+        if self.action is None:
+            self.since_t = now
+        self.event("handover", action=action.value, reason=reason)
+        self.action, self.reason = action, reason
+        await self._command(action)
+
+    async def _command(self, action: SafetyAction) -> None:
+        v = self.vehicle
+        with contextlib.suppress(FlightappError, ValueError):
+            await v.send_velocity(VelocitySetpoint.zero())
+        try:
+            if action == SafetyAction.LAND:
+                await v.land()
+            elif action == SafetyAction.RETURN:
+                await v.return_to_launch()
+            else:
+                await v.stop_offboard()  # HOLD
+        except FlightappError as e:
+            if action == SafetyAction.HOLD:
+                raise
+            self.event("handover_refused", action=action.value, error=str(e))
+            if self._link_lost():
+                self.event(
+                    "handover_fallback_skipped",
+                    action=action.value,
+                    reason="link lost: the autopilot's own failsafe has the vehicle",
+                )
+                return
+            await v.stop_offboard()
+
+    async def shielded_safe_state(self, reason: str) -> None:
+        """Ctrl-C / SIGTERM / an error in the air: the supervisor's safe state, carried out
+        under a shield and a timeout so the cancellation that brought us here cannot cut it
+        short."""
+        decision = self.supervisor.on_shutdown()
+        self.event("safe_state", action=decision.action.value, reason=reason)
+        task = asyncio.ensure_future(self._carry_out_shutdown(decision))
+        with contextlib.suppress(Exception, asyncio.CancelledError):
+            await asyncio.wait_for(asyncio.shield(task), SAFE_STATE_TIMEOUT_S)
+
+    async def _carry_out_shutdown(self, d: SafetyDecision) -> None:
+        if d.action == SafetyAction.RELEASE:
+            return  # the pilot has it: a mode change now would take it back from them
+        if d.action == SafetyAction.DISARM:
+            if not disarmed(self.vehicle.cache):
+                await self.vehicle.disarm()
+            return
+        if not d.action.hands_over or d.action == self.action:
+            return
+        await self._command(d.action)
+        wanted = HANDOVER_MODES[d.action]
+        with contextlib.suppress(WaitTimeout):
+            await self.vehicle.wait_until(
+                f"{wanted} after the shutdown handover",
+                lambda c: bool(c.flight_mode and c.flight_mode.value == wanted),
+                HANDOVER_CONFIRM_S,
+            )
+        mode = self.vehicle.cache.flight_mode
+        confirmed = mode is not None and mode.value == wanted
+        self.event(
+            "safe_state_confirmed" if confirmed else "safe_state_unconfirmed",
+            action=d.action.value,
+            mode=mode.value if mode else None,
+        )
