@@ -1,6 +1,7 @@
 # flightapp land --config configs/boat.yaml
 #
-# Every key is optional: a missing key takes the default shown here. Unknown keys and bad values
+# Every key is optional: a missing key takes the code's default, which is the value shown here
+# unless its comment says "default ...". Unknown keys and bad values
 # are errors at start-up (exit code 2; nothing is connected or armed). Units are in the names.
 # Numbers are numbers (not "10", and not true for 1); no NaN/inf; no YAML aliases or repeated keys.
 # This file flies against the stub: `flightapp sim --mavlink udpout:127.0.0.1:14540` in another
@@ -50,7 +51,8 @@ safety:                           # supervisor thresholds: every key and its rea
   camera_timeout_s: 2.0           # no frame for this long: climb; 3 s more: hold, then return
   max_attempts: 10                # the paper's episodes; then hold and return (never ditch)
   final_descent_height_m: 1.5     # below this, losing sight does not abort: the deck fills the
-                                  # view (the detector loses the boat at ~1.2 m; DETECTOR.md)
+                                  # view (the detector loses the boat at ~1.2 m; DETECTOR.md);
+                                  # default 0.6 (near ArduPilot's PLND_ALT_MIN 0.75 m)
   fence_radius_m: 30.0            # from home; checked on the predicted stopping point
   fence_max_alt_m: 40.0
   battery_warn_frac: 0.30         # return
