@@ -25,6 +25,7 @@ from urllib.parse import urlsplit
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
 from flightapp import yamlconfig
+from flightapp.defaults import CAMERA_HEIGHT_PX, CAMERA_HFOV_DEG, CAMERA_WIDTH_PX, CONTROL_RATE_HZ
 from flightapp.errors import ConfigError
 from flightapp.safety.config import SafetyConfig, SafetyConfigError
 from flightapp.safety.types import SafetyAction
@@ -146,10 +147,12 @@ class CameraConfig(_Section):
     """Device index or /dev/video* path, URL, file path or GStreamer pipeline, by ``kind``. For
     ``stub`` and ``mjpeg`` an http:// URL, for ``url`` an http(s):// or rtsp:// URL, with a
     host."""
-    width_px: Annotated[int, Field(strict=True, ge=64, le=4096)] = 640
-    height_px: Annotated[int, Field(strict=True, ge=48, le=4096)] = 480
+    width_px: Annotated[int, Field(strict=True, ge=64, le=4096)] = CAMERA_WIDTH_PX
+    height_px: Annotated[int, Field(strict=True, ge=48, le=4096)] = CAMERA_HEIGHT_PX
     """The resolution the camera delivers (the model's metadata must match it)."""
-    hfov_deg: Annotated[float, Field(strict=True, gt=10.0, lt=170.0, allow_inf_nan=False)] = 90.0
+    hfov_deg: Annotated[float, Field(strict=True, gt=10.0, lt=170.0, allow_inf_nan=False)] = (
+        CAMERA_HFOV_DEG
+    )
     """Horizontal field of view: turns pixels into angles (f = (W/2)/tan(FOV/2))."""
     # Frame age and camera-dead limits are the supervisor's: safety.max_frame_age_s and
     # safety.camera_timeout_s (one key each, in one place).
@@ -218,8 +221,8 @@ class MissionConfig(_Section):
     search_leg_m: Annotated[float, Field(strict=True, gt=0.0, le=50.0, allow_inf_nan=False)] = 4.0
     """First leg of the expanding square; at most the camera footprint's width."""
     control_rate_hz: Annotated[
-        float, Field(strict=True, ge=20.0, le=100.0, allow_inf_nan=False)
-    ] = 20.0
+        float, Field(strict=True, ge=CONTROL_RATE_HZ, le=100.0, allow_inf_nan=False)
+    ] = CONTROL_RATE_HZ
     """At least 20 Hz: PX4 needs > 2 Hz; the design asks for 20."""
     flight_timeout_s: Pos = 600.0
     """The whole landing must finish within this; then the vehicle returns."""

@@ -15,6 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from flightapp.defaults import CAMERA_HEIGHT_PX, CAMERA_HFOV_DEG, CAMERA_WIDTH_PX
 from sitl_stub.vehicle import body_to_ned
 
 FloatArray = NDArray[np.float64]
@@ -26,9 +27,9 @@ CAM_TO_BODY = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
 
 @dataclass(frozen=True)
 class CameraParams:
-    width_px: int = 640
-    height_px: int = 480
-    hfov_deg: float = 90.0
+    width_px: int = CAMERA_WIDTH_PX
+    height_px: int = CAMERA_HEIGHT_PX
+    hfov_deg: float = CAMERA_HFOV_DEG
     """AirSim's default (the paper's simulator); companion cameras are typically 60-90 degrees."""
 
     @property

@@ -23,6 +23,7 @@ from typing import Annotated, Any
 
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
+from flightapp.defaults import CAMERA_HEIGHT_PX, CAMERA_HFOV_DEG, CAMERA_WIDTH_PX
 from flightapp.yamlconfig import load_model
 from sitl_stub.boat import BoatMotion, BoatParams, BoatState, initial_boat
 from sitl_stub.camera_model import CameraParams
@@ -124,9 +125,9 @@ class WindConfig(_Strict):
 
 
 class CameraConfig(_Strict):
-    width_px: Annotated[int, Field(ge=64, le=4096)] = 640
-    height_px: Annotated[int, Field(ge=48, le=4096)] = 480
-    hfov_deg: Annotated[float, Field(gt=10.0, lt=170.0)] = 90.0
+    width_px: Annotated[int, Field(ge=64, le=4096)] = CAMERA_WIDTH_PX
+    height_px: Annotated[int, Field(ge=48, le=4096)] = CAMERA_HEIGHT_PX
+    hfov_deg: Annotated[float, Field(gt=10.0, lt=170.0)] = CAMERA_HFOV_DEG
     fps: Annotated[float, Field(gt=0.0, le=120.0)] = 30.0
     enabled: bool = True
     jpeg_quality: Annotated[int, Field(ge=10, le=100)] = 85

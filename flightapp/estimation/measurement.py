@@ -35,6 +35,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from flightapp.defaults import CAMERA_HEIGHT_PX, CAMERA_HFOV_DEG, CAMERA_WIDTH_PX
 from flightapp.estimation.pose_buffer import PoseSample
 from flightapp.vision.detection import Detection
 from flightapp.vision.geometry import level_offset
@@ -46,9 +47,9 @@ FloatArray = NDArray[np.float64]
 class CameraGeometry:
     """The pinhole camera as the detector's frames have it (as ``sitl_stub.camera_model``)."""
 
-    width_px: int = 640
-    height_px: int = 480
-    hfov_deg: float = 90.0
+    width_px: int = CAMERA_WIDTH_PX
+    height_px: int = CAMERA_HEIGHT_PX
+    hfov_deg: float = CAMERA_HFOV_DEG
 
     def __post_init__(self) -> None:
         if self.width_px <= 0 or self.height_px <= 0:

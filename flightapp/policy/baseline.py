@@ -18,6 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from flightapp.defaults import CAMERA_HEIGHT_PX, CAMERA_HFOV_DEG, CAMERA_WIDTH_PX, CONTROL_PERIOD_S
 from flightapp.policy.interface import HorizontalVelocity
 from flightapp.policy.observation import ActionScaling, ObservationBuilder, get_layout
 from flightapp.vision.detection import Detection
@@ -52,10 +53,10 @@ class PController:
         self,
         gains: PGains,
         scaling: ActionScaling,
-        image_w_px: int = 640,
-        image_h_px: int = 480,
-        hfov_deg: float = 90.0,
-        period_s: float = 0.05,
+        image_w_px: int = CAMERA_WIDTH_PX,
+        image_h_px: int = CAMERA_HEIGHT_PX,
+        hfov_deg: float = CAMERA_HFOV_DEG,
+        period_s: float = CONTROL_PERIOD_S,
         max_missed: int = 0,
         blind_below_m: float = 0.0,
     ) -> None:

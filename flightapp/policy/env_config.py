@@ -10,6 +10,7 @@ from typing import Any, Protocol
 import numpy as np
 from numpy.typing import NDArray
 
+from flightapp.defaults import CAMERA_HEIGHT_PX, CAMERA_HFOV_DEG, CAMERA_WIDTH_PX, CONTROL_PERIOD_S
 from flightapp.policy.observation import get_layout
 from flightapp.policy.reward import RewardKind
 from flightapp.vision.detection import Detection
@@ -51,7 +52,7 @@ class EnvConfig:
     """0: absolute actions (the paper); > 0: incremental (observation.ActionScaling)."""
     descent_m_s: float = 0.3
     """Constant descent rate (the mission's default)."""
-    control_period_s: float = 0.05
+    control_period_s: float = CONTROL_PERIOD_S
     max_substep_s: float = 0.02
     start_altitude_m: float = 10.0
     """Start height above the water (the mission's search altitude)."""
@@ -80,9 +81,9 @@ class EnvConfig:
     gust_sigma_m_s: float = 0.0
     extra_latency_s: float = 0.0
     """Added to the detector's processing time (frame age, transport) as command delay."""
-    image_w_px: int = 640
-    image_h_px: int = 480
-    hfov_deg: float = 90.0
+    image_w_px: int = CAMERA_WIDTH_PX
+    image_h_px: int = CAMERA_HEIGHT_PX
+    hfov_deg: float = CAMERA_HFOV_DEG
     camera_fps: float = 20.0
     """Pixels mode: frames per second the detector sees (it needs consecutive frames close in
     time: its flicker test fails on frames 0.1 s apart); the observation uses the newest."""

@@ -10,11 +10,12 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field, fields
 
+from flightapp.defaults import CONTROL_PERIOD_S
 from flightapp.safety.types import SafetyAction
 
 HEARTBEAT_PERIOD_S = 1.0
 """PX4, ArduPilot and the stub send HEARTBEAT at 1 Hz: a shorter timeout fires between beats."""
-CONTROL_TICK_S = 0.05
+CONTROL_TICK_S = CONTROL_PERIOD_S
 """The mission's 20 Hz tick: a setpoint timeout at or below it fires between two healthy ticks."""
 
 

@@ -37,6 +37,8 @@ from typing import Any
 
 import numpy as np
 
+from flightapp.defaults import CAMERA_WIDTH_PX
+
 DEFAULT_PATH = Path(__file__).resolve().parent / "data" / "detector_error_model.json"
 REGIONS = ("centre", "edge", "corner", "outside")
 """Where the true centre is: ``edge``/``corner`` within ``edge_margin`` (fraction of the image
@@ -88,7 +90,7 @@ class DetectorErrorModel:
     latency_s: float
     """The detector's processing time per frame, median, on the benchmark machine."""
     edge_margin: float = 0.1
-    image_w_px: int = 640
+    image_w_px: int = CAMERA_WIDTH_PX
     """Image width the pixel figures were measured at."""
     source: str = ""
     """How the numbers were made (command, date, frames)."""
