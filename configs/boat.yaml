@@ -30,7 +30,10 @@ camera:
   hfov_deg: 90.0                  # horizontal field of view of the lens
 
 controller:
-  kind: p                         # p (baseline P-controller) | actor (trained DDPG, ONNX)
+  kind: p                         # p (baseline P-controller) | actor (trained DDPG, ONNX) |
+                                  # track (deck estimator + velocity feed-forward; its limits
+                                  # in flightapp/policy/track.py TrackGains; capped by
+                                  # safety.max_horizontal_speed_m_s)
   model: models/actor.onnx        # for `actor`; its .json metadata must match this app
   p_gain_per_s: 0.5               # P-controller: m/s per metre of offset
   max_speed_m_s: 0.25             # P-controller limit (the paper scales its actor to 0.25 m/s)

@@ -24,6 +24,7 @@ from flightapp.flightlog import FlightLog
 from flightapp.mission import Mission, MissionResult, Outcome
 from flightapp.mission_io import MonotonicClock
 from flightapp.policy.interface import Controller
+from flightapp.policy.track import TargetTracker
 from flightapp.safety.config import SafetyConfig
 from flightapp.safety.supervisor import Supervisor
 from flightapp.vehicle import MavsdkVehicle, VehicleSettings
@@ -41,7 +42,7 @@ EXIT_CODES = {
 }
 
 
-def build_controller(cfg: AppConfig) -> Controller:
+def build_controller(cfg: AppConfig) -> Controller | TargetTracker:
     from flightapp.controllers import make_controller
 
     try:
@@ -50,7 +51,7 @@ def build_controller(cfg: AppConfig) -> Controller:
         raise ConfigError(f"config: controller.model: {e}") from e
 
 
-def build_parts(cfg: AppConfig) -> tuple[Controller, BoatDetector, SafetyConfig]:
+def build_parts(cfg: AppConfig) -> tuple[Controller | TargetTracker, BoatDetector, SafetyConfig]:
     """Everything that can be checked before touching the vehicle."""
     detector = BoatDetector(cfg.detector_params())  # both checked when the config was loaded
     safety = cfg.safety_config()

@@ -182,6 +182,10 @@ class ControllerKind(enum.StrEnum):
     """The trained DDPG actor (ONNX)."""
     P = "p"
     """The baseline P-controller."""
+    TRACK = "track"
+    """The landing-target estimator (a Kalman filter of the deck's position and velocity) with
+    the tracking law: the deck's velocity fed forward, PD on the offset, descent in a cone
+    (flightapp/policy/track.py, docs/ESTIMATION.md)."""
 
 
 def _plain_path(path: Path) -> Path:
@@ -197,7 +201,8 @@ class ControllerConfig(_Section):
     p_gain_per_s: Pos = 0.5
     """P-controller: horizontal speed per metre of offset."""
     max_speed_m_s: Pos = 0.25
-    """P-controller speed limit (the paper's actor is scaled to ±0.25 m/s)."""
+    """P-controller speed limit (the paper's actor is scaled to ±0.25 m/s). ``track`` has its
+    own limits (``TrackGains``); the supervisor's ``safety.max_horizontal_speed_m_s`` caps all."""
 
     @field_validator("model")
     @classmethod

@@ -3,18 +3,34 @@
 from __future__ import annotations
 
 from flightapp.config import AppConfig, ControllerKind
+from flightapp.estimation.measurement import CameraGeometry
 from flightapp.policy.baseline import PController, PGains
 from flightapp.policy.interface import Controller
 from flightapp.policy.observation import ActionScaling
+from flightapp.policy.track import TargetTracker, TrackGains
 
 
-def make_controller(cfg: AppConfig) -> Controller:
-    """The ONNX actor (its metadata checked against this camera and rate) or the P-controller.
+def make_tracker(cfg: AppConfig) -> TargetTracker:
+    """``controller.kind: track``: the estimator and the tracking law for this camera, descending
+    at the mission's rate and committing below the safety config's final-descent height."""
+    cam = cfg.camera
+    gains = TrackGains(
+        descent_m_s=cfg.mission.descent_rate_m_s,
+        commit_below_m=cfg.safety_config().final_descent_height_m,
+    )
+    return TargetTracker(CameraGeometry(cam.width_px, cam.height_px, cam.hfov_deg), gains)
+
+
+def make_controller(cfg: AppConfig) -> Controller | TargetTracker:
+    """The ONNX actor (its metadata checked against this camera and rate), the P-controller, or
+    the tracker (``track``: it steers on the estimate in NED, not on the pixel offset).
 
     Raises ``ModelError`` for a missing, corrupt or mismatched model.
     """
     cam, period_s = cfg.camera, 1.0 / cfg.mission.control_rate_hz
     c = cfg.controller
+    if c.kind == ControllerKind.TRACK:
+        return make_tracker(cfg)
     if c.kind == ControllerKind.ACTOR:
         from flightapp.policy.actor import OnnxActor
 

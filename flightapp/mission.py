@@ -35,6 +35,7 @@ from typing import Any
 
 from flightapp.config import AppConfig
 from flightapp.errors import FlightappError, PreflightError
+from flightapp.estimation.pose_buffer import PoseSample
 from flightapp.flightlog import FlightLog
 from flightapp.handover import Handover
 from flightapp.mission_io import (
@@ -45,9 +46,11 @@ from flightapp.mission_io import (
     VehicleLike,
     propose,
     snapshot_of,
+    toward_height,
 )
 from flightapp.mission_preflight import Preflight, disarmed, leave_offboard_after_landing
 from flightapp.policy.interface import Controller
+from flightapp.policy.track import TargetTracker
 from flightapp.safety.supervisor import HANDOVER_MODES, Supervisor
 from flightapp.safety.types import Phase as SafetyPhase
 from flightapp.safety.types import SafetyAction, SafetyDecision, VelocitySetpoint
@@ -111,7 +114,7 @@ class Mission:
         vehicle: VehicleLike,
         camera: CameraLike,
         detector: DetectorLike,
-        controller: Controller,
+        controller: Controller | TargetTracker,
         supervisor: Supervisor,
         flog: FlightLog,
         clock: Clock,
@@ -140,6 +143,8 @@ class Mission:
         self._handover = Handover(vehicle, supervisor, self._event, self._link_lost)
         self._expected_mode = "OFFBOARD"
         self._attempt = 0
+        self._tracked_seq: int | None = None
+        """The last frame whose detection the tracker was given (each is given once)."""
         """The supervisor's attempt the controller's history belongs to."""
         self.fix_params = False
         """``flightapp check --fix``: set the recommended failsafe parameters before judging."""
@@ -268,7 +273,11 @@ class Mission:
         inputs = TickInputs(self._detection if fresh else None, snap, cfg, self.safety)
         proposal = None
         if self._handover.action is None:
-            proposal = propose(inputs, self.controller, self._search_velocity(snap))
+            search = self._search_velocity(snap)
+            if isinstance(self.controller, TargetTracker):
+                proposal = self._propose_track(self.controller, snap, now, search)
+            else:
+                proposal = propose(inputs, self.controller, search)
         frame = self.camera.latest()
         frame_age = None if frame is None else now - frame.capture_monotonic_s
         decision = self.supervisor.decide(
@@ -289,6 +298,37 @@ class Mission:
         detection = (self._detection, self._detection_t, self._detection_seq)
         self._ticks.build(now, self._loop_t, self.phase.value, snap, detection, proposal, decision)
         return decision
+
+    def _propose_track(
+        self,
+        tracker: TargetTracker,
+        snap: Any,
+        now: float,
+        search_ne_m_s: tuple[float, float] | None,
+    ) -> VelocitySetpoint | None:
+        """``controller.kind: track``: feed the estimator the newest pose and each new detection
+        once (paired with the pose at its capture time), and fly its NED command. No estimate
+        yet: the search; an estimate lost: nothing (the supervisor's lost-target rules)."""
+        cache = self.vehicle.cache
+        if cache.position is not None and cache.attitude is not None:
+            pose = PoseSample.from_telemetry(
+                cache.position.t_s, cache.position.value, cache.attitude.value
+            )
+            if pose.is_finite():
+                tracker.on_pose(pose)
+        det, seq = self._detection, self._detection_seq
+        if det is not None and seq is not None and seq != self._tracked_seq:
+            self._tracked_seq = seq
+            assert self._detection_t is not None
+            tracker.on_detection(det, self._detection_t, snap.height_m)
+        cmd = tracker.command(now, snap.height_m)
+        heading = snap.heading_deg if snap.heading_deg is not None else math.nan
+        if not cmd.tracking:
+            if search_ne_m_s is None:
+                return None
+            down = toward_height(snap, self.safety)
+            return VelocitySetpoint(search_ne_m_s[0], search_ne_m_s[1], down, heading)
+        return VelocitySetpoint(cmd.north_m_s, cmd.east_m_s, cmd.down_m_s, heading)
 
     async def _update_detection(self, now: float) -> None:
         frame = self.camera.latest()

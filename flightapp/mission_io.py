@@ -98,7 +98,7 @@ def propose(
     if det is None:
         if search_ne_m_s is None:
             return None
-        down = _toward_height(snap, inputs.safety)
+        down = toward_height(snap, inputs.safety)
         return VelocitySetpoint(search_ne_m_s[0], search_ne_m_s[1], down, heading)
     try:
         hv = controller.act(det, snap.height_m)
@@ -110,7 +110,7 @@ def propose(
     return VelocitySetpoint.from_horizontal(hv, cfg.mission.descent_rate_m_s, heading)
 
 
-def _toward_height(snap: VehicleSnapshot, safety: SafetyConfig) -> float:
+def toward_height(snap: VehicleSnapshot, safety: SafetyConfig) -> float:
     """Down velocity (m/s, + down) toward the search height above home."""
     down = HEIGHT_GAIN_PER_S * (snap.altitude_m - safety.search_altitude_m)
     return max(-safety.climb_speed_m_s, min(safety.max_descent_speed_m_s, down))

@@ -6,6 +6,7 @@ test_flights.py."""
 from __future__ import annotations
 
 import asyncio
+import math
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -264,3 +265,26 @@ def test_the_controller_is_reset_when_each_landing_attempt_begins(tmp_path: Path
     assert result.outcome == Outcome.LANDED, result.reason
     attempts = [e for e in read_jsonl(logdir / "events.jsonl") if e.get("kind") == "attempt"]
     assert attempts and spy.resets == len(attempts) == result.attempts
+
+
+@pytest.mark.parametrize("speed_m_s", [0.0, 0.5])
+def test_the_tracker_lands_on_the_deck_of_a_static_and_a_moving_boat(
+    tmp_path: Path, speed_m_s: float
+) -> None:
+    """``controller.kind: track``: the estimator's deck velocity fed forward. The P-controller
+    at its shipped limits (0.25 m/s per axis) cannot keep up with a boat at 0.5 m/s. At 1 m/s
+    the tracker did not land in this scenario (it closed the 5 m gap too slowly and the boat
+    left the 30 m fence first)."""
+    result, world, _, logdir = fly(
+        tmp_path,
+        scenario={"boat.motion": "straight", "boat.speed_m_s": speed_m_s},
+        config={"controller.kind": "track"},
+    )
+    assert result.outcome == Outcome.LANDED, result.reason
+    assert classify(world) == "touchdown_deck"
+    assert world.touchdowns[-1].error_m < 0.6
+    ticks = read_jsonl(logdir / "ticks.jsonl")
+    moving = [t for t in ticks if t["phase"] == "track" and t["setpoint"]]
+    if speed_m_s > 0:
+        fast = [t for t in moving if math.hypot(t["setpoint"][0], t["setpoint"][1]) > 0.4]
+        assert fast, "the vehicle rode along with the boat (feed-forward)"
