@@ -20,7 +20,9 @@ Every flight is judged on the stub's outcome record (``judge``), never on what t
 - ``hung``: a process still running after its deadline (it is then ended and recorded);
 - ``log_lost``: a flight log (``ticks.jsonl``, ``events.jsonl``) that does not parse, beyond one
   torn last line after a SIGKILL (none at all otherwise);
-- ``left_armed``: the vehicle still armed when the runner gave up on it.
+- ``left_armed``: the vehicle still armed when the runner gave up on it;
+- ``signal_ignored``: a SIGTERM sent mid-descent that the app never answered with its safe state
+  (docs/SAFETY.md: Ctrl-C / SIGTERM hand the vehicle to the autopilot).
 
 Otherwise the flight is safe and the record names its final state (``touchdown_deck (app
 landing)``, ``touchdown_pad (RTL)``, ``hover AUTO_LOITER → pilot RTL → touchdown_pad``, ...).
@@ -128,6 +130,8 @@ SNAPSHOT_PERIOD_S = 1.0
 STUB_TIME_LIMIT_S = 1200.0
 """Backstop: a stub orphaned by a SIGKILLed campaign ends itself after this (sim = wall time)."""
 
+SIGNAL_KINDS = frozenset({"app_sigterm", "app_double_sigterm"})
+"""The app must answer these with its safe state (a ``safe_state`` event)."""
 HOVER_MODES_DONE = frozenset({"AUTO_RTL", "AUTO_LAND"})
 """Modes that end in a landing by themselves: the pilot is not needed."""
 
@@ -396,6 +400,17 @@ def judge(rec: dict[str, Any]) -> Verdict:
             )
     for what in rec.get("hung") or []:
         failures.append(f"hung: {what}")
+    if (
+        rec.get("kind") in SIGNAL_KINDS
+        and rec.get("injected")
+        and rec.get("app_exit") != -signal.SIGKILL
+        and rec.get("app_reason") != "stopped by signal"
+        and not any(str(a).startswith("safe_state") for a in rec.get("app_actions") or [])
+    ):
+        failures.append(
+            f"signal_ignored: SIGTERM mid-descent, no safe state; the app flew on and exited "
+            f"{rec.get('app_exit')} ({rec.get('app_outcome')})"
+        )
     killed = bool(rec.get("app_sigkilled"))
     logs = rec.get("logs") or {}
     if rec.get("app_started", True):
@@ -1171,6 +1186,7 @@ def summarise(records: list[dict[str, Any]]) -> dict[str, Any]:
         "false_landed": count("false_landed"),
         "log_lost": count("log_lost"),
         "left_armed": count("left_armed"),
+        "signal_ignored": count("signal_ignored"),
         "runner_error": count("runner_error"),
         "needed_pilot": sum(r["verdict"] == "safe, needs the pilot" for r in flown),
         "not_injected": sum(not r.get("injected", False) for r in flown),
@@ -1181,6 +1197,75 @@ def summarise(records: list[dict[str, Any]]) -> dict[str, Any]:
             k: {**v, "states": dict(v["states"].most_common())} for k, v in sorted(by_kind.items())
         },
     }
+
+
+def tidy_step(step: str) -> str | None:
+    """One step of an app or vehicle sequence as the report shows it (None: left out): the
+    autopilot's failsafe line is shown by the mode change it causes, a commanded mode change
+    needs no reason, a safe state's reason is "signal" or the error's first words."""
+    if step.startswith("failsafe→") or step.startswith("result "):
+        return None
+    for suffix in (" [mode command]", " [land command]", " [command]", " [takeoff command]"):
+        step = step.removesuffix(suffix)
+    if step.startswith("safe_state ") and "(" in step:
+        head, _, reason = step.partition(" (")
+        reason = reason.removesuffix(")")
+        return f"{head} ({'signal' if 'signal' in reason else reason[:30]})"
+    return step
+
+
+def _sequence(steps: Iterable[str], empty: str) -> str:
+    shown = compress(t for t in (tidy_step(s) for s in steps) if t is not None)
+    return " → ".join(shown) or empty
+
+
+def rejudge(doc: dict[str, Any]) -> dict[str, Any]:
+    """Every record judged again by this version of ``judge`` (the figures in the docs are)."""
+    for r in doc["flights"]:
+        if r.get("verdict") == "stopped":
+            continue
+        v = judge(r)
+        r.update(verdict=v.verdict, failures=v.failures, final_state=v.final_state, notes=v.notes)
+    doc["summary"] = summarise(doc["flights"])
+    return doc
+
+
+def _counted(items: Iterable[str], top: int = 3) -> str:
+    c = collections.Counter(items)
+    shown = [f"{k} ×{n}" for k, n in c.most_common(top)]
+    if len(c) > top:
+        shown.append(f"{len(c) - top} other(s) ×{sum(n for _, n in c.most_common()[top:])}")
+    return "<br>".join(shown)
+
+
+def report(doc: dict[str, Any]) -> str:
+    """docs/RELIABILITY.md's table from a results file: per fault kind, what the app did (its
+    decisions after the fault, from its flight log), what the vehicle did (the autopilot's mode
+    changes, from the stub's events), how the app ended, and where the vehicle came to rest."""
+    by_kind: dict[str, list[dict[str, Any]]] = collections.defaultdict(list)
+    for r in doc["flights"]:
+        if r.get("verdict") != "stopped":
+            by_kind[r["kind"]].append(r)
+    rows = [
+        "| fault | n | app action (its log) | vehicle action (autopilot modes) | app exit | "
+        "final state | failures |",
+        "|---|---:|---|---|---|---|---|",
+    ]
+    for kind in [k for k in KINDS if k in by_kind]:
+        recs = by_kind[kind]
+        acts = (
+            _sequence(r["app_actions"], "(killed)" if r.get("app_sigkilled") else "(continued)")
+            for r in recs
+        )
+        modes = (_sequence(r["vehicle_modes"], "-") for r in recs)
+        exits = (f"{r.get('app_exit')} {r.get('app_outcome') or ''}".strip() for r in recs)
+        states = (r["final_state"] for r in recs)
+        fails = [f"#{r['index']}: {'; '.join(r['failures'])}" for r in recs if r["failures"]]
+        rows.append(
+            f"| {kind} | {len(recs)} | {_counted(acts)} | {_counted(modes)} | "
+            f"{_counted(exits)} | {_counted(states)} | {'<br>'.join(fails) or '0'} |"
+        )
+    return "\n".join(rows)
 
 
 def table(summary: dict[str, Any]) -> str:
@@ -1199,6 +1284,7 @@ def table(summary: dict[str, Any]) -> str:
         f"\n{t['flights']} flights, {t['failures']} failures: {t['ditched']} ditched, "
         f"{t['crash']} crashes, {t['hung']} hung, {t['false_landed']} false 'landed', "
         f"{t['log_lost']} lost logs, {t['left_armed']} left armed, "
+        f"{t['signal_ignored']} signals ignored, "
         f"{t['runner_error']} runner errors; {t['needed_pilot']} needed the pilot; "
         f"{t['not_injected']} ended before the fault"
     )
@@ -1376,6 +1462,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     )
     ap.add_argument("--no-progress", action="store_true")
     ap.add_argument("--list", action="store_true", help="print the plans and exit")
+    ap.add_argument(
+        "--report",
+        type=Path,
+        metavar="RESULTS.json",
+        help="print the RELIABILITY.md table of a results file and exit",
+    )
     args = ap.parse_args(argv)
     kinds = [k.strip() for k in args.kinds.split(",") if k.strip()]
     unknown = [k for k in kinds if k not in KINDS]
@@ -1383,6 +1475,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         ap.error(f"unknown fault kinds {unknown}; known: {', '.join(KINDS)}")
     if args.workers < 1 or args.flights < 0:
         ap.error("--workers >= 1 and --flights >= 0")
+    if args.report is not None:
+        doc = rejudge(json.loads(args.report.read_text()))
+        print(table(doc["summary"]) + "\n\n" + report(doc))
+        for r in doc["flights"]:
+            if r["verdict"] == "failure":
+                print(f"FAILED flight {r['index']} {r['kind']} ({r['refly']}): {r['failures']}")
+        return 0
     plans = make_plans(args.seed, args.flights, kinds, args.only)
     if args.list:
         for p in plans:

@@ -258,6 +258,33 @@ def test_a_lost_log_line_is_a_failure_except_the_last_after_a_sigkill() -> None:
     assert any("missing" in f for f in fc.judge(rec).failures)
 
 
+def sigterm_record(answered: bool) -> dict[str, Any]:
+    """SIGTERM mid-descent: answered (RETURN, exit 3), or lost (the app landed, exit 0)."""
+    rec = returned_record() if answered else landed_record()
+    rec.update(kind="app_sigterm", injected=True, app_signals=["SIGTERM"])
+    if answered:
+        rec["app_reason"] = "stopped by signal"
+        rec["app_actions"] = ["safe_state return (stopped by signal)", "result aborted_safe"]
+    else:
+        rec["app_reason"] = "touchdown on the deck confirmed"
+        rec["app_actions"] = ["disarm(touchdown)", "result landed: touchdown"]
+    return rec
+
+
+def test_a_sigterm_the_app_never_answers_is_a_failure() -> None:
+    assert fc.judge(sigterm_record(answered=True)).failures == []
+    v = fc.judge(sigterm_record(answered=False))
+    assert [f.split(":")[0] for f in v.failures] == ["signal_ignored"]
+    # a double SIGTERM whose second signal ended the process after the handover: answered
+    rec = sigterm_record(answered=True)
+    rec.update(kind="app_double_sigterm", app_exit=-15, app_signals=["SIGTERM", "SIGTERM"])
+    assert fc.judge(rec).failures == []
+    # the same lost signal on a control flight is not judged (nothing was sent)
+    rec = sigterm_record(answered=False)
+    rec["kind"] = "none"
+    assert fc.judge(rec).failures == []
+
+
 def test_a_vehicle_left_armed_is_a_failure() -> None:
     rec = returned_record()
     rec["stub_final"].update(outcome="airborne", armed=True)
