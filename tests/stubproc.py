@@ -1,8 +1,10 @@
 """Start ``python -m sitl_stub`` as a subprocess for a test, read its ground truth, always end it.
 
-Each stub gets a free UDP port (never 14540/14550: another vehicle on the host could be there and
-MAVSDK would merge it into our System) and a system id no other stub in this run uses. The stub
-sends to the port (``udpout``); the test's MAVSDK listens on it with ``udpin://``.
+The launcher is ``sitl_stub.process`` (shared with the benchmarks and the fault campaign); this
+module keeps the names the tests import. Each stub gets a free UDP port (never 14540/14550:
+another vehicle on the host could be there and MAVSDK would merge it into our System) and a
+system id no other stub in this run uses. The stub sends to the port (``udpout``); the test's
+MAVSDK listens on it with ``udpin://``.
 
 By default the stub has no camera (``--no-camera``); ``camera=True`` starts its rendered camera
 on a free HTTP port instead, and ``StubProcess.camera_url`` is the stream's URL from the ready
@@ -11,179 +13,24 @@ line (``post_fault`` injects a fault through the same server).
 
 from __future__ import annotations
 
-import itertools
-import json
-import os
-import signal
-import subprocess
-import sys
-import time
-import urllib.request
-from dataclasses import dataclass, field
-from pathlib import Path
-from typing import Any
-
 from sitl_stub.ports import free_udp_port
+from sitl_stub.process import (
+    SNAPSHOT_TIMEOUT_S,
+    START_TIMEOUT_S,
+    STOP_TIMEOUT_S,
+    StubError,
+    StubProcess,
+    next_sysid,
+    start_stub,
+)
 
-START_TIMEOUT_S = 15.0
-SNAPSHOT_TIMEOUT_S = 5.0
-STOP_TIMEOUT_S = 5.0
-
-_sysids = itertools.count(2 + os.getpid() % 200)
-
-
-class StubError(RuntimeError):
-    """The stub did not start, answer or stop as it should; the message carries its log."""
-
-
-def next_sysid() -> int:
-    """1..255 are valid; 1 (every PX4's default) and 245/255 (ground stations) are avoided."""
-    return 2 + (next(_sysids) - 2) % 240
-
-
-@dataclass
-class StubProcess:
-    proc: subprocess.Popen[bytes]
-    port: int
-    sysid: int
-    workdir: Path
-    ready_line: str = ""
-    final_outcome: dict[str, Any] | None = field(default=None, repr=False)
-
-    @property
-    def outcome_path(self) -> Path:
-        return self.workdir / "outcome.json"
-
-    @property
-    def log_path(self) -> Path:
-        return self.workdir / "stub.log"
-
-    @property
-    def events_path(self) -> Path:
-        return self.workdir / "events.jsonl"
-
-    @property
-    def ready_fields(self) -> dict[str, str]:
-        """``mavlink=...``, ``sysid=...``, ``camera=...`` from the ready line."""
-        words = self.ready_line.split()[2:]
-        return dict(w.split("=", 1) for w in words if "=" in w)
-
-    @property
-    def camera_url(self) -> str | None:
-        """The MJPEG stream (``http://127.0.0.1:PORT/stream``), or None without a camera."""
-        url = self.ready_fields.get("camera", "off")
-        return None if url == "off" else url
-
-    def post_fault(self, fault: dict[str, Any], timeout_s: float = 5.0) -> dict[str, Any]:
-        """``POST /fault`` to the camera server: the fault is applied at once (``at_s`` is
-        ignored). Returns the fault as the stub accepted it."""
-        url = self.camera_url
-        if url is None:
-            raise StubError("post_fault needs a stub started with camera=True")
-        body = json.dumps({"at_s": 0.0, **fault}).encode()
-        req = urllib.request.Request(
-            url.rsplit("/", 1)[0] + "/fault",
-            data=body,
-            headers={"Content-Type": "application/json"},
-            method="POST",
-        )
-        with urllib.request.urlopen(req, timeout=timeout_s) as resp:
-            return dict(json.loads(resp.read()))
-
-    def log_text(self) -> str:
-        return self.log_path.read_text(errors="replace") if self.log_path.exists() else ""
-
-    def snapshot(self, timeout_s: float = SNAPSHOT_TIMEOUT_S) -> dict[str, Any]:
-        """The stub's ground truth now: it writes its outcome record on SIGUSR1."""
-        self.outcome_path.unlink(missing_ok=True)
-        self.proc.send_signal(signal.SIGUSR1)
-        deadline = time.monotonic() + timeout_s
-        while not self.outcome_path.exists():
-            if self.proc.poll() is not None:
-                raise StubError(f"stub exited ({self.proc.returncode}):\n{self.log_text()}")
-            if time.monotonic() > deadline:
-                raise StubError(f"no outcome within {timeout_s} s of SIGUSR1")
-            time.sleep(0.005)
-        return dict(json.loads(self.outcome_path.read_text()))
-
-    def events(self) -> list[dict[str, Any]]:
-        if not self.events_path.exists():
-            return []
-        return [json.loads(line) for line in self.events_path.read_text().splitlines() if line]
-
-    def stop(self, timeout_s: float = STOP_TIMEOUT_S) -> int:
-        """SIGTERM, wait, SIGKILL if it hangs; returns the exit code. Reads the final outcome."""
-        if self.proc.poll() is None:
-            self.proc.terminate()
-            try:
-                self.proc.wait(timeout=timeout_s)
-            except subprocess.TimeoutExpired:
-                self.proc.kill()
-                self.proc.wait(timeout=timeout_s)
-        if self.outcome_path.exists():
-            self.final_outcome = json.loads(self.outcome_path.read_text())
-        return self.proc.returncode
-
-
-def start_stub(
-    workdir: Path,
-    *extra: str,
-    warmup_s: float = 0.2,
-    sets: dict[str, str] | None = None,
-    camera: bool = False,
-) -> StubProcess:
-    """Start a stub and wait for its ready line. ``camera=False`` (the default): no rendering
-    and no camera server; ``camera=True``: the rendered camera on a free port (``camera_url``)."""
-    workdir.mkdir(parents=True, exist_ok=True)
-    port, sysid = free_udp_port(), next_sysid()
-    camera_args = ["--camera-port", "0"] if camera else ["--no-camera"]
-    cmd = [
-        sys.executable,
-        "-m",
-        "sitl_stub",
-        *camera_args,
-        "--mavlink",
-        f"udpout:127.0.0.1:{port}",
-        "--sysid",
-        str(sysid),
-        "--warmup-s",
-        str(warmup_s),
-        "--outcome",
-        str(workdir / "outcome.json"),
-        "--log-json",
-        str(workdir / "events.jsonl"),
-        "--log-level",
-        "DEBUG",
-    ]
-    for key, value in (sets or {}).items():
-        cmd += ["--set", f"{key}={value}"]
-    cmd += list(extra)
-    out = (workdir / "stdout.txt").open("wb")
-    err = (workdir / "stub.log").open("wb")
-    try:
-        proc = subprocess.Popen(cmd, stdout=out, stderr=err, stdin=subprocess.DEVNULL)
-    finally:
-        out.close()
-        err.close()
-    stub = StubProcess(proc, port, sysid, workdir)
-    try:
-        stub.ready_line = _wait_ready(stub)
-    except BaseException:
-        stub.stop()
-        raise
-    return stub
-
-
-def _wait_ready(stub: StubProcess) -> str:
-    stdout = stub.workdir / "stdout.txt"
-    deadline = time.monotonic() + START_TIMEOUT_S
-    while time.monotonic() < deadline:
-        for line in stdout.read_text(errors="replace").splitlines():
-            if line.startswith("sitl_stub ready"):
-                return line
-        if stub.proc.poll() is not None:
-            raise StubError(
-                f"stub exited ({stub.proc.returncode}) before ready:\n{stub.log_text()}"
-            )
-        time.sleep(0.02)
-    raise StubError(f"stub not ready within {START_TIMEOUT_S} s:\n{stub.log_text()}")
+__all__ = [
+    "SNAPSHOT_TIMEOUT_S",
+    "START_TIMEOUT_S",
+    "STOP_TIMEOUT_S",
+    "StubError",
+    "StubProcess",
+    "free_udp_port",
+    "next_sysid",
+    "start_stub",
+]
