@@ -50,7 +50,7 @@ def vehicle(
 
 
 def test_feed_forward_plus_position_and_velocity_terms() -> None:
-    g = TrackGains(kp_per_s=0.8, kd=0.3, max_lead_m_s=math.inf)
+    g = TrackGains(kp_per_s=0.8, kd=0.3, max_lead_m_s=math.inf, max_correction_m_s=math.inf)
     c = track_command(estimate(1.0, -2.0, 2.0, 0.5), vehicle(vn=1.0, ve=1.5), 5.0, g)
     assert c.tracking and not c.saturated
     assert c.north_m_s == pytest.approx(2.0 + 0.8 * 1.0 + 0.3 * (2.0 - 1.0))
@@ -62,17 +62,29 @@ def test_feed_forward_plus_position_and_velocity_terms() -> None:
 
 
 def test_the_command_is_clipped_as_a_vector_to_the_speed_limit() -> None:
-    g = TrackGains(max_lead_m_s=math.inf)
+    g = TrackGains(max_lead_m_s=math.inf, max_correction_m_s=math.inf)
     c = track_command(estimate(30.0, 40.0, 1.0, 1.0), vehicle(), 10.0, g)
     assert c.saturated
     assert math.hypot(c.north_m_s, c.east_m_s) == pytest.approx(5.0)
     assert c.east_m_s / c.north_m_s == pytest.approx(41.0 / 31.0)  # direction kept
 
 
+def test_the_correction_is_limited_but_not_the_feed_forward() -> None:
+    """The speed relative to the boat (the scene's motion in the image) is bounded; the
+    vehicle still rides along with a fast boat."""
+    g = TrackGains(max_lead_m_s=math.inf, max_correction_m_s=1.5)
+    c = track_command(estimate(6.0, 8.0, 3.0, 0.0), vehicle(vn=3.0), 10.0, g)
+    assert c.saturated
+    assert (c.north_m_s, c.east_m_s) == pytest.approx((3.0 + 0.9, 1.2))
+    small = track_command(estimate(0.6, 0.8, 3.0, 0.0), vehicle(vn=3.0), 10.0, g)
+    assert not small.saturated
+    assert (small.north_m_s, small.east_m_s) == pytest.approx((3.6, 0.8))
+
+
 def test_the_command_leads_the_vehicles_velocity_by_at_most_max_lead() -> None:
     """The demanded acceleration (and the camera's tilt) is bounded: the command stays within
     max_lead of what the vehicle flies now, in the direction the law asks for."""
-    g = TrackGains(max_lead_m_s=0.75)
+    g = TrackGains(max_lead_m_s=0.75, max_correction_m_s=math.inf)
     c = track_command(estimate(3.0, 4.0), vehicle(vn=1.0, ve=0.0), 10.0, g)
     free = track_command(estimate(3.0, 4.0), vehicle(vn=1.0, ve=0.0), 10.0,
                          dataclasses.replace(g, max_lead_m_s=math.inf))  # fmt: skip
@@ -117,7 +129,7 @@ def test_in_the_final_approach_a_lost_estimate_is_still_flown() -> None:
 
 def test_the_estimate_is_moved_to_the_vehicles_time() -> None:
     """An estimate 0.2 s old of a deck at 2 m/s: the offset is taken 0.4 m further on."""
-    g = TrackGains(max_lead_m_s=math.inf)
+    g = TrackGains(max_lead_m_s=math.inf, max_correction_m_s=math.inf)
     c = track_command(estimate(1.0, 0.0, 2.0, 0.0, t=0.0), vehicle(t=0.2), 10.0, g)
     assert c.error_m == pytest.approx(1.4)
     assert c.north_m_s == pytest.approx(2.0 + 1.4)

@@ -4,11 +4,19 @@ Horizontal (local NED, m/s)::
 
     v_cmd = v_deck + kp · (p_deck − p_vehicle) + kd · (v_deck − v_vehicle)
 
-clipped (as a vector) to ``max_speed_m_s``, and to within ``max_lead_m_s`` of the vehicle's own
+where the correction (the last two terms) is clipped as a vector to ``max_correction_m_s``, the
+sum to ``max_speed_m_s``, and the command to within ``max_lead_m_s`` of the vehicle's own
 velocity. The first term is the feed-forward: the vehicle moves
 with the boat, and the position term only has to remove the offset. Without it (a P-law on the
 offset, ``feedforward=False``) a boat at speed v is followed with a steady lag of v/kp, since the
 offset is what makes the vehicle move: 2 m at 2 m/s with kp = 1/s, off a 2.6 m deck.
+
+The correction limit (off by default) bounds the vehicle's speed *relative to the boat*, i.e. how
+fast the scene slides through the image; the feed-forward is not limited by it. The detector
+compares consecutive frames, and in one pixels-mode test an approach at 3.5 m/s lost the boat in
+the middle of the image (a 1.5 m/s limit landed it). Over more tests it did not pay: fast mode,
+2 m/s boat, 40 tests (seed 79): 90 % at 1.5 m/s, 92 % at 2.0, 100 % without; pixels mode,
+12 tests: 92 / 83 / 92 % static, 67 / 67 / 75 % at 2 m/s (1.5 / 2.5 / none).
 
 The lead limit bounds the acceleration the autopilot's velocity loop asks for (about lead / τ:
 with the stub's τ = 0.25 s, 0.75 m/s is 3 m/s², a tilt of 17°) and so the tilt of the body-fixed
@@ -79,6 +87,9 @@ class TrackGains:
     max_speed_m_s: float = 5.0
     """Horizontal speed limit: the boat's speed plus room to correct; below PX4's
     ``MPC_XY_VEL_MAX`` (12 m/s), which clips anything faster anyway."""
+    max_correction_m_s: float = math.inf
+    """Limit of the correction (kp and kd terms, a vector): the speed relative to the boat, so
+    the scene's motion in the image (module docstring); off by default."""
     max_lead_m_s: float = 0.75
     """How far the command may differ from the vehicle's velocity (a vector limit): bounds the
     demanded acceleration and the camera's tilt (module docstring); ``math.inf``: no limit."""
@@ -99,8 +110,9 @@ class TrackGains:
                 raise ValueError(f"TrackGains.{name}: {v!r} must be finite and >= 0")
         if not (math.isfinite(self.max_speed_m_s) and self.max_speed_m_s > 0):
             raise ValueError(f"TrackGains.max_speed_m_s: {self.max_speed_m_s!r} must be > 0")
-        if not self.max_lead_m_s > 0:
-            raise ValueError(f"TrackGains.max_lead_m_s: {self.max_lead_m_s!r} must be > 0")
+        for name in ("max_lead_m_s", "max_correction_m_s"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"TrackGains.{name}: {getattr(self, name)!r} must be > 0")
 
 
 @dataclass(frozen=True)
@@ -116,7 +128,7 @@ class TrackCommand:
     """The horizontal error allowed for descending at this height."""
     descending: bool
     saturated: bool
-    """The horizontal command was clipped to ``max_speed_m_s`` or ``max_lead_m_s``."""
+    """The horizontal command was clipped (correction, speed or lead limit)."""
     tracking: bool
     """False: no usable estimate, the command is a stop and hold."""
     committed: bool = False
@@ -152,11 +164,17 @@ def track_command(
     rel_vn = estimate.vn_m_s - vehicle.vn_m_s
     rel_ve = estimate.ve_m_s - vehicle.ve_m_s
     ff = 1.0 if g.feedforward else 0.0
-    vn = ff * estimate.vn_m_s + g.kp_per_s * rel_n + g.kd * rel_vn
-    ve = ff * estimate.ve_m_s + g.kp_per_s * rel_e + g.kd * rel_ve
-    speed = math.hypot(vn, ve)
-    saturated = speed > g.max_speed_m_s
+    cn = g.kp_per_s * rel_n + g.kd * rel_vn
+    ce = g.kp_per_s * rel_e + g.kd * rel_ve
+    correction = math.hypot(cn, ce)
+    saturated = correction > g.max_correction_m_s
     if saturated:
+        cn, ce = cn * g.max_correction_m_s / correction, ce * g.max_correction_m_s / correction
+    vn = ff * estimate.vn_m_s + cn
+    ve = ff * estimate.ve_m_s + ce
+    speed = math.hypot(vn, ve)
+    if speed > g.max_speed_m_s:
+        saturated = True
         vn, ve = vn * g.max_speed_m_s / speed, ve * g.max_speed_m_s / speed
     lead_n, lead_e = vn - vehicle.vn_m_s, ve - vehicle.ve_m_s
     lead = math.hypot(lead_n, lead_e)
