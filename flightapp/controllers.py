@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 from flightapp.config import AppConfig, ControllerKind
 from flightapp.estimation.measurement import CameraGeometry
 from flightapp.policy.baseline import PController, PGains
@@ -40,6 +42,9 @@ def make_controller(cfg: AppConfig) -> Controller | TargetTracker:
             hfov_deg=cam.hfov_deg,
             control_period_s=period_s,
         )
+    # Each detection is given once; ticks without a new one are bridged (the last command
+    # held) for as long as a detection may be steered on (safety.max_frame_age_s).
+    max_missed = max(1, math.ceil(cfg.safety_config().max_frame_age_s / period_s))
     return PController(
         PGains(kp_per_s=c.p_gain_per_s),
         ActionScaling(c.max_speed_m_s),
@@ -47,4 +52,5 @@ def make_controller(cfg: AppConfig) -> Controller | TargetTracker:
         image_h_px=cam.height_px,
         hfov_deg=cam.hfov_deg,
         period_s=period_s,
+        max_missed=max_missed,
     )

@@ -143,6 +143,8 @@ class Mission:
         self._handover = Handover(vehicle, supervisor, self._event, self._link_lost)
         self._expected_mode = "OFFBOARD"
         self._attempt = 0
+        self._fed_seq: int | None = None
+        """The last frame whose detection the pixel controller was given (each is given once)."""
         self._tracked_seq: int | None = None
         """The last frame whose detection the tracker was given (each is given once)."""
         """The supervisor's attempt the controller's history belongs to."""
@@ -277,7 +279,10 @@ class Mission:
             if isinstance(self.controller, TargetTracker):
                 proposal = self._propose_track(self.controller, snap, now, search)
             else:
-                proposal = propose(inputs, self.controller, search)
+                new = fresh and self._detection_seq != self._fed_seq
+                if new:
+                    self._fed_seq = self._detection_seq
+                proposal = propose(inputs, self.controller, search, new)
         frame = self.camera.latest()
         frame_age = None if frame is None else now - frame.capture_monotonic_s
         decision = self.supervisor.decide(

@@ -84,14 +84,20 @@ class TickInputs:
 
 
 def propose(
-    inputs: TickInputs, controller: Controller, search_ne_m_s: tuple[float, float] | None
+    inputs: TickInputs,
+    controller: Controller,
+    search_ne_m_s: tuple[float, float] | None,
+    new_detection: bool = True,
 ) -> VelocitySetpoint | None:
     """The setpoint the mission would like; the supervisor has the last word (it also pauses
     the descent while the boat is off-centre or the detection is old).
 
     With the boat in view: the controller's horizontal velocity and the constant descent rate.
-    Without it: the search pattern at the search height, or None (the supervisor's lost-target
-    logic then stops and climbs).
+    The controller is given each detection once (``new_detection``), as training gives it one
+    per step; on a tick without a new one it gets None and bridges the gap itself (its
+    observation builder's ``max_missed``: it holds the last command). Without the boat in view:
+    the search pattern at the search height, or None (the supervisor's lost-target logic then
+    stops and climbs).
     """
     cfg, snap, det = inputs.cfg, inputs.snapshot, inputs.detection
     heading = snap.heading_deg if snap.heading_deg is not None else math.nan
@@ -101,7 +107,7 @@ def propose(
         down = toward_height(snap, inputs.safety)
         return VelocitySetpoint(search_ne_m_s[0], search_ne_m_s[1], down, heading)
     try:
-        hv = controller.act(det, snap.height_m)
+        hv = controller.act(det if new_detection else None, snap.height_m)
     except ModelOutputError as e:
         # Not a crash: a non-finite proposal is the supervisor's NaN guard's input (STOP this
         # tick, HOLD when it repeats).

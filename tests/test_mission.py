@@ -288,3 +288,28 @@ def test_the_tracker_lands_on_the_deck_of_a_static_and_a_moving_boat(
     if speed_m_s > 0:
         fast = [t for t in moving if math.hypot(t["setpoint"][0], t["setpoint"][1]) > 0.4]
         assert fast, "the vehicle rode along with the boat (feed-forward)"
+
+
+class _Feeds(_Counting):
+    """...and recording what each call was given."""
+
+    def __init__(self, inner: Any) -> None:
+        super().__init__(inner)
+        self.given: list[Any] = []
+
+    def act(self, detection: Any, height_m: float | None) -> Any:
+        self.given.append(detection)
+        return self.inner.act(detection, height_m)
+
+
+def test_each_detection_reaches_the_controller_once_as_in_training(tmp_path: Path) -> None:
+    """Training gives the policy one detection per step; the mission used to give it the same
+    detection on every tick while it was fresh (so it never saw a dropout)."""
+    cfg = load_config(None)
+    built, _, _ = build_parts(cfg)
+    spy = _Feeds(built)
+    result, _, _, _ = fly(tmp_path, controller=spy)
+    assert result.outcome == Outcome.LANDED, result.reason
+    given = [d for d in spy.given if d is not None]
+    assert len({id(d) for d in given}) == len(given), "no detection given twice"
+    assert None in spy.given, "ticks without a new frame are dropouts for the controller"
