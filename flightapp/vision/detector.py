@@ -22,13 +22,19 @@ and the numbers are in docs/DETECTOR.md):
 The first frame has no previous one: step 3 is skipped and the detection's confidence lowered.
 Bad frames raise ``BadFrame`` (a ``ValueError`` naming what is wrong); frames without contrast
 (black, saturated, fog) give ``None``; ``last_trace.reason`` says why there is no detection.
+
+That is ``ClassicDetector``. ``BoatDetector`` (what the app builds from the config's
+``detector`` section) runs the detector that ``DetectorParams.kind`` names: ``classic`` (this
+one), ``water_model`` (``water_detector.WaterModelDetector``, which needs no paint colour) or
+``hybrid`` (``water_detector.HybridDetector``: this one where it finds the paint, else the water
+model); ``make_detector`` returns the chosen one itself.
 """
 
 from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
-from typing import cast
+from typing import Protocol, cast
 
 import cv2
 import numpy as np
@@ -41,7 +47,15 @@ from flightapp.vision.detector_params import DetectorParams
 from flightapp.vision.flow import GlintFlow
 from flightapp.vision.stages import U8, BadFrame, Candidate
 
-__all__ = ["STAGES", "BadFrame", "BoatDetector", "DetectorParams", "DetectorTrace"]
+__all__ = [
+    "STAGES",
+    "BadFrame",
+    "BoatDetector",
+    "ClassicDetector",
+    "DetectorParams",
+    "DetectorTrace",
+    "make_detector",
+]
 
 STAGES = ("grey", "blur", "flow", "mask", "morphology", "contours", "centre")
 """The timed stages, in order (``DetectorTrace.times_s``)."""
@@ -74,7 +88,7 @@ class DetectorTrace:
     times_s: dict[str, float] = field(default_factory=dict)
 
 
-class BoatDetector:
+class ClassicDetector:
     """Keeps the previous grey frame for the change stage. Not thread-safe."""
 
     def __init__(self, params: DetectorParams | None = None) -> None:
@@ -248,3 +262,47 @@ class BoatDetector:
             image_h_px=g.full_h_px,
             outline_px=outline,
         )
+
+
+class _Detects(Protocol):
+    last_trace: DetectorTrace
+
+    def reset(self) -> None: ...
+
+    def detect(self, image: np.ndarray) -> Detection | None: ...
+
+
+def make_detector(params: DetectorParams | None = None) -> ClassicDetector | _Detects:
+    """The detector that ``params.kind`` names (``classic``, ``water_model`` or ``hybrid``)."""
+    params = params or DetectorParams()
+    if params.kind == "water_model":
+        from flightapp.vision.water_detector import WaterModelDetector
+
+        return WaterModelDetector()
+    if params.kind == "hybrid":
+        from flightapp.vision.water_detector import HybridDetector
+
+        return HybridDetector(params)
+    return ClassicDetector(params)
+
+
+class BoatDetector:
+    """The app's detector: the one ``params.kind`` names, behind one interface (``detect``,
+    ``reset``, ``last_trace``, ``params``; ``impl`` is the detector itself)."""
+
+    def __init__(self, params: DetectorParams | None = None) -> None:
+        self.params = params or DetectorParams()
+        self.impl = make_detector(self.params)
+
+    @property
+    def last_trace(self) -> DetectorTrace:
+        return self.impl.last_trace
+
+    def reset(self) -> None:
+        """Forget the previous frame (after a gap in the stream or a new camera)."""
+        self.impl.reset()
+
+    def detect(self, image: np.ndarray) -> Detection | None:
+        """The boat in ``image`` (H×W×3 BGR uint8), or None; ``BadFrame`` for a frame of the
+        wrong type or shape."""
+        return self.impl.detect(image)

@@ -39,12 +39,26 @@ def _span(low: float, high: float, *, optional: bool = False) -> dict[str, Any]:
 
 _FLAG: dict[str, Any] = {"kind": "flag"}
 
+DETECTOR_KINDS = ("classic", "water_model", "hybrid")
+"""``DetectorParams.kind``: which detector ``BoatDetector`` runs (docs/DETECTOR.md)."""
+
+
+def _choice(options: tuple[str, ...]) -> dict[str, Any]:
+    return {"kind": "choice", "options": options}
+
 
 @dataclass(frozen=True)
 class DetectorParams:
     """Detector settings (tuned on the benchmark's tuning seeds; see docs/DETECTOR.md). Sizes
     are in working pixels (``work_width_px`` wide) unless the name says ``full``."""
 
+    kind: str = field(default="classic", metadata=_choice(DETECTOR_KINDS))
+    """Which detector runs: ``classic``, the paper's pipeline with the reflections as the water
+    model and the deck's paint (the fields below), or ``water_model``, the appearance-agnostic
+    detector (``flightapp/vision/water_detector.py``: no paint colour; its own settings, the
+    fields below do not apply), or ``hybrid``: the classic detector's answer when it found the
+    paint, else the water model's, else the classic one's. Bounds: one of those names
+    (docs/DETECTOR.md, "An appearance-agnostic detector", says what each measures)."""
     work_width_px: int = field(default=320, metadata=_whole(32, 4096))
     """Width the frame is processed at: half of 640 quarters the work; offsets stay full-frame.
     Bounds: below 32 the smallest boat (600 full-frame px at 640) is under 2 working pixels;
@@ -179,6 +193,10 @@ def _in(value: float, low: float, high: float, low_open: bool = False) -> bool:
 def _checked(name: str, value: object, bound: Any) -> object:
     """``value`` normalised (int → float, list → tuple), or ``DetectorParamsError``."""
     kind = bound["kind"]
+    if kind == "choice":
+        if not isinstance(value, str) or value not in bound["options"]:
+            raise DetectorParamsError(name, value, "one of " + ", ".join(bound["options"]))
+        return value
     if kind == "flag":
         if not isinstance(value, bool):
             raise DetectorParamsError(name, value, "true or false")

@@ -1,0 +1,278 @@
+"""The appearance-agnostic boat detector: whatever departs from a robust model of the water and
+looks most like a boat (no paint colour, no hull colour, one frame at a time).
+
+Per frame (docs/DETECTOR.md, "An appearance-agnostic detector"):
+
+1. downscale to ``work_width_px`` (area average) and convert to YCrCb;
+2. the water model and its departures (``water_model.py``: cell medians and MADs, background
+   cells, bright / dark / chroma departures, shadows and dense glints taken out, opening and
+   closing);
+3. candidates (``water_candidates.py``): the largest regions, ragged ones split, close pieces
+   joined, each measured;
+4. each candidate's **score** is a linear sum of its measurements (``SCORE_WEIGHTS``, a logistic
+   regression fitted on the tuning frames: the score is the log-odds that the region is the
+   boat); the best candidate is the boat if its score is at least ``min_score``;
+5. its centre is the centre of the region's minimum-area rectangle (a hull is symmetric about
+   the middle of its length; the area centroid is pulled aft by a pointed bow), reported as
+   offsets from the image centre in full-frame pixels. The confidence is the logistic of the
+   score.
+
+No frame differencing (so no ego-motion to undo, and stills work as well as video). Bad frames
+raise ``BadFrame`` like ``BoatDetector``; ``last_trace`` is a ``DetectorTrace`` (the overlay and
+the replay CSV read it), ``last_regions`` the scored candidates.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from typing import cast
+
+import cv2
+import numpy as np
+
+from flightapp.vision.detection import Detection
+from flightapp.vision.detector import ClassicDetector, DetectorParams, DetectorTrace
+from flightapp.vision.stages import U8, BadFrame, Candidate
+from flightapp.vision.water_candidates import Planes, Region, candidates
+from flightapp.vision.water_model import K3, WaterModel, WaterParams, departures, water_model
+
+__all__ = [
+    "SCORE_WEIGHTS",
+    "WATER_STAGES",
+    "HybridDetector",
+    "WaterDetectorParams",
+    "WaterModelDetector",
+]
+
+WATER_STAGES = ("resize", "model", "departures", "candidates", "score")
+"""The timed stages, in order (``DetectorTrace.times_s``)."""
+
+SCORE_WEIGHTS: dict[str, float] = {
+    "bias": 0.392,
+    "log_area": 1.128,
+    "solidity": -0.616,
+    "log_aspect": -1.069,
+    "round": -6.590,
+    "thin": -19.630,
+    "rectangularity": 7.168,
+    "clipped": -1.835,
+    "bright": -1.955,
+    "dark": -2.101,
+    "chroma": 1.198,
+    "edge": 0.121,
+    "crisp": -0.203,
+    "texture": -0.029,
+    "contrast": -0.016,
+    "border": 1.286,
+    "shore": -8.048,
+    "glint_field": 1.718,
+    "fill": 1.817,
+    "huge": 3.357,
+    "glitter": -3.899,
+    "dominance": 0.240,
+    "peers": -0.311,
+    "borders": -1.405,
+    "multi_side": 0.504,
+    "span": 2.958,
+}
+"""Weight of each term of the score (``_terms``; ``bias`` is the constant): a logistic regression
+(L2 1.0 on standardised terms) fitted on every candidate of the tuning frames, a candidate being
+the boat when its centre is on the hull and it covers at least 40 % of it. Tuning frames:
+randomised renders from seeds 600000, 610000, 620000 (20 per family and 40-100 boat-free
+each), 150 randomised with the boat at the image's edges (630000), 180 of the original look
+(seeds 1000), and the real development photographs whose name hashes even (weight 3)."""
+
+
+@dataclass(frozen=True)
+class WaterDetectorParams:
+    water: WaterParams = field(default_factory=WaterParams)
+    min_area_full_px: float = 40.0
+    """Smallest boat, full-frame pixels (a 5 m boat 100 m away through this lens: 0.6 % of the
+    flight's 2-20 m, so only the real photographs from far away need it this small)."""
+    max_regions: int = 8
+    """Regions measured per frame, largest first."""
+    min_score: float = 0.0
+    """The best candidate is the boat when its log-odds are at least this (0: even odds)."""
+
+
+def _terms(f: dict[str, float]) -> dict[str, float]:
+    """The score's terms: the measurements and a few hinges of them."""
+    t = dict(f)
+    t["round"] = max(0.0, math.log(1.6) - f["log_aspect"])  # buoys, foam: aspect under 1.6
+    t["thin"] = max(0.0, f["log_aspect"] - 1.6)  # wakes, surf, piers: aspect over 5
+    t["huge"] = max(0.0, f["log_area"] - math.log(0.3))  # over 30 % of the frame
+    t["glitter"] = f["glint_field"] * f["bright"]
+    t["multi_side"] = max(0.0, f["borders"] - 1.0)
+    return t
+
+
+def score(features: dict[str, float]) -> float:
+    t = _terms(features)
+    return SCORE_WEIGHTS["bias"] + sum(w * t[k] for k, w in SCORE_WEIGHTS.items() if k != "bias")
+
+
+def _checked(image: object) -> U8:
+    if not isinstance(image, np.ndarray):
+        raise BadFrame(f"expected a numpy image, got {type(image).__name__}")
+    if image.dtype != np.uint8:
+        raise BadFrame(f"expected uint8 pixels, got {image.dtype}")
+    if image.ndim == 3 and image.shape[2] == 1:
+        image = image[:, :, 0]
+    if not (image.ndim == 2 or (image.ndim == 3 and image.shape[2] in (3, 4))):
+        raise BadFrame(f"expected an H×W×3 BGR or H×W grey image, got shape {image.shape}")
+    if image.shape[0] < 16 or image.shape[1] < 16:
+        raise BadFrame(f"image too small: {image.shape[1]}×{image.shape[0]}")
+    return cast(U8, image)
+
+
+def _as_candidate(r: Region) -> Candidate:
+    f = r.features
+    return Candidate(
+        r.contour,
+        r.area_px,
+        f["solidity"],
+        r.touches_border,
+        f["rectangularity"],
+        f["fill"],
+        f["texture"],
+        f["clipped"],
+    )
+
+
+class WaterModelDetector:
+    """No state between frames (``reset`` is there for the same interface). Not thread-safe."""
+
+    def __init__(self, params: WaterDetectorParams | None = None) -> None:
+        self.params = params or WaterDetectorParams()
+        self.last_trace = DetectorTrace()
+        self.last_regions: list[Region] = []
+        self.last_model: WaterModel | None = None
+
+    def reset(self) -> None:
+        """Nothing to forget: each frame is detected on its own."""
+
+    def detect(self, image: np.ndarray) -> Detection | None:
+        """The boat in ``image`` (H×W×3 BGR uint8; grey works, without chroma), or None."""
+        p, wp = self.params, self.params.water
+        tr = DetectorTrace()
+        self.last_trace = tr
+        clock = time.perf_counter
+        t = [clock()]
+        img = _checked(image)
+        if img.ndim == 2:
+            img = cast(U8, cv2.cvtColor(img, cv2.COLOR_GRAY2BGR))
+        elif img.shape[2] == 4:
+            img = cast(U8, cv2.cvtColor(img, cv2.COLOR_BGRA2BGR))
+        full_h, full_w = img.shape[:2]
+        work_w = min(wp.work_width_px, full_w)
+        s = full_w / work_w
+        if work_w < full_w:
+            size = (work_w, max(16, round(full_h / s)))
+            img = cast(U8, cv2.resize(img, size, interpolation=cv2.INTER_AREA))
+        ycc = cast(U8, cv2.cvtColor(img, cv2.COLOR_BGR2YCrCb))
+        tr.scale = s
+        t.append(clock())
+        model = water_model(ycc, wp)
+        self.last_model = model
+        t.append(clock())
+        dep = departures(ycc, model, wp)
+        luma = np.ascontiguousarray(ycc[:, :, 0])
+        tr.grey, tr.mask, tr.cleaned, tr.bright = luma, dep.raw, dep.cleaned, dep.bright
+        t.append(clock())
+        planes = Planes(
+            luma,
+            cast(U8, cv2.morphologyEx(luma, cv2.MORPH_GRADIENT, K3)),
+            cast(U8, cv2.absdiff(luma, model.background[:, :, 0])),
+            cast(U8, cv2.threshold(luma, 249, 255, cv2.THRESH_BINARY)[1]),
+            float(model.spread[0]),
+            dep,
+        )
+        regions = candidates(planes, p.min_area_full_px / (s * s), p.max_regions)
+        t.append(clock())
+        for r in regions:
+            r.score = score(r.features)
+        self.last_regions = regions
+        tr.candidates = [_as_candidate(r) for r in regions]
+        best = max(regions, key=lambda r: r.score, default=None)
+        det = None
+        if best is None:
+            tr.reason = "nothing departs from the water"
+        elif best.score < p.min_score:
+            tr.reason = f"no candidate looks like a boat (best log-odds {best.score:.1f})"
+        else:
+            tr.chosen = tr.candidates[regions.index(best)]
+            u, v = best.centre
+            tr.centre_work_px = (u, v)
+            full_u, full_v = (u + 0.5) * s, (v + 0.5) * s
+            outline = np.round((best.contour.reshape(-1, 2) + 0.5) * s - 0.5).astype(np.int32)
+            det = Detection(
+                dx_px=full_u - full_w / 2,
+                dy_px=full_v - full_h / 2,
+                area_px=best.area_px * s * s,
+                confidence=1.0 / (1.0 + math.exp(-best.score)),
+                image_w_px=full_w,
+                image_h_px=full_h,
+                outline_px=outline,
+            )
+        t.append(clock())
+        tr.times_s = dict(zip(WATER_STAGES, np.diff(t).tolist(), strict=True))
+        return det
+
+
+class HybridDetector:
+    """Both detectors on every frame; the classic one's answer where it found the deck's paint
+    on the boat that the water model found, or found the paint and the water model nothing (the
+    paint's centre is the more precise); the water model's answer otherwise. "On the boat": the
+    paint's centre inside the water model's region. The classic detector's answers without the
+    paint are not used (on randomised scenes they are mostly on the water). ``last_trace`` is
+    the trace of the detector whose answer was taken; ``last_source`` names it (``paint``,
+    ``water_model`` or ``none``). When the water model found nothing, the paint must lie on one
+    of its candidates scoring at least ``AGREE_SCORE`` (an orange buoy or another boat's deck
+    seldom does)."""
+
+    def __init__(
+        self, classic: DetectorParams | None = None, water: WaterDetectorParams | None = None
+    ) -> None:
+        self.classic = ClassicDetector(classic)
+        self.water = WaterModelDetector(water)
+        self.last_trace = DetectorTrace()
+        self.last_source = "none"
+
+    def reset(self) -> None:
+        self.classic.reset()
+        self.water.reset()
+
+    def detect(self, image: np.ndarray) -> Detection | None:
+        old = self.classic.detect(image)
+        new = self.water.detect(image)
+        paint = old is not None and self.classic.last_trace.paint is not None
+        if old is not None and paint and self._agrees(old, new):
+            self.last_trace, self.last_source = self.classic.last_trace, "paint"
+            return old
+        self.last_trace = self.water.last_trace
+        self.last_source = "water_model" if new is not None else "none"
+        return new
+
+    def _agrees(self, paint: Detection, found: Detection | None) -> bool:
+        """The paint is on the water model's boat: within 0.6 of its length of its centre, or,
+        when it found none, inside one of its candidates scoring at least ``AGREE_SCORE``."""
+        u, v = paint.image_w_px / 2 + paint.dx_px, paint.image_h_px / 2 + paint.dy_px
+        if found is not None:
+            if found.outline_px is None:
+                return False
+            (_, _), (w, h), _ = cv2.minAreaRect(found.outline_px.astype(np.float32))
+            return math.hypot(paint.dx_px - found.dx_px, paint.dy_px - found.dy_px) <= 0.6 * max(
+                w, h
+            )
+        s = self.water.last_trace.scale
+        for r in self.water.last_regions:
+            c = ((r.contour.astype(np.float32) + 0.5) * s).reshape(-1, 1, 2)
+            if r.score >= AGREE_SCORE and cv2.pointPolygonTest(c, (u, v), False) >= 0:
+                return True
+        return False
+
+
+AGREE_SCORE = -6.0
+"""``HybridDetector``: a water-model candidate this likely (log-odds) confirms the paint."""
