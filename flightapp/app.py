@@ -126,17 +126,19 @@ async def _run_cancellable(mission: Mission) -> MissionResult:
     task = asyncio.current_task()
     loop = asyncio.get_running_loop()
     run = asyncio.ensure_future(mission.run())
-    stopping = False
 
     def on_signal(signum: int) -> None:
-        # The first signal starts the shielded safe-state handover; a second (``timeout`` and
-        # systemd send SIGTERM twice) must not cut it short, so it is only logged.
-        nonlocal stopping
-        if stopping:
+        # A signal cancels the mission, whose handler starts the shielded safe state. A second
+        # one (``timeout`` and systemd send SIGTERM twice) must not cut that short, so once it
+        # has started a signal is only logged; before that it cancels again (a cancellation can
+        # be lost inside a library call, and a stop request must never be).
+        if mission.safe_state_started or run.done():
             log.warning("signal %d again: still handing the vehicle over", signum)
             return
-        stopping = True
         run.cancel()
+
+    def after_run(signum: int) -> None:
+        log.warning("signal %d: the flight is over, finishing the log", signum)
 
     for sig in (signal.SIGINT, signal.SIGTERM):
         loop.add_signal_handler(sig, on_signal, sig)
@@ -147,8 +149,10 @@ async def _run_cancellable(mission: Mission) -> MissionResult:
             raise
         return mission.result
     finally:
+        # Not the default handlers yet: a late signal would kill the process before the
+        # summary is written (seen: a second SIGTERM 0.4 s after the first, exit -15).
         for sig in (signal.SIGINT, signal.SIGTERM):
-            loop.remove_signal_handler(sig)
+            loop.add_signal_handler(sig, after_run, sig)
 
 
 def summary_of(result: MissionResult, directory: Path) -> dict[str, Any]:

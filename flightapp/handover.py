@@ -88,7 +88,8 @@ class Handover:
         self.event("safe_state", action=decision.action.value, reason=reason)
         task = asyncio.ensure_future(self._carry_out_shutdown(decision))
         with contextlib.suppress(Exception, asyncio.CancelledError):
-            await asyncio.wait_for(asyncio.shield(task), SAFE_STATE_TIMEOUT_S)
+            async with asyncio.timeout(SAFE_STATE_TIMEOUT_S):
+                await asyncio.shield(task)
 
     async def _carry_out_shutdown(self, d: SafetyDecision) -> None:
         if d.action == SafetyAction.RELEASE:

@@ -59,6 +59,8 @@ from flightapp.ticklog import TickLog
 
 log = logging.getLogger("flightapp.mission")
 
+FINGERPRINT_STEP = 8
+"""Every 8th pixel each way (4,800 of 640×480) tells a repeated frame from a new one."""
 ABORT_WAIT_S = 300.0
 """After an abort, how long to watch the autopilot's return/land before giving up watching."""
 
@@ -133,6 +135,10 @@ class Mission:
         self._home_ned: tuple[float, float, float] = (0.0, 0.0, 0.0)
         """The local position where the vehicle armed: positions and heights are from here."""
         self._last_frame_seq = -1
+        self._frame_fingerprint: int | None = None
+        self._frame_changed_t = -math.inf
+        """Capture time of the newest frame whose pixels differed from the one before."""
+        self._frozen_logged = False
         self._detection: Any = None
         self._detection_t: float | None = None
         self._detection_seq: int | None = None
@@ -148,6 +154,8 @@ class Mission:
         self._tracked_seq: int | None = None
         """The last frame whose detection the tracker was given (each is given once)."""
         """The supervisor's attempt the controller's history belongs to."""
+        self.safe_state_started = False
+        """The shutdown's safe state has begun (a further stop signal must not interrupt it)."""
         self.fix_params = False
         """``flightapp check --fix``: set the recommended failsafe parameters before judging."""
 
@@ -284,7 +292,7 @@ class Mission:
                     self._fed_seq = self._detection_seq
                 proposal = propose(inputs, self.controller, search, new)
         frame = self.camera.latest()
-        frame_age = None if frame is None else now - frame.capture_monotonic_s
+        frame_age = None if frame is None else now - self._frame_changed_t
         decision = self.supervisor.decide(
             snap,
             proposal,
@@ -340,6 +348,19 @@ class Mission:
         if frame is None or frame.seq == self._last_frame_seq:
             return
         self._last_frame_seq = frame.seq
+        # A frozen camera (or a relay repeating its last image under fresh stamps) sends the same
+        # pixels again: that frame is not news. A real sensor's noise changes every frame. The
+        # camera's age is then counted from the last frame that changed, so the supervisor's
+        # camera and lost-target rules see the freeze (fault campaign: a frozen image with fresh
+        # stamps was flown on for 3.8 m of descent, 0.9 m off the deck; docs/RELIABILITY.md).
+        fingerprint = hash(frame.image[::FINGERPRINT_STEP, ::FINGERPRINT_STEP].tobytes())
+        if fingerprint == self._frame_fingerprint:
+            if not self._frozen_logged:
+                self._frozen_logged = True
+                self._event("warning", text="camera frames identical: frozen? not steering on them")
+            return
+        self._frame_fingerprint, self._frozen_logged = fingerprint, False
+        self._frame_changed_t = frame.capture_monotonic_s
         # The detector is plain synchronous code; a worker thread keeps the loop responsive.
         det = await self._offload(self.detector.detect, frame.image)
         if det is not None:
@@ -405,6 +426,7 @@ class Mission:
     async def _shielded_safe_state(self, reason: str) -> None:
         """Ctrl-C / SIGTERM / an error: the supervisor's safe state (``Handover``); nothing to
         do before take-off or once disarmed."""
+        self.safe_state_started = True
         if self.phase in (Phase.PREFLIGHT, Phase.ARM, Phase.DISARMED):
             return
         await self._handover.shielded_safe_state(reason)

@@ -288,8 +288,13 @@ class MavsdkVehicle:
 
     # -- actions --------------------------------------------------------------------------------
     async def _command(self, what: str, call: Callable[[], Awaitable[T]]) -> T:
+        # asyncio.timeout, not wait_for: on Python 3.11 wait_for drops a cancellation that
+        # arrives as the call completes (CPython gh-86296), and the mission's stop signal is a
+        # cancellation of the task sending a setpoint at 20 Hz (seen: 2 of 30 SIGTERMs ignored,
+        # docs/RELIABILITY.md).
         try:
-            return await asyncio.wait_for(call(), self.settings.command_timeout_s)
+            async with asyncio.timeout(self.settings.command_timeout_s):
+                return await call()
         except (ActionError, OffboardError, ParamError) as e:
             raise CommandFailed(f"{what}: {e}") from e
         except TimeoutError as e:
@@ -364,7 +369,8 @@ class MavsdkVehicle:
         async def read(name: str, kind: type) -> float | int | None:
             get = self.param.get_param_int if kind is int else self.param.get_param_float
             try:
-                return await asyncio.wait_for(get(name), 5.0)  # MAVSDK times out after 3 s
+                async with asyncio.timeout(5.0):  # MAVSDK itself times out after 3 s
+                    return await get(name)
             except (ParamError, TimeoutError) as e:
                 log.warning("cannot read parameter %s: %s", name, e)
                 return None

@@ -313,3 +313,32 @@ def test_each_detection_reaches_the_controller_once_as_in_training(tmp_path: Pat
     given = [d for d in spy.given if d is not None]
     assert len({id(d) for d in given}) == len(given), "no detection given twice"
     assert None in spy.given, "ticks without a new frame are dropouts for the controller"
+
+
+def test_a_frozen_camera_with_fresh_stamps_is_not_flown_on(tmp_path: Path) -> None:
+    """A camera (or relay) repeating its last image under new sequence numbers and stamps: the
+    mission counts the camera's age from the last frame that changed, so the supervisor's
+    camera rule climbs instead of descending on a picture of the past."""
+    freeze_at_s = 9.0
+
+    def during(vehicle: InProcessVehicle, camera: InProcessCamera, mission: Mission) -> None:
+        render = camera._renderer.render
+        frozen: list[Any] = []
+
+        def maybe_frozen(inputs: Any) -> Any:
+            if vehicle.world.t_s < freeze_at_s:
+                return render(inputs)
+            if not frozen:
+                frozen.append(render(inputs))
+            return frozen[0]
+
+        camera._renderer.render = maybe_frozen  # type: ignore[method-assign]
+
+    _, world, _, logdir = fly(tmp_path, during=during, config={"mission.flight_timeout_s": 60.0})
+    ticks = read_jsonl(logdir / "ticks.jsonl")
+    late = [t for t in ticks if t["t"] > freeze_at_s + 3.0 and t["setpoint"]]
+    assert late and all(t["setpoint"][2] <= 0.0 for t in late), "no descent on a frozen image"
+    assert any(t["rule"] == "camera" for t in ticks), "the camera rule saw the freeze"
+    events = read_jsonl(logdir / "events.jsonl")
+    assert any("frozen" in str(e.get("text", "")) for e in events)
+    assert classify(world) != "ditched"

@@ -4,6 +4,7 @@ at once, and never again in this flight."""
 from __future__ import annotations
 
 from flightapp.safety.testing import Harness
+from flightapp.safety.touchdown import DISARM_CONFIRM_S
 from flightapp.safety.types import Phase, Rule, SafetyAction
 
 A = SafetyAction
@@ -76,8 +77,21 @@ def test_a_disarm_in_the_air_by_someone_else_releases() -> None:
     h = Harness()
     h.tick()
     h.vehicle(armed=False)
-    d = h.tick()
+    assert h.tick().action == A.CONTINUE, "not yet: it must hold for DISARM_CONFIRM_S"
+    d = h.run_until(lambda d: d.action != A.CONTINUE, timeout_s=DISARM_CONFIRM_S + 0.2)
     assert d.action == A.RELEASE and d.rule == Rule.TOUCHDOWN and "disarmed in the air" in d.reason
+
+
+def test_an_armed_state_that_flickers_is_not_a_disarm() -> None:
+    """Two vehicles with one system id: their heartbeats alternate armed and disarmed."""
+    h = Harness()
+    h.tick()
+    for _ in range(10):
+        h.vehicle(armed=False)
+        h.run(0.5)
+        h.vehicle(armed=True)
+        h.run(0.5)
+    assert {d.action for d in h.decisions} == {A.CONTINUE}
 
 
 def test_the_mode_of_our_own_handover_is_ours_even_if_the_mission_still_expects_offboard() -> None:

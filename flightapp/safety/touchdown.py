@@ -12,7 +12,10 @@ means::
     FLYING ──disarmed in the air──► DISARMED_BY_OTHER (RELEASE) terminal
 
 In GROUND and TAKEOFF, being landed while armed is normal and is not judged. One supervisor per
-flight: once disarmed, it stays disarmed.
+flight: once disarmed, it stays disarmed. "Disarmed" must hold for ``DISARM_CONFIRM_S`` first: a
+second vehicle with our vehicle's system id (MAVSDK merges the two) makes the armed state
+flicker, and its first "disarmed" heartbeat must not end the flight (fault campaign, flight 75:
+a RELEASE 0.2 s after the second vehicle appeared, ours left hovering; docs/RELIABILITY.md).
 """
 
 from __future__ import annotations
@@ -21,6 +24,10 @@ from enum import StrEnum
 
 from flightapp.safety.config import SafetyConfig
 from flightapp.safety.types import Rule, SafetyAction, Verdict
+
+DISARM_CONFIRM_S = 1.5
+"""Disarmed this long before it counts: longer than two 1 Hz heartbeats' interleaving, and
+``telemetry.FLIP_WINDOW_S``, which flags the flicker as a conflict meanwhile."""
 
 
 class TouchdownState(StrEnum):
@@ -42,6 +49,7 @@ class TouchdownMonitor:
         self.state = TouchdownState.PREFLIGHT
         self._since = 0.0
         self._why = ""
+        self._disarmed_since: float | None = None
 
     def update(
         self, now: float, armed: bool, landed: bool, over_deck: bool, offboard_phase: bool
@@ -53,7 +61,13 @@ class TouchdownMonitor:
             if armed:
                 self.state = TouchdownState.FLYING
             return
-        if not armed:
+        if armed:
+            self._disarmed_since = None
+        else:
+            if self._disarmed_since is None:
+                self._disarmed_since = now
+            if now - self._disarmed_since < DISARM_CONFIRM_S:
+                return
             if landed:
                 on_deck = s == TouchdownState.TOUCHING or over_deck
                 where = "on the deck" if on_deck else "after landing away from the deck"

@@ -43,9 +43,8 @@ async def _open(
         raise StreamError(f"{url}: only http:// MJPEG URLs are supported here")
     port = parts.port or 80
     try:
-        reader, writer = await asyncio.wait_for(
-            asyncio.open_connection(parts.hostname, port), timeout_s
-        )
+        async with asyncio.timeout(timeout_s):  # not wait_for: it can drop a cancel on 3.11
+            reader, writer = await asyncio.open_connection(parts.hostname, port)
     except (OSError, TimeoutError) as e:
         raise StreamError(f"{url}: cannot connect: {e}") from e
     path = parts.path or "/"
@@ -53,7 +52,8 @@ async def _open(
         path += "?" + parts.query
     writer.write(f"GET {path} HTTP/1.0\r\nHost: {parts.hostname}\r\n\r\n".encode())
     await writer.drain()
-    head = await asyncio.wait_for(reader.readuntil(b"\r\n\r\n"), timeout_s)
+    async with asyncio.timeout(timeout_s):
+        head = await reader.readuntil(b"\r\n\r\n")
     status = head.split(b"\r\n", 1)[0]
     if b" 200 " not in status + b" ":
         writer.close()
