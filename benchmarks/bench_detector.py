@@ -7,7 +7,8 @@ One core (OpenCV and BLAS threads set to 1). Scenes come from ``detector_dataset
 held-out report seeds by default (``--split tune`` for the tuning seeds); each is rendered as two
 frames 1/30 s apart and every detector sees both, the second is scored. Printed, as Markdown:
 
-- the headline table: ours (``BoatDetector`` defaults), ours without colour (a grey camera),
+- the headline table: ours (``ClassicDetector`` defaults: the paper's pipeline with the
+  reflections as the water model and the deck's paint), ours without colour (a grey camera),
   ours with the paper's Lucas–Kanade stage on, the paper's pipeline as written (both readings of
   its mask), and the plain threshold baseline, side by side on the same frames: detection rate
   and centre error (median, p95) with the hull fully in view at 2-15 m (the targets), the
@@ -20,13 +21,20 @@ frames 1/30 s apart and every detector sees both, the second is scored. Printed,
 ``--write-error-model`` fits ``flightapp.vision.error_model`` to ours on these frames and writes
 it (default: the shipped ``flightapp/vision/data/detector_error_model.json``).
 
-``--randomise`` scores ours instead on scenes with the renderer's domain randomisation (seeds
-from ``RANDOMISED_SEED``, 500000): ``--n-per-family`` scenes of each boat family with the hull
-fully in view at 2-20 m, and ``--n-free`` boat-free scenes with distractors in view
-(``--original-colours``: the same boats, in the same places, in the original look). Printed:
-recall per family (Wilson 95 % interval), where the other detections landed (a distractor or
-the water), recall by paint, hull colour, brightness, sea state and distractors, and the false
-positives on the boat-free frames.
+``--detectors KEY,...`` picks the rows (``ALL_VARIANTS``: ours, grey, lk, paper, paper-remove,
+threshold, water (``WaterModelDetector``, no paint colour), hybrid (``HybridDetector``); default
+all).
+
+``--randomise`` scores the detectors instead (default ours, water, hybrid) on scenes with the
+renderer's domain randomisation (seeds from ``--seed``, default ``RANDOMISED_SEED``, 500000; a
+scene that cannot be placed is left out): ``--n-per-family`` scenes of each boat family with
+the hull fully in view at 2-20 m, and ``--n-free`` boat-free scenes with distractors in view
+(``--original-colours``: the same boats, in the same places, in the original look). Printed: a
+side-by-side table (recall per family, centre error of the hits, false positives on the
+boat-free frames, time), then per detector: recall per family (Wilson 95 % interval), where
+the other detections landed (a distractor or the water), recall by paint, hull colour,
+brightness, exposure, sea state and distractors, and the false positives on the boat-free
+frames.
 """
 
 from __future__ import annotations
@@ -58,6 +66,7 @@ from detector_dataset import (  # noqa: E402
     TUNE_SEED,
     Scene,
     distractor_mask,
+    randomised_scene,
     randomised_scenes,
     render_scene,
     sample_scenes,
@@ -76,19 +85,29 @@ from detector_scoring import (  # noqa: E402
 from reference_detectors import PaperDetector, ThresholdDetector  # noqa: E402
 
 from flightapp.vision.detection import Detection  # noqa: E402
-from flightapp.vision.detector import STAGES, BoatDetector, DetectorParams  # noqa: E402
+from flightapp.vision.detector import STAGES, ClassicDetector, DetectorParams  # noqa: E402
 from flightapp.vision.error_model import DEFAULT_PATH  # noqa: E402
-from sitl_stub.render_appearance import PAINTS, luminance, sample_appearance  # noqa: E402
+from flightapp.vision.water_detector import (  # noqa: E402
+    WATER_STAGES,
+    HybridDetector,
+    WaterModelDetector,
+)
+from sitl_stub.render_appearance import PAINTS, Family, luminance, sample_appearance  # noqa: E402
 
 Detect = Callable[[np.ndarray], Detection | None]
-VARIANTS: dict[str, Callable[[], object]] = {
-    "ours": lambda: BoatDetector(),
-    "ours, grey only": lambda: BoatDetector(DetectorParams(deck_hue_deg=None)),
-    "ours + LK flow": lambda: BoatDetector(DetectorParams(flow_max_points=120)),
-    "paper (keep mask)": lambda: PaperDetector("keep"),
-    "paper (remove mask)": lambda: PaperDetector("remove"),
-    "threshold baseline": lambda: ThresholdDetector(),
+ALL_VARIANTS: dict[str, tuple[str, Callable[[], object]]] = {
+    "ours": ("ours", lambda: ClassicDetector()),
+    "grey": ("ours, grey only", lambda: ClassicDetector(DetectorParams(deck_hue_deg=None))),
+    "lk": ("ours + LK flow", lambda: ClassicDetector(DetectorParams(flow_max_points=120))),
+    "paper": ("paper (keep mask)", lambda: PaperDetector("keep")),
+    "paper-remove": ("paper (remove mask)", lambda: PaperDetector("remove")),
+    "threshold": ("threshold baseline", lambda: ThresholdDetector()),
+    "water": ("water model", lambda: WaterModelDetector()),
+    "hybrid": ("hybrid (paint, else water model)", lambda: HybridDetector()),
 }
+"""``--detectors`` keys: (the row's name, a new detector)."""
+VARIANTS: dict[str, Callable[[], object]] = {name: make for name, make in ALL_VARIANTS.values()}
+"""The rows of this run (``--detectors`` picks them; every one by default)."""
 FAMILIES = (
     "height",
     "region",
@@ -122,7 +141,8 @@ def run(n_boat: int, n_water: int, seed: int) -> list[Row]:
             t = time.perf_counter()
             det = detect(sample.frames[-1])
             dt = time.perf_counter() - t
-            stages = dict(det_obj.last_trace.times_s) if isinstance(det_obj, BoatDetector) else {}
+            trace = getattr(det_obj, "last_trace", None)
+            stages = dict(trace.times_s) if trace is not None else {}
             results[name] = score(det, sample, dt, stages)
         rows.append(make_row(sample, results, w, h))
         if (i + 1) % 250 == 0:
@@ -190,12 +210,12 @@ def condition_tables(rows: list[Row], names: tuple[str, ...], target: bool) -> s
     return "\n".join(out)
 
 
-def stage_table(rows: list[Row]) -> str:
+def stage_table(rows: list[Row], name: str = "ours", names: tuple[str, ...] = STAGES) -> str:
     out = ["| stage | median ms | p99 ms |", "|---|---:|---:|"]
-    for stg in STAGES:
-        v = np.array([r.results["ours"].stages_s.get(stg, np.nan) for r in rows]) * 1e3
+    for stg in names:
+        v = np.array([r.results[name].stages_s.get(stg, np.nan) for r in rows]) * 1e3
         out.append(f"| {stg} | {np.nanmedian(v):.3f} | {np.nanpercentile(v, 99):.3f} |")
-    tot = np.array([r.results["ours"].time_s for r in rows]) * 1e3
+    tot = np.array([r.results[name].time_s for r in rows]) * 1e3
     out.append(f"| **total** | **{np.median(tot):.2f}** | **{np.percentile(tot, 99):.2f}** |")
     return "\n".join(out)
 
@@ -255,30 +275,99 @@ def plain(scene: Scene) -> Scene:
     return replace(scene, appearance=look)
 
 
-def run_randomised(n_per_family: int, n_free: int, seed: int, original: bool) -> list[RRow]:
+def scenes_from(seed: int, n_per_family: int, n_free: int) -> list[Scene]:
+    """``randomised_scenes`` (the same scenes), but a scene that cannot be placed is left out
+    instead of ending the run (some tuning seeds have no distractor in view)."""
+    try:
+        return randomised_scenes(seed, n_per_family, n_free)
+    except RuntimeError:
+        pass
+    rng = np.random.default_rng(seed)
     out = []
-    scenes = randomised_scenes(seed, n_per_family, n_free)
+    specs = [
+        (f, seed + i * n_per_family + k) for i, f in enumerate(Family) for k in range(n_per_family)
+    ]
+    first_free = seed + len(Family) * n_per_family
+    specs += [(None, first_free + k) for k in range(n_free)]
+    for family, scene_seed in specs:
+        try:
+            out.append(randomised_scene(rng, scene_seed, family, boat=family is not None))
+        except RuntimeError as e:
+            print(f"  left out: {e}", file=sys.stderr)
+    return out
+
+
+def run_randomised(
+    keys: list[str], n_per_family: int, n_free: int, seed: int, original: bool
+) -> dict[str, list[RRow]]:
+    """Every detector in ``keys`` on the same scenes (rendered once)."""
+    out: dict[str, list[RRow]] = {k: [] for k in keys}
+    scenes = scenes_from(seed, n_per_family, n_free)
     if original:
         scenes = [plain(s) for s in scenes if s.boat]
     for i, scene in enumerate(scenes):
         sample = render_scene(scene)
-        det_obj = BoatDetector()
-        for f in sample.frames[:-1]:
-            det_obj.detect(f)
-        t = time.perf_counter()
-        det = det_obj.detect(sample.frames[-1])
-        res = score(det, sample, time.perf_counter() - t, {})
         mask = distractor_mask(scene)
-        where = "none"
-        if det is not None:
-            u, v = int(det.image_w_px / 2 + det.dx_px), int(det.image_h_px / 2 + det.dy_px)
-            on = 0 <= v < mask.shape[0] and 0 <= u < mask.shape[1] and bool(mask[v, u])
-            where = "target" if res.hit else ("distractor" if on else "elsewhere")
         grey = float(cv2.cvtColor(sample.frames[-1], cv2.COLOR_BGR2GRAY).mean())
-        out.append(RRow(scene, res, where, grey, float(mask.mean())))
+        for key in keys:
+            det_obj = ALL_VARIANTS[key][1]()
+            detect: Detect = det_obj.detect  # type: ignore[attr-defined]
+            for f in sample.frames[:-1]:
+                detect(f)
+            t = time.perf_counter()
+            det = detect(sample.frames[-1])
+            res = score(det, sample, time.perf_counter() - t, {})
+            where = "none"
+            if det is not None:
+                u, v = int(det.image_w_px / 2 + det.dx_px), int(det.image_h_px / 2 + det.dy_px)
+                on = 0 <= v < mask.shape[0] and 0 <= u < mask.shape[1] and bool(mask[v, u])
+                where = "target" if res.hit else ("distractor" if on else "elsewhere")
+            out[key].append(RRow(scene, res, where, grey, float(mask.mean())))
         if (i + 1) % 100 == 0:
             print(f"  {i + 1} scenes", file=sys.stderr)
     return out
+
+
+def side_by_side(rows: dict[str, list[RRow]]) -> str:
+    """One line per detector: recall per family and over all, centre error of the hits,
+    false positives on the boat-free frames (all / only a shore and buoys), time."""
+    first = next(iter(rows.values()))
+    fams = list(
+        dict.fromkeys(r.scene.appearance.target.family.value for r in first if r.scene.boat)
+    )
+    head = " | ".join(fams)
+    out = [
+        f"| detector | {head} | all (95 % CI) | err median / p95 px | FP boat-free | "
+        "FP shore/buoys only | ms median / p99 |",
+        "|---|" + "---:|" * (len(fams) + 5),
+    ]
+    for key, rr in rows.items():
+        boat = [r for r in rr if r.scene.boat]
+        free = [r for r in rr if not r.scene.boat]
+        cells = []
+        for fam in fams:
+            g = [r for r in boat if r.scene.appearance.target.family.value == fam]
+            cells.append(pct(sum(r.where == "target" for r in g) / max(len(g), 1)))
+        hits = sum(r.where == "target" for r in boat)
+        errs = [r.res.err_px for r in boat if r.where == "target"]
+        plain_free = [
+            r
+            for r in free
+            if r.scene.appearance
+            and not (r.scene.appearance.second_boat or r.scene.appearance.dock)
+        ]
+        fp = sum(r.res.detected for r in free)
+        fp2 = sum(r.res.detected for r in plain_free)
+        ms = np.array([r.res.time_s for r in rr]) * 1e3
+        err = f"{np.median(errs):.1f} / {np.percentile(errs, 95):.1f}" if errs else "–"
+        out.append(
+            f"| {ALL_VARIANTS[key][0]} | "
+            + " | ".join(cells)
+            + f" | {pct(hits / max(len(boat), 1))} ({wilson(hits, len(boat))}) | {err} | "
+            f"{fp}/{len(free)} ({wilson(fp, len(free))}) | {fp2}/{len(plain_free)} | "
+            f"{np.median(ms):.2f} / {np.percentile(ms, 99):.2f} |"
+        )
+    return "\n".join(out)
 
 
 def _conditions(r: RRow) -> dict[str, str]:
@@ -292,6 +381,9 @@ def _conditions(r: RRow) -> dict[str, str]:
         "hull": "white, light grey" if luminance(a.target.hull_bgr) > 150 else "dark, red, blue",
         "frame mean grey": "<80" if r.grey < 80 else ("80-140" if r.grey < 140 else ">=140"),
         "exposure": "auto" if a.auto_exposure is not None else "fixed",
+        "fixed exposure": "auto"
+        if a.auto_exposure is not None
+        else ("x0.5-0.7" if a.exposure < 0.7 else ("x0.7-1.4" if a.exposure <= 1.4 else "x1.4-2")),
         "sea state": "0-3" if r.scene.sea_state <= 3 else "4-5 (whitecaps)",
         "distractors in frame": "yes" if r.distractors > 0.002 else "no",
     }
@@ -358,7 +450,15 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--aruco-frames", type=int, default=200)
     ap.add_argument("--write-error-model", nargs="?", const=DEFAULT_PATH, type=Path)
     ap.add_argument("--json", type=Path, help="write every frame's results here")
-    ap.add_argument("--randomise", action="store_true", help="ours on randomised scenes")
+    ap.add_argument("--randomise", action="store_true", help="randomised scenes")
+    ap.add_argument(
+        "--detectors",
+        help=f"comma-separated rows, from {', '.join(ALL_VARIANTS)} (default: all; with "
+        "--randomise: ours,water,hybrid)",
+    )
+    ap.add_argument(
+        "--seed", type=int, default=RANDOMISED_SEED, help="with --randomise: the first seed"
+    )
     ap.add_argument("--n-per-family", type=int, default=50)
     ap.add_argument("--n-free", type=int, default=100)
     ap.add_argument(
@@ -367,17 +467,24 @@ def main(argv: list[str] | None = None) -> int:
         help="with --randomise: the same boats in the original colours (a control)",
     )
     args = ap.parse_args(argv)
+    default = "ours,water,hybrid" if args.randomise else ",".join(ALL_VARIANTS)
+    keys = [k.strip() for k in (args.detectors or default).split(",") if k.strip()]
+    if not keys or any(k not in ALL_VARIANTS for k in keys):
+        ap.error(f"--detectors: choose from {', '.join(ALL_VARIANTS)}")
+    VARIANTS.clear()
+    VARIANTS.update({ALL_VARIANTS[k][0]: ALL_VARIANTS[k][1] for k in keys})
     cv2.setNumThreads(1)
     if args.randomise:
         cmd = "benchmarks/bench_detector.py " + " ".join(argv if argv is not None else sys.argv[1:])
-        print(f"## Detector on randomised scenes (seeds from {RANDOMISED_SEED})\n")
+        print(f"## Detectors on randomised scenes (seeds from {args.seed})\n")
         print(f"{datetime.datetime.now(datetime.UTC):%Y-%m-%d %H:%M} UTC; {machine()}.")
         print(f"Command: `.venv/bin/python {cmd.strip()}`\n")
         t0 = time.monotonic()
-        rows = run_randomised(
-            args.n_per_family, args.n_free, RANDOMISED_SEED, args.original_colours
-        )
-        print(randomised_report(rows))
+        by = run_randomised(keys, args.n_per_family, args.n_free, args.seed, args.original_colours)
+        print(side_by_side(by))
+        for key, rows_k in by.items():
+            print(f"\n### {ALL_VARIANTS[key][0]}\n")
+            print(randomised_report(rows_k))
         print(f"\nWall time {time.monotonic() - t0:.0f} s.")
         return 0
     n_boat, n_water = args.n_boat, args.n_water
@@ -391,12 +498,18 @@ def main(argv: list[str] | None = None) -> int:
     t0 = time.monotonic()
     rows = run(n_boat, n_water, seed)
     print(headline(rows))
+    wanted = ("ours", "water model", "hybrid (paint, else water model)", "threshold baseline")
+    names = tuple(n for n in wanted if n in VARIANTS)
     print("\n### Per condition: the targets' frames (hull fully in view, 2-15 m)\n")
-    print(condition_tables(rows, ("ours", "threshold baseline"), target=True))
+    print(condition_tables(rows, names, target=True))
     print("\n### Per condition: every frame with the boat at least partly in view\n")
-    print(condition_tables(rows, ("ours", "threshold baseline"), target=False))
-    print("\n### Time per stage (ours)\n")
-    print(stage_table(rows))
+    print(condition_tables(rows, names, target=False))
+    if "ours" in VARIANTS:
+        print("\n### Time per stage (ours)\n")
+        print(stage_table(rows))
+    if "water model" in VARIANTS:
+        print("\n### Time per stage (water model)\n")
+        print(stage_table(rows, "water model", WATER_STAGES))
     a_med, a_p99, a_found = aruco_times(args.aruco_frames, seed + 7)
     print(
         f"\n`cv2.aruco` (DICT_4X4_50, default parameters) on {args.aruco_frames} rendered "
@@ -406,7 +519,7 @@ def main(argv: list[str] | None = None) -> int:
     print(f"\nWall time {time.monotonic() - t0:.0f} s.")
     if args.json:
         args.json.write_text(json.dumps(as_json(rows)))
-    if args.write_error_model:
+    if args.write_error_model and "ours" in VARIANTS:
         stamp = f"{datetime.datetime.now(datetime.UTC):%Y-%m-%d}"
         source = f"{cmd.strip()} ({stamp}, {len(rows)} frames, {args.split} seeds)"
         model = fit_error_model(rows, "ours", source, np.random.default_rng(seed))

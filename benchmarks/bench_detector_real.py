@@ -13,7 +13,7 @@ Each photograph gives 640x480 frames (the flight camera's size): the whole photo
 letterboxed (``full``), 4:3 crops centred on up to ``--max-boats-per-image`` boats so that the
 boat's box fills 5 %, 15 % and 30 % of the frame (``--fills``), and ``--water-per-image`` crops
 that overlap no labelled box (``water``). Every detector sees each frame **twice**, the same
-pixels both times, and the second call is scored and timed: ``BoatDetector`` compares each frame
+pixels both times, and the second call is scored and timed: ``ClassicDetector`` compares each frame
 with the previous one to find the flickering reflections, and a still photograph has no previous
 frame. Fed once, the detector would skip that stage and lower its confidence (its first-frame
 path); fed twice, nothing has changed, so nothing is masked as reflection and the rest of the
@@ -22,6 +22,9 @@ reflections the photograph does not have. The paper's pipeline (``PaperDetector`
 to nothing on two equal frames: no point moves, so it has no reflections to build its mask from
 (only a corner the tracker happens to lose counts as changed); the row ``paper-still`` is its
 limit with nothing to mask (Canny over the whole frame, the same closing and largest contour).
+``water`` is the appearance-agnostic detector (``WaterModelDetector``: no state between
+frames, so the second call sees the frame as the first did) and ``hybrid`` the classic detector
+where it finds the deck's paint, else the water model (``HybridDetector``).
 
 Printed as Markdown and written to ``--out`` (JSON, keys below) per detector: recall (frames
 with a labelled boat whose detection centre is inside a boat's box), centre error to the nearest
@@ -93,7 +96,8 @@ from reference_detectors import MIN_AREA_FULL_PX, PaperDetector, ThresholdDetect
 
 from flightapp.vision import stages  # noqa: E402
 from flightapp.vision.detection import Detection  # noqa: E402
-from flightapp.vision.detector import BoatDetector, DetectorParams  # noqa: E402
+from flightapp.vision.detector import ClassicDetector, DetectorParams  # noqa: E402
+from flightapp.vision.water_detector import HybridDetector, WaterModelDetector  # noqa: E402
 
 SCHEMA = "flightapp.bench_detector_real/1"
 _NO_PIXELS = np.zeros((1, 1, 3), np.uint8)
@@ -130,14 +134,16 @@ class PaperStillDetector:
 
 
 DETECTORS: dict[str, tuple[str, Callable[[], Detects]]] = {
-    "ours": ("ours (`BoatDetector` defaults)", lambda: BoatDetector()),
+    "ours": ("ours (`ClassicDetector` defaults)", lambda: ClassicDetector()),
     "ours-grey": (
         "ours, grey only (`deck_hue_deg=None`)",
-        lambda: BoatDetector(DetectorParams(deck_hue_deg=None)),
+        lambda: ClassicDetector(DetectorParams(deck_hue_deg=None)),
     ),
     "paper": ("paper as written (`PaperDetector`, keep mask)", lambda: PaperDetector("keep")),
     "paper-still": ("paper, nothing to mask (Canny on the whole frame)", PaperStillDetector),
     "threshold": ("threshold baseline (Otsu + largest contour)", ThresholdDetector),
+    "water": ("water model (`WaterModelDetector`, no paint colour)", WaterModelDetector),
+    "hybrid": ("hybrid (`HybridDetector`: paint, else water model)", HybridDetector),
 }
 
 
