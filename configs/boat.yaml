@@ -47,7 +47,9 @@ mission:
   flight_timeout_s: 600.0         # the whole landing; then return to launch
 
 detector: {}                      # detector parameter overrides, checked at start-up: names,
-                                  # types and bounds in flightapp/vision/detector_params.py
+                                  # types and bounds in flightapp/vision/detector_params.py;
+                                  # kind: hybrid (default: the deck's paint where found, else the
+                                  # paint-free water model) | water_model | classic (DETECTOR.md)
 safety:                           # supervisor thresholds: every key and its reason in docs/SAFETY.md
   search_altitude_m: 10.0         # climb back here after losing the boat (a wider view)
   max_frame_age_s: 0.3            # older frames are never steered on

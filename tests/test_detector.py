@@ -1,6 +1,8 @@
-"""The boat detector on rendered frames (accuracy against the renderer's ground truth) and on
-the frames that go wrong in flight: the first one, exposure steps, a boat half out of the frame,
-open water, and frames that are not images at all."""
+"""The classic boat detector (``ClassicDetector``) on rendered frames (accuracy against the
+renderer's ground truth) and on the frames that go wrong in flight: the first one, exposure
+steps, a boat half out of the frame, open water, and frames that are not images at all; and the
+app's default detector (``BoatDetector()``, the hybrid) on the same in-view frames. The
+appearance-agnostic detector's own tests are in test_detector_water.py."""
 
 from __future__ import annotations
 
@@ -13,8 +15,9 @@ from types import ModuleType
 import numpy as np
 import pytest
 
-from flightapp.vision.detector import BadFrame, BoatDetector, DetectorParams
+from flightapp.vision.detector import BadFrame, BoatDetector, ClassicDetector, DetectorParams
 from flightapp.vision.overlay import annotate, panels
+from flightapp.vision.water_detector import HybridDetector
 
 
 def _dataset() -> ModuleType:
@@ -31,9 +34,11 @@ ds = _dataset()
 Scene = ds.Scene
 
 
-def run(scene: object, params: DetectorParams | None = None) -> tuple[object, object, BoatDetector]:
+def run(
+    scene: object, params: DetectorParams | None = None
+) -> tuple[object, object, ClassicDetector]:
     sample = ds.render_scene(scene)
-    detector = BoatDetector(params)
+    detector = ClassicDetector(params)
     det = None
     for frame in sample.frames:
         det = detector.detect(frame)
@@ -81,6 +86,26 @@ def test_the_boat_is_found_at_its_deck_centre_in_rendered_frames() -> None:
     assert np.median(errors) <= 2.5, f"centre errors {np.round(errors, 1)}"
 
 
+def test_the_default_detector_is_the_hybrid_and_centres_the_deck_like_the_classic() -> None:
+    """The app's default: the classic detector's paint centre where the water model agrees."""
+    detector = BoatDetector()
+    assert isinstance(detector.impl, HybridDetector)
+    errors = []
+    for scene in IN_VIEW:
+        sample = ds.render_scene(scene)
+        detector.reset()
+        det = None
+        for frame in sample.frames:
+            det = detector.detect(frame)
+        errors.append(error_px(sample, det) if det is not None else math.inf)
+    assert sum(e < 10 for e in errors) >= len(IN_VIEW) - 1, np.round(errors, 1)
+    assert np.median(errors) <= 2.5, np.round(errors, 1)
+    for scene in WATER:
+        sample = ds.render_scene(scene)
+        detector.reset()
+        assert all(detector.detect(f) is None for f in sample.frames[-1:]), scene
+
+
 def test_open_water_gives_no_boat() -> None:
     for scene in WATER:
         _, det, detector = run(scene)
@@ -98,7 +123,7 @@ def test_without_colour_the_grey_deck_still_centres_the_boat() -> None:
 
 def test_the_first_frame_is_a_fallback_with_less_confidence() -> None:
     sample = ds.render_scene(IN_VIEW[2])
-    detector = BoatDetector()
+    detector = ClassicDetector()
     first = detector.detect(sample.frames[0])
     second = detector.detect(sample.frames[1])
     assert first is not None and second is not None
@@ -126,7 +151,7 @@ def test_a_boat_half_out_of_the_frame_is_reported_on_its_visible_part() -> None:
 def test_a_grey_camera_image_works_without_the_paint_test() -> None:
     sample = ds.render_scene(IN_VIEW[0])
     grey = [f.mean(axis=2).astype(np.uint8) for f in sample.frames]
-    detector = BoatDetector()
+    detector = ClassicDetector()
     det = None
     for frame in grey:
         det = detector.detect(frame)
@@ -144,13 +169,16 @@ def test_a_grey_camera_image_works_without_the_paint_test() -> None:
 )
 def test_a_frame_that_is_not_an_image_raises_a_clear_error(frame: object) -> None:
     with pytest.raises(BadFrame) as e:
+        ClassicDetector().detect(frame)  # type: ignore[arg-type]
+    with pytest.raises(BadFrame):
         BoatDetector().detect(frame)  # type: ignore[arg-type]
     assert isinstance(e.value, ValueError) and str(e.value)
 
 
 @pytest.mark.parametrize("level", [0, 255, 128])
 def test_a_flat_frame_black_white_or_grey_gives_no_boat(level: int) -> None:
-    detector = BoatDetector()
+    assert BoatDetector().detect(np.full((480, 640, 3), level, np.uint8)) is None
+    detector = ClassicDetector()
     frame = np.full((480, 640, 3), level, np.uint8)
     assert detector.detect(frame) is None and detector.detect(frame) is None
     assert "contrast" in detector.last_trace.reason

@@ -162,7 +162,9 @@ def test_grey_bad_and_flat_frames() -> None:
 
 # -- the config key --------------------------------------------------------------------------------
 def test_kind_selects_the_detector() -> None:
-    assert isinstance(make_detector(DetectorParams()), ClassicDetector)
+    assert DetectorParams().kind == "hybrid"  # the flight default since 2026-12-15
+    assert isinstance(make_detector(DetectorParams()), HybridDetector)
+    assert isinstance(make_detector(DetectorParams(kind="classic")), ClassicDetector)
     assert isinstance(make_detector(DetectorParams(kind="water_model")), WaterModelDetector)
     assert isinstance(make_detector(DetectorParams(kind="hybrid")), HybridDetector)
     assert isinstance(BoatDetector(DetectorParams(kind="water_model")).impl, WaterModelDetector)

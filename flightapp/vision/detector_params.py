@@ -52,13 +52,14 @@ class DetectorParams:
     """Detector settings (tuned on the benchmark's tuning seeds; see docs/DETECTOR.md). Sizes
     are in working pixels (``work_width_px`` wide) unless the name says ``full``."""
 
-    kind: str = field(default="classic", metadata=_choice(DETECTOR_KINDS))
-    """Which detector runs: ``classic``, the paper's pipeline with the reflections as the water
-    model and the deck's paint (the fields below), or ``water_model``, the appearance-agnostic
-    detector (``flightapp/vision/water_detector.py``: no paint colour; its own settings, the
-    fields below do not apply), or ``hybrid``: the classic detector's answer when it found the
-    paint, else the water model's, else the classic one's. Bounds: one of those names
-    (docs/DETECTOR.md, "An appearance-agnostic detector", says what each measures)."""
+    kind: str = field(default="hybrid", metadata=_choice(DETECTOR_KINDS))
+    """Which detector runs: ``hybrid`` (the default), the classic detector's answer where it finds
+    the deck's paint on the boat that the water model finds, else the water model's;
+    ``water_model``, the appearance-agnostic detector alone (no paint colour;
+    ``flightapp/vision/water_detector.py``, its own settings: the fields below do not apply); or
+    ``classic``, the paper's pipeline with the reflections as the water model and the deck's
+    paint (the fields below), the flight default until 2026-12-15. Bounds: one of those names
+    (docs/DETECTOR.md, "An appearance-agnostic detector", has what each measures)."""
     work_width_px: int = field(default=320, metadata=_whole(32, 4096))
     """Width the frame is processed at: half of 640 quarters the work; offsets stay full-frame.
     Bounds: below 32 the smallest boat (600 full-frame px at 640) is under 2 working pixels;

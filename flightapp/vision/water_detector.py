@@ -222,15 +222,14 @@ class WaterModelDetector:
 
 
 class HybridDetector:
-    """Both detectors on every frame; the classic one's answer where it found the deck's paint
+    """Both detectors on every frame. The classic one's answer where it found the deck's paint
     on the boat that the water model found, or found the paint and the water model nothing (the
     paint's centre is the more precise); the water model's answer otherwise. "On the boat": the
-    paint's centre inside the water model's region. The classic detector's answers without the
-    paint are not used (on randomised scenes they are mostly on the water). ``last_trace`` is
-    the trace of the detector whose answer was taken; ``last_source`` names it (``paint``,
-    ``water_model`` or ``none``). When the water model found nothing, the paint must lie on one
-    of its candidates scoring at least ``AGREE_SCORE`` (an orange buoy or another boat's deck
-    seldom does)."""
+    paint's centre inside the water model's region, or within 0.6 of its length of its centre
+    (another boat's deck, or an orange buoy, elsewhere in the frame is refused). The classic
+    detector's answers without the paint are not used (on randomised scenes they are mostly on
+    the water). ``last_trace`` is the trace of the detector whose answer was taken;
+    ``last_source`` names it (``paint``, ``water_model`` or ``none``)."""
 
     def __init__(
         self, classic: DetectorParams | None = None, water: WaterDetectorParams | None = None
@@ -256,23 +255,16 @@ class HybridDetector:
         return new
 
     def _agrees(self, paint: Detection, found: Detection | None) -> bool:
-        """The paint is on the water model's boat: within 0.6 of its length of its centre, or,
-        when it found none, inside one of its candidates scoring at least ``AGREE_SCORE``."""
+        """The paint is on the water model's boat (inside its outline, or within 0.6 of its
+        length of its centre), or the water model found nothing."""
+        if found is None:
+            return True
+        if found.outline_px is None:
+            return False
         u, v = paint.image_w_px / 2 + paint.dx_px, paint.image_h_px / 2 + paint.dy_px
-        if found is not None:
-            if found.outline_px is None:
-                return False
-            (_, _), (w, h), _ = cv2.minAreaRect(found.outline_px.astype(np.float32))
-            return math.hypot(paint.dx_px - found.dx_px, paint.dy_px - found.dy_px) <= 0.6 * max(
-                w, h
-            )
-        s = self.water.last_trace.scale
-        for r in self.water.last_regions:
-            c = ((r.contour.astype(np.float32) + 0.5) * s).reshape(-1, 1, 2)
-            if r.score >= AGREE_SCORE and cv2.pointPolygonTest(c, (u, v), False) >= 0:
-                return True
-        return False
-
-
-AGREE_SCORE = -6.0
-"""``HybridDetector``: a water-model candidate this likely (log-odds) confirms the paint."""
+        outline = found.outline_px.reshape(-1, 1, 2).astype(np.float32)
+        if cv2.pointPolygonTest(outline, (u, v), False) >= 0:
+            return True
+        (_, _), (w, h), _ = cv2.minAreaRect(outline)
+        reach = 0.6 * max(w, h)
+        return math.hypot(paint.dx_px - found.dx_px, paint.dy_px - found.dy_px) <= reach
