@@ -89,8 +89,9 @@ each), 150 randomised with the boat at the image's edges (630000), 180 of the or
 class WaterDetectorParams:
     water: WaterParams = field(default_factory=WaterParams)
     min_area_full_px: float = 40.0
-    """Smallest boat, full-frame pixels (a 5 m boat 100 m away through this lens: 0.6 % of the
-    flight's 2-20 m, so only the real photographs from far away need it this small)."""
+    """Smallest boat, full-frame pixels: a 5 m x 2 m boat about 160 m away through the flight
+    camera (f = 320 px). The flight's 2-20 m never needs it this small; the real photographs
+    taken from far away do."""
     max_regions: int = 8
     """Regions measured per frame, largest first."""
     min_score: float = 0.0
