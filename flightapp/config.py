@@ -157,6 +157,15 @@ class CameraConfig(_Section):
     # Frame age and camera-dead limits are the supervisor's: safety.max_frame_age_s and
     # safety.camera_timeout_s (one key each, in one place).
 
+    @field_validator("source", mode="before")
+    @classmethod
+    def _device_index(cls, value: object) -> object:
+        """``source: 0`` (a device index, as configs/boat.yaml suggests) is the text "0"; a bool
+        is not an index."""
+        if isinstance(value, int) and not isinstance(value, bool) and value >= 0:
+            return str(value)
+        return value
+
     @model_validator(mode="after")
     def _source(self) -> CameraConfig:
         src = self.source

@@ -709,3 +709,12 @@ def test_control_a_good_config_does_connect_so_the_listener_would_notice(tmp_pat
         assert received(listener, 0.1), out.stderr  # queued while it was connecting
     assert out.returncode == 1 and "no autopilot" in out.stderr, out.stderr
     assert (tmp_path / "logs").is_dir()
+
+
+def test_an_unquoted_device_index_is_a_camera_source_but_a_bool_is_not() -> None:
+    from flightapp.config import load_config
+
+    cfg = load_config(None, {"camera.kind": "device", "camera.source": 0})
+    assert cfg.camera.source == "0"
+    with pytest.raises(ConfigError, match=r"camera\.source"):
+        load_config(None, {"camera.kind": "device", "camera.source": True})
