@@ -45,8 +45,8 @@ from flightapp.mission_io import (
     TickInputs,
     VehicleLike,
     propose,
+    search_setpoint,
     snapshot_of,
-    toward_height,
 )
 from flightapp.mission_preflight import Preflight, disarmed, leave_offboard_after_landing
 from flightapp.policy.interface import Controller
@@ -335,12 +335,9 @@ class Mission:
             assert self._detection_t is not None
             tracker.on_detection(det, self._detection_t, snap.height_m)
         cmd = tracker.command(now, snap.height_m)
-        heading = snap.heading_deg if snap.heading_deg is not None else math.nan
         if not cmd.tracking:
-            if search_ne_m_s is None:
-                return None
-            down = toward_height(snap, self.safety)
-            return VelocitySetpoint(search_ne_m_s[0], search_ne_m_s[1], down, heading)
+            return search_setpoint(snap, self.safety, search_ne_m_s)
+        heading = snap.heading_deg if snap.heading_deg is not None else math.nan
         return VelocitySetpoint(cmd.north_m_s, cmd.east_m_s, cmd.down_m_s, heading)
 
     async def _update_detection(self, now: float) -> None:

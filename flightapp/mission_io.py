@@ -102,10 +102,7 @@ def propose(
     cfg, snap, det = inputs.cfg, inputs.snapshot, inputs.detection
     heading = snap.heading_deg if snap.heading_deg is not None else math.nan
     if det is None:
-        if search_ne_m_s is None:
-            return None
-        down = toward_height(snap, inputs.safety)
-        return VelocitySetpoint(search_ne_m_s[0], search_ne_m_s[1], down, heading)
+        return search_setpoint(snap, inputs.safety, search_ne_m_s)
     try:
         hv = controller.act(det if new_detection else None, snap.height_m)
     except ModelOutputError as e:
@@ -114,6 +111,17 @@ def propose(
         log.warning("controller output refused: %s", e)
         return VelocitySetpoint(math.nan, math.nan, math.nan, heading)
     return VelocitySetpoint.from_horizontal(hv, cfg.mission.descent_rate_m_s, heading)
+
+
+def search_setpoint(
+    snap: VehicleSnapshot, safety: SafetyConfig, search_ne_m_s: tuple[float, float] | None
+) -> VelocitySetpoint | None:
+    """No boat to steer on: the search pattern's velocity at the search height, or None."""
+    if search_ne_m_s is None:
+        return None
+    heading = snap.heading_deg if snap.heading_deg is not None else math.nan
+    down = toward_height(snap, safety)
+    return VelocitySetpoint(search_ne_m_s[0], search_ne_m_s[1], down, heading)
 
 
 def toward_height(snap: VehicleSnapshot, safety: SafetyConfig) -> float:
