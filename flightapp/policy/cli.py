@@ -69,7 +69,8 @@ def add_parsers(subparsers: Any) -> None:
         "--scenario",
         action="append",
         default=[],
-        help="paper, 'boat 0.5 m/s', 'boat 1 m/s', 'boat 2 m/s' (default: all)",
+        help="paper, 'boat 0.5 m/s', 'boat 1 m/s', 'boat 2 m/s', 'boat 4 m/s', 'turning boat', "
+        "'descent 1 m/s' (default: all; flightapp/policy/evaluation.py SCENARIOS)",
     )
     ev.add_argument(
         "--controller",

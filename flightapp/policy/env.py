@@ -113,7 +113,15 @@ class LandingEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
     def _build_world(self, p: Placement) -> World:
         c = self.config
         motion = BoatMotion.STRAIGHT if p.boat_speed_m_s > 0 else BoatMotion.STATIC
-        boat = BoatParams(motion=motion, speed_m_s=p.boat_speed_m_s, sea_state=p.sea_state)
+        turn_rad_s = 0.0
+        if c.boat_turn_radius_m != 0 and p.boat_speed_m_s > 0:
+            motion, turn_rad_s = BoatMotion.CIRCLE, p.boat_speed_m_s / c.boat_turn_radius_m
+        boat = BoatParams(
+            motion=motion,
+            speed_m_s=p.boat_speed_m_s,
+            turn_rate_rad_s=turn_rad_s,
+            sea_state=p.sea_state,
+        )
         params = WorldParams(
             boat=boat,
             wind=WindParams(p.wind_speed_m_s, p.wind_from_deg, c.gust_sigma_m_s),

@@ -75,6 +75,9 @@ class EnvConfig:
     boat; the last offsets are held down to the deck (ArduPilot's PLND_ALT_MIN idea)."""
     boat_speed_m_s: tuple[float, float] = (0.0, 0.0)
     """Boat speed, uniform in this range per episode (straight course; 0 = static)."""
+    boat_turn_radius_m: float = 0.0
+    """0: the boat holds its course; otherwise it sails a circle of this radius at its speed
+    (turn rate speed/radius), to starboard (clockwise seen from above) if > 0, to port if < 0."""
     sea_state: tuple[int, int] = (1, 1)
     """Douglas sea state, uniform integer in this range per episode."""
     wind_speed_m_s: tuple[float, float] = (0.0, 0.0)
@@ -100,6 +103,11 @@ class EnvConfig:
         for name in ("control_period_s", "max_substep_s", "descent_m_s", "start_altitude_m"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"EnvConfig.{name}: {getattr(self, name)!r} must be > 0")
+        if not math.isfinite(self.boat_turn_radius_m):
+            raise ValueError(
+                f"EnvConfig.boat_turn_radius_m: {self.boat_turn_radius_m!r} must be finite "
+                "(0 for a straight course)"
+            )
 
     @property
     def frames_per_step(self) -> int:

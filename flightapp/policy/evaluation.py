@@ -18,6 +18,7 @@ import math
 import statistics
 import time
 from collections.abc import Callable, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Protocol, runtime_checkable
 
@@ -34,36 +35,74 @@ from flightapp.policy.track import TargetTracker, TrackCommand, TrackGains
 from sitl_stub.boat import BoatParams
 
 
-def _scenario(speed: float, sea: int, wind: float, gust: float) -> dict[str, Any]:
-    return {
-        "boat_speed_m_s": speed,
-        "sea_state": sea,
-        "wind_speed_m_s": wind,
-        "gust_sigma_m_s": gust,
-    }
+@dataclass(frozen=True)
+class Scenario:
+    """The conditions of one evaluation scenario (applied to the controller's environment by
+    ``scenario_env``; the placements are drawn by ``placements``)."""
+
+    boat_speed_m_s: float
+    """The boat's speed (0: static), the same in every test."""
+    sea_state: int
+    """Douglas sea state."""
+    wind_speed_m_s: float
+    """Mean wind; its direction is drawn per test."""
+    gust_sigma_m_s: float
+    boat_turn_radius_m: float = 0.0
+    """0: a straight course; otherwise a circle of this radius (``EnvConfig``'s field)."""
+    descent_m_s: float | None = None
+    """The descent rate (P-controller and actor: constant; track: inside its cone); None: the
+    controller's environment's own (0.3 m/s, the mission's)."""
 
 
-SCENARIOS: dict[str, dict[str, Any]] = {
-    "paper": _scenario(0.0, 1, 0.0, 0.0),
-    "boat 0.5 m/s": _scenario(0.5, 3, 4.0, 0.8),
-    "boat 1 m/s": _scenario(1.0, 3, 4.0, 0.8),
-    "boat 2 m/s": _scenario(2.0, 3, 4.0, 0.8),
+def _calm(descent_m_s: float | None = None) -> Scenario:
+    """The paper's conditions: a static boat on a calm sea (state 1), no wind."""
+    return Scenario(0.0, 1, 0.0, 0.0, descent_m_s=descent_m_s)
+
+
+def _moving(speed_m_s: float, turn_radius_m: float = 0.0) -> Scenario:
+    """Moving-boat scenarios: sea state 3, 4 m/s wind with 0.8 m/s gusts
+    (configs/sim/moving_boat.yaml)."""
+    return Scenario(speed_m_s, 3, 4.0, 0.8, boat_turn_radius_m=turn_radius_m)
+
+
+TURN_RADIUS_M = 20.0
+"""The turning boat's radius. IMO's manoeuvring standard (MSC.137(76)) asks a ship for a tactical
+diameter of at most 5 hull lengths at full rudder; for our 7 m hull that is a radius of at most
+17.5 m, and small craft usually turn tighter. 20 m is a firm turn any boat of this size can
+hold, not a hard-over one: at 2 m/s 0.1 rad/s (5.7°/s), 0.2 m/s² towards the centre, a full
+circle in 63 s, so the boat turns through about half a circle during a 31 s descent (the case
+docs/ESTIMATION.md sized the filter's q for)."""
+
+SCENARIOS: dict[str, Scenario] = {
+    "paper": _calm(),
+    "boat 0.5 m/s": _moving(0.5),
+    "boat 1 m/s": _moving(1.0),
+    "boat 2 m/s": _moving(2.0),
+    "boat 4 m/s": _moving(4.0),
+    "turning boat": _moving(2.0, turn_radius_m=TURN_RADIUS_M),
+    "descent 1 m/s": _calm(descent_m_s=1.0),
 }
-"""Moving-boat scenarios: sea state 3, 4 m/s wind with 0.8 m/s gusts (configs/sim/moving_boat)."""
+"""The evaluation's scenarios by name (names are stable: reports and docs refer to them).
+``paper``: the paper's static boat. ``boat … m/s``: a straight course in sea state 3 and wind.
+``turning boat``: 2 m/s on a 20 m circle to starboard, sea and wind as the moving boats.
+``descent 1 m/s``: the paper's static boat with a descent of 1 m/s instead of 0.3 (≈ 9 s from
+10 m, where the time to land is otherwise fixed at ≈ 31 s by the descent rate)."""
 
 
 def scenario_env(base: EnvConfig, scenario: str, mode: str, max_steps: int = 2000) -> EnvConfig:
     s = SCENARIOS[scenario]
-    v, ss, wind = s["boat_speed_m_s"], s["sea_state"], s["wind_speed_m_s"]
+    v, ss, wind = s.boat_speed_m_s, s.sea_state, s.wind_speed_m_s
     return dataclasses.replace(
         base,
         mode=mode,
         phase=2,
         max_steps=max_steps,
         boat_speed_m_s=(v, v),
+        boat_turn_radius_m=s.boat_turn_radius_m,
         sea_state=(ss, ss),
         wind_speed_m_s=(wind, wind),
-        gust_sigma_m_s=s["gust_sigma_m_s"],
+        gust_sigma_m_s=s.gust_sigma_m_s,
+        descent_m_s=base.descent_m_s if s.descent_m_s is None else s.descent_m_s,
     )
 
 

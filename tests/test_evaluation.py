@@ -1,0 +1,87 @@
+"""``flightapp evaluate``'s scenarios."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import pytest
+
+from flightapp.policy.baseline import PGains
+from flightapp.policy.cli import _track_gains
+from flightapp.policy.env import EnvConfig, LandingEnv
+from flightapp.policy.evaluation import (
+    SCENARIOS,
+    TURN_RADIUS_M,
+    make_baseline,
+    placements,
+    run_protocol,
+    scenario_env,
+)
+from sitl_stub.boat import BoatMotion
+
+# The shipped actor's environment (what `evaluate` flies every controller in).
+BASE = EnvConfig(max_speed_m_s=1.5, control_period_s=0.1, extra_latency_s=0.05)
+
+
+# -- scenarios -----------------------------------------------------------------------------------
+def test_the_scenario_names_are_stable() -> None:
+    assert list(SCENARIOS) == [
+        "paper",
+        "boat 0.5 m/s",
+        "boat 1 m/s",
+        "boat 2 m/s",
+        "boat 4 m/s",
+        "turning boat",
+        "descent 1 m/s",
+    ]
+
+
+def test_the_4_m_s_boat_sails_in_the_other_moving_scenarios_sea_and_wind() -> None:
+    fast, two = scenario_env(BASE, "boat 4 m/s", "fast"), scenario_env(BASE, "boat 2 m/s", "fast")
+    assert fast.boat_speed_m_s == (4.0, 4.0) and fast.boat_turn_radius_m == 0.0
+    assert dataclasses.replace(fast, boat_speed_m_s=(2.0, 2.0)) == two  # the same otherwise
+
+
+def test_the_turning_boat_sails_a_20_m_circle_at_2_m_s() -> None:
+    cfg = scenario_env(BASE, "turning boat", "fast")
+    assert cfg.boat_speed_m_s == (2.0, 2.0) and cfg.boat_turn_radius_m == TURN_RADIUS_M == 20.0
+    env = LandingEnv(cfg)
+    p = placements(cfg, 1, seed=3)[0]
+    env.reset(seed=0, options={"placement": p})
+    assert env.world is not None and env.world.params.boat.motion == BoatMotion.CIRCLE
+    start, t0_s = env.world.boat_pose(), env.world.t_s
+    for _ in range(100):  # 10 s of hovering: the boat turns by v/r·t = 1 rad to starboard
+        env.step_velocity((0.0, 0.0, 0.0))
+    end = env.world.boat_pose()
+    turned = math.remainder(end.heading_rad - start.heading_rad, 2 * math.pi)
+    assert turned == pytest.approx(2.0 / 20.0 * (env.world.t_s - t0_s), rel=1e-6)
+    assert turned == pytest.approx(1.0, abs=0.01)
+    chord = math.hypot(end.north_m - start.north_m, end.east_m - start.east_m)
+    assert chord == pytest.approx(2 * 20.0 * math.sin(turned / 2), rel=1e-3)
+
+
+def test_a_straight_course_stays_straight() -> None:
+    env = LandingEnv(scenario_env(BASE, "boat 2 m/s", "fast"))
+    env.reset(seed=0, options={"placement": placements(env.config, 1, seed=3)[0]})
+    assert env.world is not None and env.world.params.boat.motion == BoatMotion.STRAIGHT
+
+
+def test_a_non_finite_turn_radius_is_refused_naming_the_field() -> None:
+    with pytest.raises(ValueError, match="boat_turn_radius_m"):
+        EnvConfig(boat_turn_radius_m=math.inf)
+
+
+def test_descent_1_m_s_sets_the_descent_of_every_controller() -> None:
+    cfg = scenario_env(BASE, "descent 1 m/s", "fast")
+    assert cfg.descent_m_s == 1.0 and cfg.boat_speed_m_s == (0.0, 0.0)
+    assert cfg.sea_state == scenario_env(BASE, "paper", "fast").sea_state
+    assert _track_gains(cfg, {}).descent_m_s == 1.0  # the tracking controller's, in its cone
+    assert scenario_env(BASE, "paper", "fast").descent_m_s == BASE.descent_m_s == 0.3
+
+
+def test_at_1_m_s_the_p_controller_lands_in_about_a_third_of_the_time() -> None:
+    cfg = scenario_env(BASE, "descent 1 m/s", "fast")
+    (r,) = run_protocol(make_baseline(cfg, PGains(2.5)), cfg, tests=1, attempts=1, seed=1000)
+    assert r["attempts"] == 1, r
+    assert 8.0 < r["time_s"] < 12.0  # 9.2 m to the deck at 1 m/s, plus the acquisition
