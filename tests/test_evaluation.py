@@ -1,4 +1,4 @@
-"""``flightapp evaluate``'s scenarios."""
+"""``flightapp evaluate``'s scenarios and the paper's Table I."""
 
 from __future__ import annotations
 
@@ -18,6 +18,7 @@ from flightapp.policy.evaluation import (
     run_protocol,
     scenario_env,
 )
+from flightapp.policy.evaluation_report import table_i_markdown, table_i_rows
 from sitl_stub.boat import BoatMotion
 
 # The shipped actor's environment (what `evaluate` flies every controller in).
@@ -85,3 +86,34 @@ def test_at_1_m_s_the_p_controller_lands_in_about_a_third_of_the_time() -> None:
     (r,) = run_protocol(make_baseline(cfg, PGains(2.5)), cfg, tests=1, attempts=1, seed=1000)
     assert r["attempts"] == 1, r
     assert 8.0 < r["time_s"] < 12.0  # 9.2 m to the deck at 1 m/s, plus the acquisition
+
+
+# -- Table I -------------------------------------------------------------------------------------
+PAPER_TABLE_I = {"tests": 100, "table_i": {"0": 15, "1": 75, "2": 2, "3": 2, "4": 1, "6": 1}}
+"""The seed paper's Table I as counts (its absolute %, of 100 tests). Its rows add up to 96
+tests and 81 landings, not the 100 and 85 % its text says."""
+
+
+def test_table_i_reproduces_the_papers_relative_column_and_adds_the_share_of_landings() -> None:
+    rows = {r["attempts"]: r for r in table_i_rows(PAPER_TABLE_I)}
+    # The paper's "relative %" column: 0 %, 100 %, 50 %, 33.33 %, 25 %, 16.66 % (100/attempts).
+    assert [round(rows[k]["paper_relative_pct"], 2) for k in (0, 1, 2, 3, 4, 6)] == [
+        0.0,
+        100.0,
+        50.0,
+        33.33,
+        25.0,
+        16.67,
+    ]
+    assert [rows[k]["absolute_pct"] for k in (0, 1, 2)] == [15.0, 75.0, 2.0]
+    # The share of the table's 81 landings: 75 of them on the first attempt.
+    assert rows[0]["of_landings_pct"] is None
+    assert rows[1]["of_landings_pct"] == pytest.approx(100 * 75 / 81)
+    assert sum(r["of_landings_pct"] or 0 for r in rows.values()) == pytest.approx(100.0)
+
+
+def test_table_i_markdown_labels_the_papers_column_as_100_over_attempts() -> None:
+    md = table_i_markdown({"tests": 20, "table_i": {"0": 2, "1": 16, "2": 2}})
+    assert "paper's relative % (100/attempts)" in md.splitlines()[0]
+    assert "| 2 | 2 | 10 | 11 | 50.00 |" in md  # 2 of 20 tests, 2 of 18 landings
+    assert "| 0 | 2 | 10 | – | 0.00 |" in md

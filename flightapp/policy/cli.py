@@ -150,9 +150,8 @@ def _evaluate(args: argparse.Namespace) -> int:
         make_baseline,
         run_protocol,
         scenario_env,
-        summarise,
-        table_i_markdown,
     )
+    from flightapp.policy.evaluation_report import summarise, table_i_markdown
 
     actor = OnnxActor.load(args.model)
     base = actor_env_config(actor)
@@ -208,7 +207,7 @@ def _evaluate(args: argparse.Namespace) -> int:
             args.out.write_text(json.dumps(report, indent=1))
     print(f"wrote {args.out}")
     if args.markdown:
-        from flightapp.policy.evaluation import report_markdown
+        from flightapp.policy.evaluation_report import report_markdown
 
         args.markdown.parent.mkdir(parents=True, exist_ok=True)
         args.markdown.write_text(report_markdown(report))

@@ -15,7 +15,6 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
-import statistics
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -29,6 +28,7 @@ from flightapp.estimation.target_filter import FilterParams
 from flightapp.policy.actor import OnnxActor
 from flightapp.policy.baseline import PController, PGains
 from flightapp.policy.env import EnvConfig, LandingEnv, Placement
+from flightapp.policy.evaluation_report import summarise  # also imported from here (residual_eval)
 from flightapp.policy.interface import Controller
 from flightapp.policy.observation import ActionScaling
 from flightapp.policy.track import TargetTracker, TrackCommand, TrackGains
@@ -240,37 +240,6 @@ def run_protocol(
     return results
 
 
-def summarise(results: Sequence[dict[str, Any]]) -> dict[str, Any]:
-    n = len(results)
-    landed = [r for r in results if r["attempts"] > 0]
-    times = [r["time_s"] for r in landed]
-    errors = [r["error_m"] for r in landed]
-    counts: dict[int, int] = {}
-    for r in results:
-        counts[r["attempts"]] = counts.get(r["attempts"], 0) + 1
-    return {
-        "tests": n,
-        "success_pct": 100.0 * len(landed) / n,
-        "first_attempt_pct": 100.0 * sum(r["attempts"] == 1 for r in results) / n,
-        "time_mean_s": statistics.fmean(times) if times else None,
-        "time_median_s": statistics.median(times) if times else None,
-        "error_mean_m": statistics.fmean(errors) if errors else None,
-        "error_median_m": statistics.median(errors) if errors else None,
-        "error_max_m": max(errors) if errors else None,
-        "table_i": {str(k): counts[k] for k in sorted(counts)},
-    }
-
-
-def table_i_markdown(summary: dict[str, Any]) -> str:
-    """The paper's Table I: attempts needed → relative and absolute %."""
-    n = summary["tests"]
-    lines = ["| attempts | relative % | absolute % |", "|---:|---:|---:|"]
-    for k, count in summary["table_i"].items():
-        rel = 0.0 if k == "0" else 100.0 / int(k)
-        lines.append(f"| {k} | {rel:.2f} | {100.0 * count / n:.0f} |")
-    return "\n".join(lines)
-
-
 def actor_env_config(actor: OnnxActor) -> EnvConfig:
     """The environment the actor was trained in (from its metadata)."""
     env = dict(actor.meta.raw["training"]["config"]["env"])
@@ -328,44 +297,3 @@ def tune_baseline(
 def save_results(path: Path, data: dict[str, Any]) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(json.dumps(data, indent=1))
-
-
-PAPER = {"success_pct": 85.0, "first_attempt_pct": 75.0, "time_mean_s": 30.0}
-"""The seed paper's Table I and text (AirSim, static boat, 24 h of training)."""
-
-
-def _fmt(v: Any, digits: int = 1) -> str:
-    if v is None:
-        return "–"
-    return f"{v:.{digits}f}" if isinstance(v, float) else f"{v}"
-
-
-def report_markdown(report: dict[str, Any]) -> str:
-    """Tables for docs/EVALUATION.md from an ``evaluate`` report (one row per result)."""
-    head = (
-        f"{report['mode']} mode, {report['tests']} tests × up to {report['attempts']} attempts, "
-        f"seed {report['seed']}, {report['date_utc']}, {report['machine']}, "
-        f"model sha256 {report['model_sha256'][:12]}"
-    )
-    lines = [
-        head,
-        "",
-        "| scenario / controller | success % | first attempt % | time to land mean / median (s) "
-        "| touchdown error mean / max (m) |",
-        "|---|---:|---:|---:|---:|",
-    ]
-    for name, r in report["results"].items():
-        s = r["summary"]
-        lines.append(
-            f"| {name} | {_fmt(s['success_pct'])} | {_fmt(s['first_attempt_pct'])} "
-            f"| {_fmt(s['time_mean_s'])} / {_fmt(s['time_median_s'])} "
-            f"| {_fmt(s['error_mean_m'], 2)} / {_fmt(s['error_max_m'], 2)} |"
-        )
-    if any(k.startswith("paper /") for k in report["results"]):
-        lines.append(
-            f"| paper (seed, AirSim) | {PAPER['success_pct']} | {PAPER['first_attempt_pct']} "
-            f"| ~{PAPER['time_mean_s']} / – | – |"
-        )
-    for name, r in report["results"].items():
-        lines += ["", f"Table I, {name}:", "", table_i_markdown(r["summary"])]
-    return "\n".join(lines) + "\n"
