@@ -1,8 +1,10 @@
-"""``flightapp evaluate``'s scenarios and the paper's Table I."""
+"""``flightapp evaluate``'s scenarios, its worker processes (the same results for any count) and
+the paper's Table I."""
 
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 
 import pytest
@@ -18,7 +20,9 @@ from flightapp.policy.evaluation import (
     run_protocol,
     scenario_env,
 )
+from flightapp.policy.evaluation_parallel import check_workers, run_protocol_parallel
 from flightapp.policy.evaluation_report import table_i_markdown, table_i_rows
+from flightapp.policy.progress import ProgressBar
 from sitl_stub.boat import BoatMotion
 
 # The shipped actor's environment (what `evaluate` flies every controller in).
@@ -86,6 +90,35 @@ def test_at_1_m_s_the_p_controller_lands_in_about_a_third_of_the_time() -> None:
     (r,) = run_protocol(make_baseline(cfg, PGains(2.5)), cfg, tests=1, attempts=1, seed=1000)
     assert r["attempts"] == 1, r
     assert 8.0 < r["time_s"] < 12.0  # 9.2 m to the deck at 1 m/s, plus the acquisition
+
+
+# -- worker processes ----------------------------------------------------------------------------
+@pytest.mark.timeout(120)
+def test_two_workers_give_the_serial_run_test_by_test() -> None:
+    """Every test's seeds come from the run's seed and its index, so the process that flies it
+    does not matter: the per-test outcomes of 1 and 2 workers are identical."""
+    cfg = scenario_env(BASE, "boat 2 m/s", "fast")  # the P-controller needs retries here
+    make = functools.partial(make_baseline, cfg, PGains(2.5))
+    seen: list[int] = []
+    serial = run_protocol_parallel(make, cfg, tests=4, attempts=2, seed=1000, workers=1)
+    parallel = run_protocol_parallel(
+        make, cfg, tests=4, attempts=2, seed=1000, workers=2, on_test=lambda d: seen.append(len(d))
+    )
+    assert parallel == serial
+    assert [r["test"] for r in parallel] == [0, 1, 2, 3]
+    assert seen == [1, 2, 3, 4]  # on_test after every finished test
+
+
+@pytest.mark.parametrize("bad", [0, -1, 1.5, True])
+def test_a_worker_count_below_one_or_not_whole_is_refused(bad: object) -> None:
+    with pytest.raises(ValueError, match="workers"):
+        check_workers(bad)  # type: ignore[arg-type]
+
+
+def test_the_plain_progress_line_counts_tests_and_gives_an_eta() -> None:
+    bar = ProgressBar(10, "paper / track", enabled=False)
+    bar.update(4)
+    assert bar.line().startswith("  paper / track: 4/10 tests") and "ETA" in bar.line()
 
 
 # -- Table I -------------------------------------------------------------------------------------

@@ -28,6 +28,7 @@ def test_the_three_sub_commands_parse_with_their_defaults() -> None:
     assert parse(["export", "ck.zip"]).out == Path("models/actor.onnx")
     ev = parse(["evaluate"])
     assert (ev.mode, ev.tests, ev.attempts, ev.model) == ("pixels", 100, 10, cli.DEFAULT_MODEL)
+    assert ev.workers == 1
 
 
 def test_a_bad_training_key_is_a_usage_error_naming_it(
@@ -60,3 +61,35 @@ def test_evaluate_runs_the_protocol_for_both_controllers(tmp_path: Path) -> None
     assert set(report["results"]) == {"paper / actor", "paper / p-controller"}
     for r in report["results"].values():
         assert r["summary"]["tests"] == 3 and len(r["tests"]) == 3
+
+
+@pytest.mark.parametrize("bad", ["0", "-2", "two"])
+def test_evaluate_refuses_a_worker_count_below_one(
+    bad: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    with pytest.raises(SystemExit) as e:
+        parse(["evaluate", "--workers", bad])
+    assert e.value.code == 2
+    err = capsys.readouterr().err
+    assert "--workers" in err and "at least 1" in err
+
+
+@pytest.mark.timeout(120)
+def test_evaluate_with_two_workers_flies_the_new_scenarios(tmp_path: Path) -> None:
+    """Two worker processes; the tracking controller descends at the scenario's 1 m/s."""
+    out = tmp_path / "eval.json"
+    args = parse(
+        [
+            *("evaluate", "--mode", "fast", "--tests", "2", "--attempts", "1", "--workers", "2"),
+            *("--scenario", "descent 1 m/s", "--scenario", "turning boat"),
+            *("--controller", "track", "--model", str(SHIPPED), "--out", str(out)),
+        ]
+    )
+    assert cli.run(args) == cli.EXIT_OK
+    report = json.loads(out.read_text())
+    assert set(report["results"]) == {"descent 1 m/s / track", "turning boat / track"}
+    assert report["workers"] == 2
+    assert report["results"]["descent 1 m/s / track"]["track_gains"]["descent_m_s"] == 1.0
+    assert report["results"]["turning boat / track"]["track_gains"]["descent_m_s"] == 0.3
+    for r in report["results"].values():
+        assert [t["test"] for t in r["tests"]] == [0, 1]

@@ -44,6 +44,19 @@ def _overrides(pairs: Sequence[str]) -> dict[str, Any]:
     return out
 
 
+def _workers(text: str) -> int:
+    """``--workers``: a whole number ≥ 1."""
+    try:
+        n = int(text)
+    except ValueError:
+        n = 0
+    if n < 1:
+        raise argparse.ArgumentTypeError(
+            f"{text!r}: expected a whole number of worker processes, at least 1"
+        )
+    return n
+
+
 def add_parsers(subparsers: Any) -> None:
     """Add ``train``, ``export`` and ``evaluate`` to an argparse sub-parser set."""
     tr = subparsers.add_parser("train", help="train the landing actor (needs the train extra)")
@@ -71,6 +84,13 @@ def add_parsers(subparsers: Any) -> None:
         default=[],
         help="paper, 'boat 0.5 m/s', 'boat 1 m/s', 'boat 2 m/s', 'boat 4 m/s', 'turning boat', "
         "'descent 1 m/s' (default: all; flightapp/policy/evaluation.py SCENARIOS)",
+    )
+    ev.add_argument(
+        "--workers",
+        type=_workers,
+        default=1,
+        help="worker processes flying the tests (default 1; the results are the same for any "
+        "count, test by test)",
     )
     ev.add_argument(
         "--controller",
@@ -142,15 +162,17 @@ def load_gains(path: Path) -> Any:
 
 
 def _evaluate(args: argparse.Namespace) -> int:
+    from functools import partial
+
     from flightapp.policy.actor import OnnxActor
     from flightapp.policy.evaluation import (
         SCENARIOS,
         TrackAgent,
         actor_env_config,
         make_baseline,
-        run_protocol,
         scenario_env,
     )
+    from flightapp.policy.evaluation_parallel import run_protocol_parallel
     from flightapp.policy.evaluation_report import summarise, table_i_markdown
 
     actor = OnnxActor.load(args.model)
@@ -161,6 +183,9 @@ def _evaluate(args: argparse.Namespace) -> int:
     wanted = CONTROLLER_SETS[args.controller]
     track_overrides = _overrides(args.track_set)
     scenarios = args.scenario or list(SCENARIOS)
+    for name in scenarios:
+        if name not in SCENARIOS:
+            raise ValueError(f"--scenario {name!r}: known scenarios are {sorted(SCENARIOS)}")
     report: dict[str, Any] = {
         "date_utc": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
         "machine": f"{platform.machine()}, {os.cpu_count()} cpus, "
@@ -169,6 +194,7 @@ def _evaluate(args: argparse.Namespace) -> int:
         "tests": args.tests,
         "attempts": args.attempts,
         "seed": args.seed,
+        "workers": args.workers,
         "model": str(args.model),
         "model_sha256": actor.meta.sha256,
         "baseline_gains": vars(gains),
@@ -176,35 +202,51 @@ def _evaluate(args: argparse.Namespace) -> int:
     }
     if "track" in wanted:
         report["track_gains"] = dataclasses.asdict(_track_gains(base, track_overrides))
+
+    def write() -> None:
+        args.out.parent.mkdir(parents=True, exist_ok=True)
+        args.out.write_text(json.dumps(report, indent=1))
+
     for name in scenarios:
-        if name not in SCENARIOS:
-            raise ValueError(f"--scenario {name!r}: known scenarios are {sorted(SCENARIOS)}")
         cfg = scenario_env(base, name, args.mode)
-        controllers: dict[str, Any] = {}
+        # Factories, not controllers: each worker process builds its own (they must pickle).
+        factories: dict[str, Any] = {}
         if "actor" in wanted:
-            controllers["actor"] = actor
+            factories["actor"] = partial(OnnxActor.load, args.model)
         if "p-controller" in wanted:
-            controllers["p-controller"] = make_baseline(cfg, gains)
+            factories["p-controller"] = partial(make_baseline, cfg, gains)
         if "track" in wanted:
-            controllers["track"] = TrackAgent(cfg, _track_gains(cfg, track_overrides))
-        for label, ctrl in controllers.items():
-            print(f"== {name} / {label} ({args.mode}, {args.tests} tests)", flush=True)
+            factories["track"] = partial(TrackAgent, cfg, _track_gains(cfg, track_overrides))
+        for label, make in factories.items():
+            key = f"{name} / {label}"
+            print(f"== {key} ({args.mode}, {args.tests} tests)", flush=True)
+            extra: dict[str, Any] = {}
+            if label == "track":  # the scenario's own descent rate is in its gains
+                extra["track_gains"] = dataclasses.asdict(_track_gains(cfg, track_overrides))
 
-            def partial(done: list[dict[str, Any]], key: str = f"{name} / {label}") -> None:
+            def partial_results(
+                done: list[dict[str, Any]], key: str = key, extra: dict[str, Any] = extra
+            ) -> None:
                 # Written after every test, so a long run that is stopped still has its data.
-                report["results"][key] = {"summary": summarise(done), "tests": done}
-                args.out.parent.mkdir(parents=True, exist_ok=True)
-                args.out.write_text(json.dumps(report, indent=1))
+                report["results"][key] = {"summary": summarise(done), "tests": done, **extra}
+                write()
 
-            results = run_protocol(
-                ctrl, cfg, args.tests, args.attempts, args.seed, progress=True, on_test=partial
+            results = run_protocol_parallel(
+                make,
+                cfg,
+                args.tests,
+                args.attempts,
+                args.seed,
+                workers=args.workers,
+                progress=True,
+                on_test=partial_results,
+                label=key,
             )
             summary = summarise(results)
-            report["results"][f"{name} / {label}"] = {"summary": summary, "tests": results}
+            report["results"][key] = {"summary": summary, "tests": results, **extra}
             print(json.dumps({k: v for k, v in summary.items() if k != "table_i"}))
             print(table_i_markdown(summary), flush=True)
-            args.out.parent.mkdir(parents=True, exist_ok=True)
-            args.out.write_text(json.dumps(report, indent=1))
+            write()
     print(f"wrote {args.out}")
     if args.markdown:
         from flightapp.policy.evaluation_report import report_markdown

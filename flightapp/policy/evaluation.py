@@ -15,7 +15,6 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
-import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -31,6 +30,7 @@ from flightapp.policy.env import EnvConfig, LandingEnv, Placement
 from flightapp.policy.evaluation_report import summarise  # also imported from here (residual_eval)
 from flightapp.policy.interface import Controller
 from flightapp.policy.observation import ActionScaling
+from flightapp.policy.progress import ProgressBar
 from flightapp.policy.track import TargetTracker, TrackCommand, TrackGains
 from sitl_stub.boat import BoatParams
 
@@ -196,6 +196,35 @@ def run_attempt(
     }
 
 
+def run_test(
+    env: LandingEnv,
+    controller: Controller | NedController,
+    base: Placement,
+    test: int,
+    attempts: int,
+    seed: int,
+) -> dict[str, Any]:
+    """One test: up to ``attempts`` attempts from its placement, each with its own world seed.
+    Depends only on its arguments (the seeds are derived from ``seed`` and ``test``), so the
+    tests can run in any order and in any process."""
+    tries = []
+    for k in range(attempts):
+        world_seed = int(np.random.default_rng([seed, test, k]).integers(2**31))
+        p = dataclasses.replace(base, world_seed=world_seed)
+        tries.append(run_attempt(env, controller, p, seed=seed * 100_003 + test * 101 + k))
+        if tries[-1]["success"]:
+            break
+    landed = tries[-1]["success"]
+    return {
+        "test": test,
+        "attempts": len(tries) if landed else 0,
+        "time_s": tries[-1]["t_s"] if landed else None,
+        "total_time_s": round(sum(t["t_s"] for t in tries), 2),
+        "error_m": tries[-1]["error_m"] if landed else None,
+        "outcomes": [t["outcome"] for t in tries],
+    }
+
+
 def run_protocol(
     controller: Controller | NedController,
     cfg: EnvConfig,
@@ -206,37 +235,16 @@ def run_protocol(
     progress: bool = False,
     on_test: Callable[[list[dict[str, Any]]], None] | None = None,
 ) -> list[dict[str, Any]]:
-    """Fly the protocol; ``on_test`` gets the results so far after every test."""
+    """Fly the protocol in this process; ``on_test`` gets the results so far after every test.
+    ``run_protocol_parallel`` flies the same tests in worker processes."""
     env = env_factory(cfg)
     results = []
-    t0 = time.monotonic()
-    for i, base in enumerate(placements(cfg, tests, seed)):
-        tries = []
-        for k in range(attempts):
-            p = dataclasses.replace(
-                base, world_seed=int(np.random.default_rng([seed, i, k]).integers(2**31))
-            )
-            tries.append(run_attempt(env, controller, p, seed=seed * 100_003 + i * 101 + k))
-            if tries[-1]["success"]:
-                break
-        landed = tries[-1]["success"]
-        results.append(
-            {
-                "test": i,
-                "attempts": len(tries) if landed else 0,
-                "time_s": tries[-1]["t_s"] if landed else None,
-                "total_time_s": round(sum(t["t_s"] for t in tries), 2),
-                "error_m": tries[-1]["error_m"] if landed else None,
-                "outcomes": [t["outcome"] for t in tries],
-            }
-        )
-        if on_test is not None:
-            on_test(results)
-        if progress and (i + 1) % 10 == 0:
-            print(
-                f"  {controller.name}: {i + 1}/{tests} tests, {time.monotonic() - t0:.0f} s",
-                flush=True,
-            )
+    with ProgressBar(tests, controller.name, enabled=progress) as bar:
+        for i, base in enumerate(placements(cfg, tests, seed)):
+            results.append(run_test(env, controller, base, i, attempts, seed))
+            bar.update()
+            if on_test is not None:
+                on_test(results)
     return results
 
 
