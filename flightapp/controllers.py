@@ -3,29 +3,53 @@
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING
 
 from flightapp.config import AppConfig, ControllerKind
 from flightapp.estimation.measurement import CameraGeometry
 from flightapp.policy.baseline import PController, PGains
 from flightapp.policy.interface import Controller
 from flightapp.policy.observation import ActionScaling
+from flightapp.policy.residual import ResidualTracker, actor_policy
 from flightapp.policy.track import TargetTracker, TrackGains
 
+if TYPE_CHECKING:
+    from flightapp.policy.actor import OnnxActor
 
-def make_tracker(cfg: AppConfig) -> TargetTracker:
-    """``controller.kind: track``: the estimator and the tracking law for this camera, descending
-    at the mission's rate and committing below the safety config's final-descent height."""
-    cam = cfg.camera
-    gains = TrackGains(
+
+def track_gains(cfg: AppConfig) -> TrackGains:
+    """The tracking law's gains: descending at the mission's rate, committing below the safety
+    config's final-descent height."""
+    return TrackGains(
         descent_m_s=cfg.mission.descent_rate_m_s,
         commit_below_m=cfg.safety_config().final_descent_height_m,
     )
-    return TargetTracker(CameraGeometry(cam.width_px, cam.height_px, cam.hfov_deg), gains)
+
+
+def make_tracker(cfg: AppConfig) -> TargetTracker:
+    """``controller.kind: track``: the estimator and the tracking law for this camera."""
+    cam = cfg.camera
+    return TargetTracker(
+        CameraGeometry(cam.width_px, cam.height_px, cam.hfov_deg), track_gains(cfg)
+    )
+
+
+def make_residual(cfg: AppConfig, actor: OnnxActor) -> ResidualTracker:
+    """A v3 model: the tracker of ``make_tracker`` plus the model's residual (``residual.py``)."""
+    cam = cfg.camera
+    return ResidualTracker(
+        CameraGeometry(cam.width_px, cam.height_px, cam.hfov_deg),
+        actor_policy(actor),
+        actor.scaling.max_speed_m_s,
+        track_gains(cfg),
+        name=f"{actor.name} on track",
+    )
 
 
 def make_controller(cfg: AppConfig) -> Controller | TargetTracker:
     """The ONNX actor (its metadata checked against this camera and rate), the P-controller, or
-    the tracker (``track``: it steers on the estimate in NED, not on the pixel offset).
+    the tracker (``track``: it steers on the estimate in NED, not on the pixel offset). An actor
+    with observation v3 is a residual on the tracker and is flown as one (``ResidualTracker``).
 
     Raises ``ModelError`` for a missing, corrupt or mismatched model.
     """
@@ -36,12 +60,13 @@ def make_controller(cfg: AppConfig) -> Controller | TargetTracker:
     if c.kind == ControllerKind.ACTOR:
         from flightapp.policy.actor import OnnxActor
 
-        return OnnxActor.load(
+        actor = OnnxActor.load(
             c.model,
             image_size=(cam.width_px, cam.height_px),
             hfov_deg=cam.hfov_deg,
             control_period_s=period_s,
         )
+        return make_residual(cfg, actor) if actor.residual else actor
     # Each detection is given once; ticks without a new one are bridged (the last command
     # held) for as long as a detection may be steered on (safety.max_frame_age_s).
     max_missed = max(1, math.ceil(cfg.safety_config().max_frame_age_s / period_s))

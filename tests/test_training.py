@@ -88,7 +88,8 @@ def test_a_short_seeded_training_run_beats_a_random_policy(tmp_path: Path) -> No
 def test_the_shipped_configs_load(tmp_path: Path) -> None:
     for path in sorted((ROOT / "configs").glob("train*.yaml")):
         cfg = load_train_config(path)
-        assert cfg.hidden == (300, 200) and cfg.buffer_size == 50_000, path
+        if not cfg.residual:  # the residual's smaller network is a documented deviation
+            assert cfg.hidden == (300, 200) and cfg.buffer_size == 50_000, path
         assert cfg.gamma == 0.99 and cfg.actor_lr == 1e-4 and cfg.critic_lr == 1e-3, path
 
 

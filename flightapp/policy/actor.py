@@ -102,10 +102,19 @@ class OnnxActor:
     def __init__(self, session: ort.InferenceSession, meta: ModelMetadata, path: Path) -> None:
         self.session, self.meta, self.path = session, meta, path
         self.scaling = meta.scaling
+        self.residual = meta.layout.version == "v3"
+        """A v3 model is a residual on ``track`` (``flightapp.policy.residual``): it is flown
+        by ``ResidualTracker`` through ``predict``, not by ``act``."""
         self.builder = ObservationBuilder(
-            meta.layout, meta.image_w_px, meta.image_h_px, meta.max_missed, meta.blind_below_m
+            get_layout("v1") if self.residual else meta.layout,
+            meta.image_w_px,
+            meta.image_h_px,
+            meta.max_missed,
+            meta.blind_below_m,
         )
-        self.name = f"ddpg-actor {meta.layout.version} ({path.name}, {meta.sha256[:8]})"
+        algo = str(meta.raw.get("training", {}).get("algo", "ddpg"))
+        kind = "residual" if self.residual else "actor"
+        self.name = f"{algo}-{kind} {meta.layout.version} ({path.name}, {meta.sha256[:8]})"
 
     @classmethod
     def load(
@@ -181,6 +190,11 @@ class OnnxActor:
         self.builder.reset()
 
     def act(self, detection: Detection | None, height_m: float | None) -> HorizontalVelocity:
+        if self.residual:
+            raise ModelError(
+                f"{self.path.name}: a v3 model is a residual on the tracking controller; "
+                "fly it with flightapp.policy.residual.ResidualTracker"
+            )
         obs = self.builder.observe(detection, height_m)
         if obs is None:  # lost: stop (the mission decides what comes next)
             self.builder.record_action(np.zeros(2))

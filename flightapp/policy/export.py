@@ -8,6 +8,7 @@ ends with the torch-vs-onnxruntime parity check on random observations.
 
 from __future__ import annotations
 
+import dataclasses
 import datetime
 import json
 import platform
@@ -174,6 +175,14 @@ def export_model(
             "python": platform.python_version(),
         },
     }
+    if cfg.residual:
+        from flightapp.policy.residual_env import residual_gains
+
+        extra["residual"] = {
+            "on": "track",
+            "gains": dataclasses.asdict(residual_gains(cfg.env)),
+            "note": "the output is a correction (m/s) added to track's command",
+        }
     write_metadata(path, build_metadata(cfg.env, path, training, extra))
     return path
 

@@ -12,6 +12,9 @@ off the optical axis)::
 
     v1  (the paper's 4 values)  [dx_n, dy_n, last_forward, last_right]
     v2  (v1 + height)           [dx_n, dy_n, last_forward, last_right, height_n]
+    v3  (the estimator's state) [rel_fwd_n, rel_right_n, rel_vfwd_n, rel_vright_n, deck_vfwd_n,
+                                 deck_vright_n, height_n, sigma_n, tracking, last_forward,
+                                 last_right]
 
 - ``dx_n = dx_px / (W/2)`` (+ right), ``dy_n = dy_px / (W/2)`` (+ down: the boat is *behind*);
   in view, ``dx_n`` is in [-1, 1] and ``dy_n`` in [-H/W, H/W].
@@ -19,6 +22,17 @@ off the optical axis)::
   memoryless network can act as an integrator: it can hold a velocity to follow a moving boat.
 - ``height_n = height_m / 10`` clipped to [0, 3] (height above what is below, as a rangefinder
   reads it; 0 when unknown).
+
+v3 is built by :func:`estimate_observation` from the landing-target estimate
+(``flightapp.estimation.TargetEstimate``) and the vehicle's pose, not from a detection: it is the
+input of a *residual* actor that adds a correction to the tracking controller's command
+(``flightapp.policy.residual``). All in the level body frame (forward = the nose, right =
+starboard), so the actor does not depend on the heading: ``rel_*`` is the deck centre minus the
+vehicle (position predicted to the pose's time, / ``POS_SCALE_M``; velocity / ``VEL_SCALE_M_S``),
+``deck_v*`` the deck's own velocity (/ ``VEL_SCALE_M_S``), ``height_n`` as v2 (above the deck),
+``sigma_n`` the position's 1-sigma (/ ``SIGMA_SCALE_M``), ``tracking`` 1 with a usable estimate
+(0: none or lost, every other field but the height 0), ``last_*`` the previous residual action in
+[-1, 1]. Each is clipped to its bound.
 
 Actions are in [-1, 1]²: ``[forward, right]`` in the level body frame. They become a *command*
 in [-1, 1]² (the normalised velocity, which the next observation carries as ``last_*``), scaled by
@@ -50,6 +64,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from flightapp.estimation.pose_buffer import PoseSample
+from flightapp.estimation.target_filter import TargetEstimate
 from flightapp.policy.interface import HorizontalVelocity
 from flightapp.vision.detection import Detection
 
@@ -58,6 +74,20 @@ Obs = NDArray[np.float32]
 HEIGHT_SCALE_M = 10.0
 """height_n = height / 10 m: the search altitude maps to about 1."""
 HEIGHT_MAX_N = 3.0
+POS_SCALE_M = 5.0
+"""v3: rel_fwd_n = metres / 5, clipped to ±3 (15 m: the image at 10 m is ±10 m wide)."""
+VEL_SCALE_M_S = 3.0
+"""v3: velocities / 3 m/s, clipped to ±3 (9 m/s)."""
+SIGMA_SCALE_M = 1.0
+"""v3: sigma_n = the estimate's position 1-sigma in metres, clipped to [0, 3]."""
+V3_SIGNED = (
+    "rel_fwd_n",
+    "rel_right_n",
+    "rel_vfwd_n",
+    "rel_vright_n",
+    "deck_vfwd_n",
+    "deck_vright_n",
+)
 
 
 @dataclass(frozen=True)
@@ -77,6 +107,10 @@ class ObservationLayout:
         hi = {"dx_n": 1.0, "dy_n": ymax, "last_forward": 1.0, "last_right": 1.0}
         lo = {k: -v for k, v in hi.items()}
         hi["height_n"], lo["height_n"] = HEIGHT_MAX_N, 0.0
+        for f in V3_SIGNED:
+            hi[f], lo[f] = 3.0, -3.0
+        hi["sigma_n"], lo["sigma_n"] = 3.0, 0.0
+        hi["tracking"], lo["tracking"] = 1.0, 0.0
         return (
             np.array([lo[f] for f in self.fields], np.float32),
             np.array([hi[f] for f in self.fields], np.float32),
@@ -86,6 +120,10 @@ class ObservationLayout:
 LAYOUTS: dict[str, ObservationLayout] = {
     "v1": ObservationLayout("v1", ("dx_n", "dy_n", "last_forward", "last_right")),
     "v2": ObservationLayout("v2", ("dx_n", "dy_n", "last_forward", "last_right", "height_n")),
+    "v3": ObservationLayout(
+        "v3",
+        (*V3_SIGNED, "height_n", "sigma_n", "tracking", "last_forward", "last_right"),
+    ),
 }
 """Every layout this runtime can build, by version. Never change one: add a new version."""
 
@@ -216,3 +254,54 @@ class ObservationBuilder:
     def record_action(self, action: NDArray[np.floating]) -> None:
         """Remember the command actually applied (in [-1, 1]); the next observation carries it."""
         self.last_action = np.clip(np.asarray(action, np.float32).reshape(2), -1.0, 1.0)
+
+
+def level_body(north: float, east: float, yaw_deg: float) -> tuple[float, float]:
+    """A horizontal NED vector in the level body frame: (forward, right)."""
+    y = math.radians(yaw_deg)
+    cy, sy = math.cos(y), math.sin(y)
+    return cy * north + sy * east, -sy * north + cy * east
+
+
+def level_body_to_ned(forward: float, right: float, yaw_deg: float) -> tuple[float, float]:
+    """The inverse of :func:`level_body`: (north, east)."""
+    y = math.radians(yaw_deg)
+    cy, sy = math.cos(y), math.sin(y)
+    return cy * forward - sy * right, sy * forward + cy * right
+
+
+def estimate_observation(
+    estimate: TargetEstimate | None,
+    vehicle: PoseSample,
+    height_m: float | None,
+    last_action: NDArray[np.floating],
+) -> Obs:
+    """The v3 observation (module docstring): the estimate predicted to the vehicle's time, in
+    the level body frame, normalised and clipped. The one builder of v3, in training and flight."""
+    layout = LAYOUTS["v3"]
+    lo, hi = layout.bounds(1, 1)
+    values = dict.fromkeys(layout.fields, 0.0)
+    last = np.clip(np.asarray(last_action, np.float64).reshape(2), -1.0, 1.0)
+    values["last_forward"], values["last_right"] = float(last[0]), float(last[1])
+    if height_m is not None and math.isfinite(height_m):
+        values["height_n"] = height_m / HEIGHT_SCALE_M
+    if estimate is not None and not estimate.lost:
+        dt = vehicle.t_s - estimate.t_s
+        rel_n = estimate.north_m + estimate.vn_m_s * dt - vehicle.north_m
+        rel_e = estimate.east_m + estimate.ve_m_s * dt - vehicle.east_m
+        yaw = vehicle.yaw_deg
+        rf, rr = level_body(rel_n, rel_e, yaw)
+        vf, vr = level_body(estimate.vn_m_s - vehicle.vn_m_s, estimate.ve_m_s - vehicle.ve_m_s, yaw)
+        df, dr = level_body(estimate.vn_m_s, estimate.ve_m_s, yaw)
+        values.update(
+            rel_fwd_n=rf / POS_SCALE_M,
+            rel_right_n=rr / POS_SCALE_M,
+            rel_vfwd_n=vf / VEL_SCALE_M_S,
+            rel_vright_n=vr / VEL_SCALE_M_S,
+            deck_vfwd_n=df / VEL_SCALE_M_S,
+            deck_vright_n=dr / VEL_SCALE_M_S,
+            sigma_n=estimate.position_sigma_m / SIGMA_SCALE_M,
+            tracking=1.0,
+        )
+    obs = np.array([values[f] for f in layout.fields], np.float32)
+    return np.clip(obs, lo, hi)

@@ -192,7 +192,13 @@ def train(cfg: TrainConfig) -> dict[str, Any]:
     (out / "config.json").write_text(json.dumps(cfg.to_dict(), indent=1))
     torch.set_num_threads(cfg.torch_threads)
     torch.manual_seed(cfg.seed)
-    env = LandingEnv(cfg.env)
+    env: Any
+    if cfg.residual:
+        from flightapp.policy.residual_env import ResidualLandingEnv
+
+        env = ResidualLandingEnv(cfg.env, cfg.residual_reward)
+    else:
+        env = LandingEnv(cfg.env)
     env.phase = 1 if cfg.phase1_steps > 0 else 2
     env.reset(seed=cfg.seed)
     env.action_space.seed(cfg.seed)
@@ -219,14 +225,20 @@ def train(cfg: TrainConfig) -> dict[str, Any]:
     )
 
     from flightapp.policy.evaluation import quick_evaluation
-    from flightapp.policy.export import export_model
+    from flightapp.policy.export import export_model, update_evaluation
     from flightapp.policy.training_plots import plot_training
 
     onnx_path = export_model(model, cfg, out / "actor.onnx", train_s, log.num_timesteps)
     if cfg.select_best:
         onnx_path = select_best(cfg, out, onnx_path)
-    figures = quick_evaluation(onnx_path, cfg.env, cfg.eval_tests, seed=10_000 + cfg.seed)
-    plot_training(out / "episodes.csv", onnx_path, cfg.env, out)
+    if cfg.residual:
+        from flightapp.policy.residual_eval import quick_residual_evaluation
+
+        figures = quick_residual_evaluation(onnx_path, cfg.env, cfg.eval_tests, 10_000 + cfg.seed)
+        update_evaluation(onnx_path, figures)
+    else:
+        figures = quick_evaluation(onnx_path, cfg.env, cfg.eval_tests, seed=10_000 + cfg.seed)
+        plot_training(out / "episodes.csv", onnx_path, cfg.env, out)
     summary = {"train_s": round(train_s, 1), "timesteps": log.num_timesteps, **figures}
     (out / "summary.json").write_text(json.dumps(summary, indent=1))
     print(f"[train] summary: {json.dumps(summary)}")

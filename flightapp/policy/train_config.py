@@ -75,6 +75,13 @@ class TrainConfig:
     eval_tests: int = 50
     """Fast-mode paper-protocol tests run on the final actor (figures go into the metadata)."""
     out_dir: str = "out/train"
+    residual: bool = False
+    """Train a residual on the tracking controller (``flightapp.policy.residual``): the actor's
+    action corrects ``track``'s command; ``env.layout`` must be "v3" and ``env.max_speed_m_s``
+    is the residual's scale (m/s per axis). Demonstrations are then ``track`` itself (action 0)
+    with OU noise, and cloning starts the actor at 0, i.e. at ``track``."""
+    residual_reward: str = "residual"
+    """With ``residual``: "residual" (shaped, residual_env) or "paper" (equation 5)."""
     env: EnvConfig = field(default_factory=EnvConfig)
 
     def __post_init__(self) -> None:
@@ -82,6 +89,12 @@ class TrainConfig:
             raise ValueError(f"TrainConfig.algo: {self.algo!r}, expected one of {ALGOS}")
         if not 1 <= self.torch_threads <= 2:
             raise ValueError(f"TrainConfig.torch_threads: {self.torch_threads}, expected 1 or 2")
+        if self.residual and self.env.layout != "v3":
+            raise ValueError(f"TrainConfig.residual: env.layout is {self.env.layout!r}, needs v3")
+        if not self.residual and self.env.layout == "v3":
+            raise ValueError("TrainConfig.env.layout v3 is the residual's: set residual: true")
+        if self.residual and self.select_best:
+            raise ValueError("TrainConfig.select_best: not for residual (flightapp evaluate it)")
         for name in ("actor_lr", "critic_lr", "tau", "gamma"):
             v = getattr(self, name)
             if not (math.isfinite(v) and 0 < v <= 1):

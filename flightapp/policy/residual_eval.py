@@ -1,0 +1,74 @@
+"""The residual actor in the evaluation protocol, side by side with ``track`` (its starting point).
+
+``ResidualAgent`` is a ``NedController`` (``flightapp.policy.evaluation``): fed like
+``TrackAgent`` (every pose, every frame's detection at its capture time), it flies
+``ResidualTracker``'s command. With ``actor=None`` the residual is 0 and the agent is ``track``
+with the gains the model was trained on: the comparison the training is judged by.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+from typing import Any
+
+from flightapp.estimation.measurement import CameraGeometry
+from flightapp.policy.actor import OnnxActor
+from flightapp.policy.env_config import EnvConfig
+from flightapp.policy.residual import ResidualTracker, actor_policy, feed_tracker
+from flightapp.policy.residual_env import residual_gains
+from flightapp.policy.track import TrackCommand
+from sitl_stub.boat import BoatParams
+
+
+class ResidualAgent:
+    """``ResidualTracker`` as an evaluation agent (``NedController``)."""
+
+    def __init__(self, cfg: EnvConfig, actor: OnnxActor | None, scale_m_s: float = 1.0) -> None:
+        camera = CameraGeometry(cfg.image_w_px, cfg.image_h_px, cfg.hfov_deg)
+        policy = None if actor is None else actor_policy(actor)
+        scale = scale_m_s if actor is None else actor.scaling.max_speed_m_s
+        self.tracker = ResidualTracker(
+            camera, policy, scale, residual_gains(cfg), deck_down_m=-BoatParams().deck_height_m
+        )
+        self.name = actor.name if actor is not None else f"{self.tracker.controller.name} (r=0)"
+        self.last: TrackCommand | None = None
+
+    def reset(self) -> None:
+        self.tracker.reset()
+        self.last = None
+
+    def act_ned(self, info: dict[str, Any]) -> tuple[float, float, float]:
+        feed_tracker(self.tracker, info)
+        self.last = self.tracker.command(float(info["t_s"]))
+        return self.last.ned
+
+
+def evaluation_env(cfg: EnvConfig) -> EnvConfig:
+    """The ``LandingEnv`` config the agents fly in (its own observation is v1; it is unused)."""
+    return dataclasses.replace(cfg, layout="v1")
+
+
+QUICK_SCENARIOS = {"paper": 0.0, "boat 2 m/s": 2.0, "boat 4 m/s": 4.0}
+"""Boat speeds of the quick check (the moving ones with the moving scenarios' sea and wind)."""
+
+
+def quick_residual_evaluation(
+    onnx_path: Path, env: EnvConfig, tests: int, seed: int, attempts: int = 3
+) -> dict[str, Any]:
+    """Fast mode, the residual and ``track`` (r = 0) on the same placements and seeds."""
+    from flightapp.policy.evaluation import run_protocol, scenario_env, summarise
+
+    actor = OnnxActor.load(onnx_path)
+    figures: dict[str, Any] = {}
+    for name, speed in QUICK_SCENARIOS.items():
+        base = scenario_env(env, "paper" if speed == 0 else "boat 2 m/s", "fast")
+        cfg = evaluation_env(dataclasses.replace(base, boat_speed_m_s=(speed, speed)))
+        for who, agent in (("residual", ResidualAgent(cfg, actor)), ("track", None)):
+            agent = agent or ResidualAgent(cfg, None)
+            s = summarise(run_protocol(agent, cfg, tests=tests, attempts=attempts, seed=seed))
+            figures[f"fast {name}, {attempts} attempts, {who}"] = {
+                k: s[k] for k in ("tests", "success_pct", "first_attempt_pct", "time_median_s")
+            }
+            print(f"[eval] {name} {who}: {figures[f'fast {name}, {attempts} attempts, {who}']}")
+    return figures

@@ -1,0 +1,199 @@
+"""The residual actor on the tracking controller: observation v3, the tracker, the environment."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+
+from flightapp.estimation.measurement import CameraGeometry
+from flightapp.estimation.pose_buffer import PoseSample
+from flightapp.estimation.target_filter import TargetEstimate
+from flightapp.policy.env import EnvConfig, LandingEnv
+from flightapp.policy.evaluation import TrackAgent, placements, run_attempt, scenario_env
+from flightapp.policy.observation import (
+    LAYOUTS,
+    POS_SCALE_M,
+    VEL_SCALE_M_S,
+    estimate_observation,
+)
+from flightapp.policy.residual import ResidualTracker
+from flightapp.policy.residual_env import ResidualLandingEnv
+from flightapp.policy.residual_eval import ResidualAgent, evaluation_env
+from flightapp.policy.track import TargetTracker, TrackGains
+from flightapp.vision.detection import Detection
+
+V3 = LAYOUTS["v3"].fields
+CAMERA = CameraGeometry(640, 480, 90.0)
+
+
+def field(obs: np.ndarray, name: str) -> float:
+    return float(obs[V3.index(name)])
+
+
+def estimate(north: float, east: float, vn: float, ve: float, *, lost: bool = False, t: float = 0.0):
+    cov = tuple(tuple(0.04 if i == j else 0.0 for j in range(4)) for i in range(4))
+    return TargetEstimate(t, north, east, vn, ve, cov, 0.0, None, None, 0, lost)
+
+
+def pose(yaw_deg: float, vn: float = 0.0, ve: float = 0.0, t: float = 0.0) -> PoseSample:
+    return PoseSample(t, 0.0, 0.0, -10.0, vn, ve, 0.0, 0.0, 0.0, yaw_deg)
+
+
+def test_v3_is_in_the_level_body_frame_so_the_heading_does_not_matter() -> None:
+    est = estimate(2.0, 0.0, 1.0, 0.0)  # deck 2 m north, moving north at 1 m/s
+    north = estimate_observation(est, pose(0.0), 5.0, np.zeros(2))
+    east = estimate_observation(est, pose(90.0), 5.0, np.zeros(2))
+    assert field(north, "rel_fwd_n") == pytest.approx(2.0 / POS_SCALE_M)
+    assert field(north, "rel_right_n") == pytest.approx(0.0, abs=1e-6)
+    # Facing east, the deck to the north is on the left.
+    assert field(east, "rel_fwd_n") == pytest.approx(0.0, abs=1e-6)
+    assert field(east, "rel_right_n") == pytest.approx(-2.0 / POS_SCALE_M)
+    assert field(east, "deck_vright_n") == pytest.approx(-1.0 / VEL_SCALE_M_S)
+    assert field(north, "tracking") == 1.0
+    assert field(north, "height_n") == pytest.approx(0.5)
+    assert field(north, "sigma_n") == pytest.approx(0.2)
+
+
+def test_v3_predicts_the_estimate_to_the_pose_time_and_subtracts_the_vehicle_velocity() -> None:
+    est = estimate(0.0, 0.0, 2.0, 0.0, t=1.0)
+    obs = estimate_observation(est, pose(0.0, vn=0.5, t=1.5), 5.0, np.array([0.3, -2.0]))
+    assert field(obs, "rel_fwd_n") == pytest.approx(1.0 / POS_SCALE_M)  # 2 m/s for 0.5 s
+    assert field(obs, "rel_vfwd_n") == pytest.approx(1.5 / VEL_SCALE_M_S)
+    assert (field(obs, "last_forward"), field(obs, "last_right")) == (pytest.approx(0.3), -1.0)
+
+
+def test_v3_without_a_usable_estimate_says_so_and_carries_nothing_else() -> None:
+    for est in (None, estimate(3.0, 3.0, 1.0, 1.0, lost=True)):
+        obs = estimate_observation(est, pose(0.0), 4.0, np.zeros(2))
+        assert field(obs, "tracking") == 0.0
+        assert field(obs, "height_n") == pytest.approx(0.4)
+        assert np.count_nonzero(obs) == 1
+
+
+def test_v3_is_clipped_to_its_bounds() -> None:
+    obs = estimate_observation(estimate(500.0, -500.0, 50.0, 0.0), pose(0.0), 500.0, np.zeros(2))
+    lo, hi = LAYOUTS["v3"].bounds(640, 480)
+    assert np.all(obs >= lo) and np.all(obs <= hi)
+    assert field(obs, "rel_fwd_n") == 3.0 and field(obs, "rel_right_n") == -3.0
+
+
+def fed(tracker: TargetTracker) -> TargetTracker:
+    """Poses for 1 s at 20 Hz (facing east), and detections of a deck right of the centre."""
+    for k in range(21):
+        t = 0.05 * k
+        tracker.on_pose(PoseSample(t, 0.0, 0.0, -10.8, 0.0, 0.0, 0.0, 0.0, 0.0, 90.0))
+        if k % 2 == 0:
+            tracker.on_detection(Detection(80.0, 20.0, 0.0, 1.0, 640, 480), t, 10.0)
+    return tracker
+
+
+def test_with_no_policy_the_residual_tracker_is_the_tracker() -> None:
+    gains = TrackGains()
+    plain = fed(TargetTracker(CAMERA, gains)).command(1.0, 10.0)
+    residual = fed(ResidualTracker(CAMERA, None, 1.0, gains)).command(1.0, 10.0)
+    assert residual == plain
+    assert plain.tracking
+
+
+def test_the_residual_is_added_in_the_body_frame_and_the_speed_limit_still_holds() -> None:
+    gains = TrackGains(max_speed_m_s=5.0)
+    plain = fed(TargetTracker(CAMERA, gains)).command(1.0, 10.0)
+    forward = fed(ResidualTracker(CAMERA, lambda o: np.array([0.5, 0.0]), 1.0, gains))
+    cmd = forward.command(1.0, 10.0)
+    # Facing east: forward is +east.
+    assert cmd.east_m_s == pytest.approx(plain.east_m_s + 0.5)
+    assert cmd.north_m_s == pytest.approx(plain.north_m_s)
+    assert cmd.down_m_s == plain.down_m_s
+    assert forward.last_action.tolist() == pytest.approx([0.5, 0.0])
+    fast = fed(ResidualTracker(CAMERA, lambda o: np.array([5.0, 5.0]), 5.0, gains))
+    c = fast.command(1.0, 10.0)
+    assert math.hypot(c.north_m_s, c.east_m_s) == pytest.approx(5.0)
+    assert c.saturated
+
+
+def test_without_an_estimate_no_residual_is_flown() -> None:
+    tracker = ResidualTracker(CAMERA, lambda o: np.array([1.0, 1.0]), 1.0)
+    tracker.on_pose(PoseSample(0.0, 0.0, 0.0, -10.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0))
+    cmd = tracker.command(0.0, 10.0)
+    assert (cmd.north_m_s, cmd.east_m_s, cmd.tracking) == (0.0, 0.0, False)
+    assert tracker.last_action.tolist() == [0.0, 0.0]
+
+
+def test_a_non_finite_residual_is_refused() -> None:
+    tracker = fed(ResidualTracker(CAMERA, lambda o: np.array([math.nan, 0.0]), 1.0))
+    with pytest.raises(ValueError, match="not finite"):
+        tracker.command(1.0, 10.0)
+
+
+def residual_config(speed: float = 1.0) -> EnvConfig:
+    base = scenario_env(EnvConfig(max_steps=800), "boat 1 m/s", "fast", max_steps=800)
+    return dataclasses.replace(base, layout="v3", boat_speed_m_s=(speed, speed))
+
+
+def test_the_environment_with_zero_residual_flies_exactly_the_tracking_controller() -> None:
+    cfg = residual_config()
+    placement = placements(cfg, 1, seed=5)[0]
+    env = ResidualLandingEnv(cfg)
+    obs, _ = env.reset(seed=3, options={"placement": placement})
+    assert env.observation_space.contains(obs)
+    steps, done = 0, False
+    while not done:
+        obs, reward, terminated, truncated, info = env.step(np.zeros(2, np.float32))
+        done, steps = terminated or truncated, steps + 1
+    flat = evaluation_env(cfg)
+    track = run_attempt(LandingEnv(flat), TrackAgent(flat), placement, seed=3)
+    assert info["outcome"] == track["outcome"]
+    assert info["t_s"] == pytest.approx(track["t_s"], abs=0.006)  # rounded there
+    assert reward == pytest.approx(250.0 - 0.01) if info["is_success"] else reward < 0
+
+
+def test_the_agent_with_no_actor_lands_as_the_tracker_does() -> None:
+    cfg = evaluation_env(residual_config())
+    p = placements(cfg, 1, seed=9)[0]
+    a = run_attempt(LandingEnv(cfg), ResidualAgent(cfg, None), p, seed=1)
+    b = run_attempt(LandingEnv(cfg), TrackAgent(cfg), p, seed=1)
+    assert a == b
+
+
+def test_the_environment_refuses_a_detection_layout() -> None:
+    with pytest.raises(ValueError, match="builds v3"):
+        ResidualLandingEnv(EnvConfig(layout="v1"))
+    with pytest.raises(ValueError, match="reward"):
+        ResidualLandingEnv(residual_config(), reward="made-up")
+
+
+def test_an_exported_residual_loads_as_one_and_the_app_flies_it_on_the_tracker(tmp_path) -> None:
+    pytest.importorskip("torch")
+    from flightapp.config import load_config
+    from flightapp.controllers import make_controller
+    from flightapp.errors import ModelError
+    from flightapp.policy.actor import OnnxActor
+    from flightapp.policy.export import export_model
+    from flightapp.policy.train import make_model
+    from flightapp.policy.train_config import TrainConfig
+
+    cfg = TrainConfig(algo="td3", residual=True, env=residual_config(), hidden=(16, 16))
+    model = make_model(cfg, ResidualLandingEnv(cfg.env))
+    path = export_model(model, cfg, tmp_path / "actor.onnx", train_s=0.0, timesteps=0)
+    actor = OnnxActor.load(path, control_period_s=cfg.env.control_period_s)
+    assert actor.residual and actor.name.startswith("td3-residual v3")
+    assert actor.meta.raw["residual"]["on"] == "track"
+    with pytest.raises(ModelError, match="residual on the tracking controller"):
+        actor.act(None, 5.0)
+    app = load_config(None, {"controller.kind": "actor", "controller.model": str(path)})
+    flown = make_controller(app)
+    assert isinstance(flown, ResidualTracker)
+    assert flown.residual_scale_m_s == cfg.env.max_speed_m_s
+    assert flown.controller.gains.descent_m_s == app.mission.descent_rate_m_s
+
+
+def test_a_residual_training_config_needs_the_v3_layout() -> None:
+    from flightapp.policy.train_config import TrainConfig
+
+    with pytest.raises(ValueError, match="needs v3"):
+        TrainConfig(residual=True)
+    with pytest.raises(ValueError, match="set residual: true"):
+        TrainConfig(env=residual_config())
