@@ -20,7 +20,11 @@ from flightapp.policy.evaluation import (
     run_protocol,
     scenario_env,
 )
-from flightapp.policy.evaluation_parallel import check_workers, run_protocol_parallel
+from flightapp.policy.evaluation_parallel import (
+    EvaluationPool,
+    check_workers,
+    run_protocol_parallel,
+)
 from flightapp.policy.evaluation_report import table_i_markdown, table_i_rows
 from flightapp.policy.progress import ProgressBar
 from sitl_stub.boat import BoatMotion
@@ -96,23 +100,31 @@ def test_at_1_m_s_the_p_controller_lands_in_about_a_third_of_the_time() -> None:
 @pytest.mark.timeout(120)
 def test_two_workers_give_the_serial_run_test_by_test() -> None:
     """Every test's seeds come from the run's seed and its index, so the process that flies it
-    does not matter: the per-test outcomes of 1 and 2 workers are identical."""
-    cfg = scenario_env(BASE, "boat 2 m/s", "fast")  # the P-controller needs retries here
-    make = functools.partial(make_baseline, cfg, PGains(2.5))
+    does not matter: the per-test outcomes of 1 and 2 workers are identical, also for a second
+    run on the same workers (each rebuilds its environment and controller for it)."""
+    runs = []
+    for scenario, seed in (("boat 2 m/s", 1000), ("turning boat", 1001)):
+        cfg = scenario_env(BASE, scenario, "fast")  # the P-controller needs retries at 2 m/s
+        runs.append((functools.partial(make_baseline, cfg, PGains(2.5)), cfg, seed))
+    serial = [run_protocol_parallel(m, c, tests=4, attempts=2, seed=s) for m, c, s in runs]
     seen: list[int] = []
-    serial = run_protocol_parallel(make, cfg, tests=4, attempts=2, seed=1000, workers=1)
-    parallel = run_protocol_parallel(
-        make, cfg, tests=4, attempts=2, seed=1000, workers=2, on_test=lambda d: seen.append(len(d))
-    )
+    with EvaluationPool(2) as pool:
+        parallel = [
+            pool.run(m, c, tests=4, attempts=2, seed=s, on_test=lambda d: seen.append(len(d)))
+            for m, c, s in runs
+        ]
     assert parallel == serial
-    assert [r["test"] for r in parallel] == [0, 1, 2, 3]
-    assert seen == [1, 2, 3, 4]  # on_test after every finished test
+    assert [r["test"] for r in parallel[0]] == [0, 1, 2, 3]
+    assert any(r["attempts"] != 1 for r in serial[0])  # retries were compared too
+    assert seen == [1, 2, 3, 4, 1, 2, 3, 4]  # on_test after every finished test
 
 
 @pytest.mark.parametrize("bad", [0, -1, 1.5, True])
 def test_a_worker_count_below_one_or_not_whole_is_refused(bad: object) -> None:
     with pytest.raises(ValueError, match="workers"):
         check_workers(bad)  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match="workers"):
+        EvaluationPool(bad)  # type: ignore[arg-type]
 
 
 def test_the_plain_progress_line_counts_tests_and_gives_an_eta() -> None:

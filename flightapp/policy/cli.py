@@ -162,18 +162,9 @@ def load_gains(path: Path) -> Any:
 
 
 def _evaluate(args: argparse.Namespace) -> int:
-    from functools import partial
-
     from flightapp.policy.actor import OnnxActor
-    from flightapp.policy.evaluation import (
-        SCENARIOS,
-        TrackAgent,
-        actor_env_config,
-        make_baseline,
-        scenario_env,
-    )
-    from flightapp.policy.evaluation_parallel import run_protocol_parallel
-    from flightapp.policy.evaluation_report import summarise, table_i_markdown
+    from flightapp.policy.evaluation import SCENARIOS, actor_env_config, scenario_env
+    from flightapp.policy.evaluation_parallel import EvaluationPool
 
     actor = OnnxActor.load(args.model)
     base = actor_env_config(actor)
@@ -203,50 +194,14 @@ def _evaluate(args: argparse.Namespace) -> int:
     if "track" in wanted:
         report["track_gains"] = dataclasses.asdict(_track_gains(base, track_overrides))
 
-    def write() -> None:
-        args.out.parent.mkdir(parents=True, exist_ok=True)
-        args.out.write_text(json.dumps(report, indent=1))
-
-    for name in scenarios:
-        cfg = scenario_env(base, name, args.mode)
-        # Factories, not controllers: each worker process builds its own (they must pickle).
-        factories: dict[str, Any] = {}
-        if "actor" in wanted:
-            factories["actor"] = partial(OnnxActor.load, args.model)
-        if "p-controller" in wanted:
-            factories["p-controller"] = partial(make_baseline, cfg, gains)
-        if "track" in wanted:
-            factories["track"] = partial(TrackAgent, cfg, _track_gains(cfg, track_overrides))
-        for label, make in factories.items():
-            key = f"{name} / {label}"
-            print(f"== {key} ({args.mode}, {args.tests} tests)", flush=True)
-            extra: dict[str, Any] = {}
-            if label == "track":  # the scenario's own descent rate is in its gains
-                extra["track_gains"] = dataclasses.asdict(_track_gains(cfg, track_overrides))
-
-            def partial_results(
-                done: list[dict[str, Any]], key: str = key, extra: dict[str, Any] = extra
-            ) -> None:
-                # Written after every test, so a long run that is stopped still has its data.
-                report["results"][key] = {"summary": summarise(done), "tests": done, **extra}
-                write()
-
-            results = run_protocol_parallel(
-                make,
-                cfg,
-                args.tests,
-                args.attempts,
-                args.seed,
-                workers=args.workers,
-                progress=True,
-                on_test=partial_results,
-                label=key,
-            )
-            summary = summarise(results)
-            report["results"][key] = {"summary": summary, "tests": results, **extra}
-            print(json.dumps({k: v for k, v in summary.items() if k != "table_i"}))
-            print(table_i_markdown(summary), flush=True)
-            write()
+    with EvaluationPool(args.workers) as pool:
+        for name in scenarios:
+            cfg = scenario_env(base, name, args.mode)
+            for label, make in _factories(args, wanted, cfg, gains, track_overrides).items():
+                extra: dict[str, Any] = {}
+                if label == "track":  # the scenario's own descent rate is in its gains
+                    extra["track_gains"] = dataclasses.asdict(_track_gains(cfg, track_overrides))
+                _run_one(pool, args, report, f"{name} / {label}", make, cfg, extra)
     print(f"wrote {args.out}")
     if args.markdown:
         from flightapp.policy.evaluation_report import report_markdown
@@ -255,6 +210,54 @@ def _evaluate(args: argparse.Namespace) -> int:
         args.markdown.write_text(report_markdown(report))
         print(f"wrote {args.markdown}")
     return EXIT_OK
+
+
+def _factories(
+    args: argparse.Namespace, wanted: Sequence[str], cfg: Any, gains: Any, track: dict[str, Any]
+) -> dict[str, Any]:
+    """The controllers to fly, as factories, not controllers: each worker process builds its
+    own (a factory must pickle)."""
+    from functools import partial
+
+    from flightapp.policy.actor import OnnxActor
+    from flightapp.policy.evaluation import TrackAgent, make_baseline
+
+    out: dict[str, Any] = {}
+    if "actor" in wanted:
+        out["actor"] = partial(OnnxActor.load, args.model)
+    if "p-controller" in wanted:
+        out["p-controller"] = partial(make_baseline, cfg, gains)
+    if "track" in wanted:
+        out["track"] = partial(TrackAgent, cfg, _track_gains(cfg, track))
+    return out
+
+
+def _run_one(
+    pool: Any,
+    args: argparse.Namespace,
+    report: dict[str, Any],
+    key: str,
+    make: Any,
+    cfg: Any,
+    extra: dict[str, Any],
+) -> None:
+    """Fly one scenario / controller; ``report["results"][key]`` and ``--out`` are updated after
+    every finished test, so a long run that is stopped still has its data."""
+    from flightapp.policy.evaluation_report import summarise, table_i_markdown
+
+    def record(done: list[dict[str, Any]]) -> None:
+        report["results"][key] = {"summary": summarise(done), "tests": done, **extra}
+        args.out.parent.mkdir(parents=True, exist_ok=True)
+        args.out.write_text(json.dumps(report, indent=1))
+
+    print(f"== {key} ({args.mode}, {args.tests} tests, {args.workers} workers)", flush=True)
+    results = pool.run(
+        make, cfg, args.tests, args.attempts, args.seed, progress=True, on_test=record, label=key
+    )
+    record(results)
+    summary = report["results"][key]["summary"]
+    print(json.dumps({k: v for k, v in summary.items() if k != "table_i"}))
+    print(table_i_markdown(summary), flush=True)
 
 
 def _track_gains(cfg: Any, overrides: dict[str, Any]) -> Any:
