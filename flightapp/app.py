@@ -15,6 +15,7 @@ import asyncio
 import contextlib
 import logging
 import signal
+import sys
 from pathlib import Path
 from typing import Any
 
@@ -23,6 +24,7 @@ from flightapp.errors import ConfigError, FlightappError, ModelError, PreflightE
 from flightapp.flightlog import FlightLog
 from flightapp.mission import Mission, MissionResult, Outcome
 from flightapp.mission_io import MonotonicClock
+from flightapp.operator_link import Operator
 from flightapp.policy.interface import Controller
 from flightapp.policy.track import TargetTracker
 from flightapp.safety.config import SafetyConfig
@@ -94,10 +96,15 @@ async def fly(
     )
     with flog:
         try:
-            async with open_source(cfg.camera) as camera, MavsdkVehicle(settings) as vehicle:
+            async with (
+                open_source(cfg.camera) as camera,
+                MavsdkVehicle(settings) as vehicle,
+                # STATUSTEXT to the ground station; the live line only for `land` on a TTY
+                Operator(vehicle.send_status_text, None if check_only else sys.stdout) as op,
+            ):
                 supervisor = Supervisor(safety, clock.now)
                 mission = Mission(
-                    cfg, vehicle, camera, detector, controller, supervisor, flog, clock
+                    cfg, vehicle, camera, detector, controller, supervisor, flog, clock, operator=op
                 )
                 mission.fix_params = fix_params
                 if check_only:

@@ -49,6 +49,7 @@ from flightapp.mission_io import (
     snapshot_of,
 )
 from flightapp.mission_preflight import Preflight, disarmed, leave_offboard_after_landing
+from flightapp.operator_link import Operator
 from flightapp.policy.interface import Controller
 from flightapp.policy.track import TargetTracker
 from flightapp.safety.supervisor import HANDOVER_MODES, Supervisor
@@ -121,14 +122,17 @@ class Mission:
         flog: FlightLog,
         clock: Clock,
         offload: Offload | None = None,
+        operator: Operator | None = None,
     ) -> None:
         """``offload`` runs the detector off the event loop (a worker thread by default; tests
-        on a virtual clock run it inline so that time cannot pass while it works)."""
+        on a virtual clock run it inline so that time cannot pass while it works);
+        ``operator`` hears the events and ticks (STATUSTEXT, the terminal line)."""
         self.cfg, self.vehicle, self.camera = cfg, vehicle, camera
         self.detector, self.controller, self.supervisor = detector, controller, supervisor
         self.flog, self.clock = flog, clock
         self.safety = supervisor.config
         self._offload: Offload = offload or asyncio.to_thread
+        self.operator = operator
         self.phase = Phase.PREFLIGHT
         self.result = MissionResult(Outcome.ERROR, "not run")
         self._t0 = clock.now()
@@ -162,6 +166,8 @@ class Mission:
     # -- phases -------------------------------------------------------------------------------
     def _event(self, kind: str, **fields: Any) -> None:
         self.flog.event(self.clock.now() - self._t0, kind, **fields)
+        if self.operator is not None:
+            self.operator.event(kind, fields)
 
     def _enter(self, phase: Phase, reason: str) -> None:
         self._event("phase", frm=self.phase.value, to=phase.value, reason=reason)
@@ -194,7 +200,12 @@ class Mission:
 
     async def preflight_only(self) -> None:
         """``flightapp check``: every check up to arming; raises ``PreflightError``."""
-        await self._preflight()
+        try:
+            await self._preflight()
+        except PreflightError as e:
+            if self.operator is not None:
+                self.operator.event("result", {"outcome": Outcome.REFUSED.value, "reason": str(e)})
+            raise
         self._event("check", result="passed")
 
     async def _preflight(self) -> None:
@@ -213,6 +224,8 @@ class Mission:
         self.result.attempts = self.supervisor.attempt
         self.result.duration_s = self.clock.now() - self._t0
         self.flog.event(self.result.duration_s, "result", outcome=outcome.value, reason=reason)
+        if self.operator is not None:
+            self.operator.event("result", {"outcome": outcome.value, "reason": reason})
 
     async def _arm_and_take_off(self) -> None:
         self._enter(Phase.ARM, "preflight passed")
@@ -310,6 +323,9 @@ class Mission:
             self._event("attempt", number=self._attempt)
         detection = (self._detection, self._detection_t, self._detection_seq)
         self._ticks.build(now, self._loop_t, self.phase.value, snap, detection, proposal, decision)
+        if self.operator is not None:
+            tracker = self.controller if isinstance(self.controller, TargetTracker) else None
+            self.operator.tick(now, self.phase.value, snap, inputs.detection, decision, tracker)
         return decision
 
     def _propose_track(

@@ -25,10 +25,16 @@ from mavsdk.asyncio import Configuration, Mavsdk, MavsdkConnectionError, System
 from mavsdk.asyncio.plugins.action import ActionAsync, ActionError
 from mavsdk.asyncio.plugins.offboard import OffboardAsync, OffboardError, VelocityNedYaw
 from mavsdk.asyncio.plugins.param import ParamAsync, ParamError
+from mavsdk.asyncio.plugins.server_utility import (
+    ServerUtilityAsync,
+    ServerUtilityError,
+    StatusTextType,
+)
 from mavsdk.asyncio.plugins.telemetry import TelemetryAsync, TelemetryError
 
 from flightapp.errors import CommandFailed, ConnectTimeout, VehicleError, WaitTimeout
 from flightapp.linkguard import LinkGuard, guarded_url
+from flightapp.operator import Severity
 from flightapp.safety.types import VelocitySetpoint
 from flightapp.telemetry import (
     Attitude,
@@ -110,6 +116,7 @@ class MavsdkVehicle:
         self.offboard: OffboardAsync
         self.telemetry: TelemetryAsync
         self.param: ParamAsync
+        self.server_utility: ServerUtilityAsync
 
     # -- lifetime -------------------------------------------------------------------------------
     async def __aenter__(self) -> MavsdkVehicle:
@@ -147,6 +154,7 @@ class MavsdkVehicle:
         self.target_system_id = await system.get_system_id()
         self.action, self.offboard = ActionAsync(system), OffboardAsync(system)
         self.telemetry, self.param = TelemetryAsync(system), ParamAsync(system)
+        self.server_utility = ServerUtilityAsync(system)
         await self._set_rates()
         # The connection-state stream does not replay: found means connected until it says not.
         self.cache.connected = Stamped(True, self._clock())
@@ -351,6 +359,19 @@ class MavsdkVehicle:
     async def stop_offboard(self) -> None:
         """Leave offboard to the autopilot's hold (MAVSDK stops its setpoint stream)."""
         await self._command("stop offboard", self.offboard.stop)
+
+    async def send_status_text(self, severity: Severity, text: str) -> None:
+        """One STATUSTEXT from the app's own system/component id, for the ground station
+        (``flightapp.operator`` keeps it to one frame: ≤ 49 ASCII characters). MAVSDK's
+        StatusTextType has MAV_SEVERITY's names in the reverse order: mapped by name."""
+        kind = StatusTextType[severity.name]
+        try:
+            async with asyncio.timeout(self.settings.command_timeout_s):
+                await self.server_utility.send_status_text(kind, text)
+        except ServerUtilityError as e:
+            raise CommandFailed(f"status text: {e}") from e
+        except TimeoutError as e:
+            raise CommandFailed("status text: not sent within the command timeout") from e
 
     async def offboard_active(self) -> bool:
         return bool(await self.offboard.is_active())
