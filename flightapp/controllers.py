@@ -6,6 +6,7 @@ import math
 from typing import TYPE_CHECKING
 
 from flightapp.config import AppConfig, ControllerKind
+from flightapp.errors import ModelError
 from flightapp.estimation.measurement import CameraGeometry
 from flightapp.policy.baseline import PController, PGains
 from flightapp.policy.interface import Controller
@@ -36,6 +37,11 @@ def make_tracker(cfg: AppConfig) -> TargetTracker:
 
 def make_residual(cfg: AppConfig, actor: OnnxActor) -> ResidualTracker:
     """A v3 model: the tracker of ``make_tracker`` plus the model's residual (``residual.py``)."""
+    if actor.decimation != 1:
+        raise ModelError(
+            f"{actor.path.name}: a residual model decides every tick; it was trained at "
+            f"{actor.meta.control_period_s} s, the loop runs at {1 / cfg.mission.control_rate_hz} s"
+        )
     cam = cfg.camera
     return ResidualTracker(
         CameraGeometry(cam.width_px, cam.height_px, cam.hfov_deg),

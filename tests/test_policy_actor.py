@@ -169,6 +169,29 @@ def test_a_model_for_another_camera_or_rate_is_refused(exported: tuple) -> None:
         OnnxActor.load(path, hfov_deg=60.0)
     with pytest.raises(ModelError, match="control period"):
         OnnxActor.load(path, control_period_s=0.1)
+    with pytest.raises(ModelError, match="control period"):
+        OnnxActor.load(path, control_period_s=0.03)
+
+
+def test_a_model_trained_at_twice_the_loop_period_decides_every_other_tick(
+    exported: tuple, tmp_path: Path
+) -> None:
+    path = copy_model(exported[0], tmp_path)
+    edit_metadata(path, control_period_s=0.1)
+    actor = OnnxActor.load(path, control_period_s=0.05)
+    plain = OnnxActor.load(path, control_period_s=0.1)
+    assert (actor.decimation, plain.decimation) == (2, 1)
+    seen = [Detection(40.0 * k - 100, 30.0 - 10 * k, 1.0, 1.0, 640, 480) for k in range(6)]
+    # Decisions on ticks 0, 2, 4; a detection arriving on an odd tick is used on the next one.
+    ticks = [seen[0], seen[1], None, seen[3], None, None]
+    flown = [actor.act(d, 6.0) for d in ticks]
+    expected = [plain.act(d, 6.0) for d in (seen[0], seen[1], seen[3])]
+    assert flown[0] == flown[1] == expected[0]
+    assert flown[2] == flown[3] == expected[1]
+    assert flown[4] == flown[5] == expected[2]
+    assert expected[0] != expected[1]
+    actor.reset()
+    assert actor.act(None, 6.0) == plain.__class__.load(path).act(None, 6.0)
 
 
 def test_a_layout_whose_shape_differs_from_the_graph_is_refused(

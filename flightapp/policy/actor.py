@@ -6,8 +6,9 @@ action scale, image size, control period, training config and seed, evaluation f
 sha256 of the ONNX file). :meth:`OnnxActor.load` refuses, with a :class:`ModelError` that says why,
 a model whose files are missing or corrupt, whose checksum does not match, whose layout this
 runtime does not build, whose graph has the wrong shapes, or whose image size, field of view or
-control period differ from what the caller flies with. At every step it checks the input and the
-output are finite and the output within the action scale (else :class:`ModelOutputError`).
+control period does not fit what the caller flies with (a model trained at a multiple of the
+loop's period decides every that many ticks: ``OnnxActor.decimation``). At every step it checks
+the input and the output are finite and the output within the action scale (else :class:`ModelOutputError`).
 """
 
 from __future__ import annotations
@@ -96,6 +97,22 @@ def _close(a: float, b: float) -> bool:
     return math.isclose(a, b, rel_tol=1e-6, abs_tol=1e-9)
 
 
+def decimation_for(model_period_s: float, loop_period_s: float) -> int:
+    """How many loop ticks one decision of the model lasts: its control period must be a whole
+    number of the loop's (its observation carries the last action, and its dropout bridge counts
+    its own steps), else ``ModelError``."""
+    if not (math.isfinite(loop_period_s) and loop_period_s > 0):
+        raise ModelError(f"control period {loop_period_s!r} s must be > 0")
+    k = model_period_s / loop_period_s
+    if round(k) < 1 or not _close(k, round(k)):
+        raise ModelError(
+            f"model trained at a {model_period_s} s control period, and the loop's "
+            f"{loop_period_s} s is not a whole fraction of it (its observation carries the "
+            "last action)"
+        )
+    return round(k)
+
+
 class OnnxActor:
     """``Controller`` implementation running the exported DDPG actor."""
 
@@ -115,6 +132,13 @@ class OnnxActor:
         algo = str(meta.raw.get("training", {}).get("algo", "ddpg"))
         kind = "residual" if self.residual else "actor"
         self.name = f"{algo}-{kind} {meta.layout.version} ({path.name}, {meta.sha256[:8]})"
+        self.decimation = 1
+        """Loop ticks per decision (``load`` sets it from the caller's control period): on the
+        ticks between, ``act`` repeats the last command and keeps the newest detection for the
+        next decision, so the model sees its own period's steps."""
+        self._tick = 0
+        self._pending: Detection | None = None
+        self._last = HorizontalVelocity(0.0, 0.0)
 
     @classmethod
     def load(
@@ -151,11 +175,9 @@ class OnnxActor:
             )
         if hfov_deg is not None and not _close(hfov_deg, meta.hfov_deg):
             raise ModelError(f"model trained with a {meta.hfov_deg}° camera, not {hfov_deg}°")
-        if control_period_s is not None and not _close(control_period_s, meta.control_period_s):
-            raise ModelError(
-                f"model trained at a {meta.control_period_s} s control period, "
-                f"not {control_period_s} s (its observation carries the last action)"
-            )
+        decimation = 1
+        if control_period_s is not None:
+            decimation = decimation_for(meta.control_period_s, control_period_s)
         options = ort.SessionOptions()
         options.intra_op_num_threads = 1
         options.inter_op_num_threads = 1
@@ -167,7 +189,9 @@ class OnnxActor:
         except Exception as e:  # onnxruntime raises its own exception types
             raise ModelError(f"onnxruntime cannot load {model_path}: {e}") from e
         cls._check_graph(session, meta, model_path)
-        return cls(session, meta, model_path)
+        actor = cls(session, meta, model_path)
+        actor.decimation = decimation
+        return actor
 
     @staticmethod
     def _check_graph(session: ort.InferenceSession, meta: ModelMetadata, path: Path) -> None:
@@ -188,6 +212,8 @@ class OnnxActor:
     # -- Controller ------------------------------------------------------------------------
     def reset(self) -> None:
         self.builder.reset()
+        self._tick, self._pending = 0, None
+        self._last = HorizontalVelocity(0.0, 0.0)
 
     def act(self, detection: Detection | None, height_m: float | None) -> HorizontalVelocity:
         if self.residual:
@@ -195,6 +221,17 @@ class OnnxActor:
                 f"{self.path.name}: a v3 model is a residual on the tracking controller; "
                 "fly it with flightapp.policy.residual.ResidualTracker"
             )
+        if detection is not None:
+            self._pending = detection
+        due = self._tick % self.decimation == 0
+        self._tick += 1
+        if not due:
+            return self._last
+        detection, self._pending = self._pending, None
+        self._last = self._decide(detection, height_m)
+        return self._last
+
+    def _decide(self, detection: Detection | None, height_m: float | None) -> HorizontalVelocity:
         obs = self.builder.observe(detection, height_m)
         if obs is None:  # lost: stop (the mission decides what comes next)
             self.builder.record_action(np.zeros(2))
