@@ -8,7 +8,8 @@ a model whose files are missing or corrupt, whose checksum does not match, whose
 runtime does not build, whose graph has the wrong shapes, or whose image size, field of view or
 control period does not fit what the caller flies with (a model trained at a multiple of the
 loop's period decides every that many ticks: ``OnnxActor.decimation``). At every step it checks
-the input and the output are finite and the output within the action scale (else :class:`ModelOutputError`).
+the input and the output are finite and the output within the action scale (else
+:class:`ModelOutputError`).
 """
 
 from __future__ import annotations
