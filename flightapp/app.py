@@ -58,9 +58,26 @@ def build_parts(cfg: AppConfig) -> tuple[Controller | TargetTracker, BoatDetecto
     detector = BoatDetector(cfg.detector_params())  # both checked when the config was loaded
     safety = cfg.safety_config()
     controller = build_controller(cfg)
-    if cfg.controller.kind == ControllerKind.ACTOR:
-        log.info("controller: %s", controller.name)
+    log.info("controller: %s", controller.name)
     return controller, detector, safety
+
+
+def describe_controller(cfg: AppConfig, controller: Controller | TargetTracker) -> dict[str, Any]:
+    """For the summary: the kind and name, and for a model its file, sha256 and what it is."""
+    out: dict[str, Any] = {"kind": cfg.controller.kind.value, "name": controller.name}
+    if cfg.controller.kind == ControllerKind.ACTOR:
+        from flightapp.policy.actor import OnnxActor, sha256_of
+
+        model = cfg.controller.model
+        out["model"] = str(model)
+        out["sha256"] = sha256_of(model)
+        actor = getattr(controller, "policy_actor", None) or controller
+        if isinstance(actor, OnnxActor):
+            training = actor.meta.raw.get("training", {})
+            out["algo"] = training.get("algo")
+            out["timesteps"] = training.get("timesteps")
+            out["observation"] = actor.meta.layout.version
+    return out
 
 
 def open_flight_log(root: Path) -> FlightLog:
@@ -119,6 +136,7 @@ async def fly(
             flog.event(0.0, "error", reason=str(e))
             log.error("%s", e)
             return EXIT_ERROR, None
+        result.controller = describe_controller(cfg, controller)
         flog.write_summary(summary_of(result, flog.directory))
     if cfg.log.plots:
         with contextlib.suppress(Exception):
@@ -169,5 +187,6 @@ def summary_of(result: MissionResult, directory: Path) -> dict[str, Any]:
         "attempts": result.attempts,
         "duration_s": round(result.duration_s, 2),
         "phases": result.phases,
+        "controller": result.controller,
         "log_dir": str(directory),
     }

@@ -56,6 +56,10 @@ def _land(args: argparse.Namespace, *, check_only: bool) -> int:
             f"outcome: {result.outcome.value} ({result.reason}); attempts {result.attempts}; "
             f"{result.duration_s:.1f} s"
         )
+        c = result.controller
+        if c:
+            sha = f"; model sha256 {c['sha256']}" if "sha256" in c else ""
+            print(f"controller: {c['name']}{sha}")
     elif check_only and code == 0:
         print("check passed: ready to arm")
     return code

@@ -43,13 +43,15 @@ def make_residual(cfg: AppConfig, actor: OnnxActor) -> ResidualTracker:
             f"{actor.meta.control_period_s} s, the loop runs at {1 / cfg.mission.control_rate_hz} s"
         )
     cam = cfg.camera
-    return ResidualTracker(
+    tracker = ResidualTracker(
         CameraGeometry(cam.width_px, cam.height_px, cam.hfov_deg),
         actor_policy(actor),
         actor.scaling.max_speed_m_s,
         track_gains(cfg),
         name=f"{actor.name} on track",
     )
+    tracker.policy_actor = actor
+    return tracker
 
 
 def make_controller(cfg: AppConfig) -> Controller | TargetTracker:

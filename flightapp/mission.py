@@ -108,6 +108,8 @@ class MissionResult:
     attempts: int = 0
     duration_s: float = 0.0
     phases: list[str] = field(default_factory=list)
+    controller: dict[str, Any] = field(default_factory=dict)
+    """What steered (``app.describe_controller``): kind, name, and a model's file and sha256."""
 
 
 class Mission:

@@ -104,6 +104,8 @@ def summarise(out: Path, exit_code: int) -> dict[str, Any]:
         "max_tilt_deg": outcome["max_tilt_deg"],
         "armed_at_end": outcome["armed"],
         "flight_log": app.get("log_dir"),
+        "controller": (app.get("controller") or {}).get("name"),
+        "model_sha256": (app.get("controller") or {}).get("sha256"),
     }
     (out / "summary.json").write_text(json.dumps(summary, indent=1))
     errors = _pixel_errors(Path(app["log_dir"])) if app.get("log_dir") else []

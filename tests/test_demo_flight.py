@@ -37,5 +37,6 @@ def test_the_main_job_lands_on_the_deck_and_disarms(tmp_path: Path) -> None:
     assert summary["exit_code"] == 0 and summary["app_outcome"] == "landed"
     assert summary["armed_at_end"] is False
     assert summary["touchdown_error_m"] < 0.3
+    assert summary["controller"], "the summary names what steered"
     assert (tmp_path / "flight.png").stat().st_size > 10_000
     assert (tmp_path / "camera.mp4").stat().st_size > 10_000

@@ -73,6 +73,8 @@ class ResidualTracker(TargetTracker):
         if not (math.isfinite(residual_scale_m_s) and residual_scale_m_s > 0):
             raise ValueError(f"residual_scale_m_s: {residual_scale_m_s!r} must be > 0")
         self.policy = policy
+        self.policy_actor: OnnxActor | None = None
+        """The model behind ``policy`` when there is one (for the flight summary)."""
         self.residual_scale_m_s = residual_scale_m_s
         super().__init__(camera, gains, filter_params, noise, deck_down_m)
         self.name = name or f"residual on {self.controller.name}"
