@@ -1,16 +1,24 @@
-"""The detector's error model for the training environment: it reproduces what the benchmark
-measured, is deterministic for a seed, and refuses a broken file by name."""
+"""The detector's error model for the training environment: it reproduces what was measured, is
+deterministic for a seed, and refuses a broken file by name; its correlation in time (version 2)
+is fitted back from traces drawn with known parameters, old files stay independent, and fast
+mode flies on it."""
 
 from __future__ import annotations
 
 import json
+import math
 from dataclasses import replace
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
 
+from flightapp.policy.env import EnvConfig, LandingEnv, Placement
+from flightapp.policy.evaluation import TrackAgent, run_attempt
+from flightapp.vision.error_fit import fit_correlation
 from flightapp.vision.error_model import DEFAULT_PATH, DetectorErrorModel
+from flightapp.vision.error_trace import episode_errors
 
 W, H = 640, 480
 
@@ -109,3 +117,170 @@ def test_a_saved_model_loads_back_equal(tmp_path: Path, model: DetectorErrorMode
     path = tmp_path / "m.json"
     model.save(path)
     assert DetectorErrorModel.load(path) == model
+
+
+# -- correlation in time (version 2) ---------------------------------------------------------------
+FRAME_S = 0.05
+
+
+def uniform_model(detect: float = 0.8, sigma_px: float = 4.0, outliers: float = 0.0) -> Any:
+    """The shipped model's bins with the same detection probability, noise and outlier rate in
+    every cell, no bias, version 1 (independent)."""
+    base = DetectorErrorModel.load()
+    nh, nv = len(base.height_edges_m) - 1, len(base.visible_edges) - 1
+    return replace(
+        base,
+        detect_prob={r: ((detect,) * nv,) * nh for r in base.detect_prob},
+        sigma_px=((sigma_px,) * nv,) * nh,
+        radial_bias=(0.0,) * nh,
+        outlier_prob=(outliers,) * nh,
+        version=1,
+        miss_after_hit=(),
+        miss_after_miss=(),
+        error_rho=(),
+        outlier_after_outlier=(),
+    )
+
+
+def correlated(m: DetectorErrorModel, mh: float, mm: float, rho: tuple[float, float]) -> Any:
+    nh = len(m.height_edges_m) - 1
+    return replace(
+        m,
+        version=2,
+        frame_period_s=FRAME_S,
+        miss_after_hit=(mh,) * nh,
+        miss_after_miss=(mm,) * nh,
+        error_rho=(rho,) * nh,
+        outlier_after_outlier=m.outlier_prob,
+    )
+
+
+def synthetic_traces(
+    mh: float, mm: float, rho: tuple[float, float], sigma_px: float, seed: int
+) -> dict[str, np.ndarray]:
+    """40 episodes of 500 frames drawn directly (not through ErrorTrace): misses from the
+    two-state chain, errors AR(1) per axis, the boat fully in view at 8 m."""
+    rng = np.random.default_rng(seed)
+    rows: dict[str, list[float]] = {k: [] for k in FIELDS}
+    for ep in range(40):
+        missed, z = False, rng.standard_normal(2)
+        for k in range(500):
+            missed = rng.random() < (mm if missed else mh)
+            z = np.array(rho) * z + np.sqrt(1 - np.array(rho) ** 2) * rng.standard_normal(2)
+            dx, dy = 30.0 * math.sin(k / 50), 20.0 * math.cos(k / 70)
+            row = dict(episode=ep, t_s=k * FRAME_S, dx=dx, dy=dy, vis=1.0, height_m=8.0)
+            det = (math.nan, math.nan) if missed else (dx + sigma_px * z[0], dy + sigma_px * z[1])
+            row |= dict(det=not missed, hit=not missed, ddx=det[0], ddy=det[1])
+            for key in FIELDS:
+                rows[key].append(float(row[key]))
+    return {k: np.array(v) for k, v in rows.items()}
+
+
+FIELDS = ("episode", "t_s", "dx", "dy", "vis", "height_m", "det", "hit", "ddx", "ddy")
+
+
+def traces_from(
+    m: DetectorErrorModel, seed: int, frame_s: float = FRAME_S, episodes: int = 40
+) -> dict[str, np.ndarray]:
+    """Episodes simulated frame by frame through ``episode_errors`` (the environment's path)."""
+    rng = np.random.default_rng(seed)
+    rows: dict[str, list[float]] = {k: [] for k in FIELDS}
+    for ep in range(episodes):
+        errors = episode_errors(m)
+        for k in range(int(25.0 / frame_s)):
+            dx, dy = 30.0 * math.sin(k * frame_s), 20.0 * math.cos(k * frame_s / 1.4)
+            seen = errors.simulate(dx, dy, 1.0, 8.0, W, H, rng, t_s=k * frame_s)
+            det = seen if seen is not None else (math.nan, math.nan)
+            row = dict(episode=ep, t_s=k * frame_s, dx=dx, dy=dy, vis=1.0, height_m=8.0)
+            row |= dict(det=seen is not None, hit=seen is not None, ddx=det[0], ddy=det[1])
+            for key in FIELDS:
+                rows[key].append(float(row[key]))
+    return {k: np.array(v) for k, v in rows.items()}
+
+
+def test_the_fit_recovers_the_chain_and_the_ar1_of_synthetic_traces() -> None:
+    """Misses P(miss | hit) 0.08, P(miss | miss) 0.68 (20 % missed, in bursts of ~3 frames),
+    errors AR(1) with rho 0.9 / 0.6 at 4 px: the fit finds them, and the independence test
+    rejects independence."""
+    traces = synthetic_traces(0.08, 0.68, (0.9, 0.6), 4.0, seed=1)
+    fitted, report = fit_correlation(uniform_model(), traces, FRAME_S)
+    hb = fitted.height_bin(8.0)
+    assert fitted.version == 2
+    assert fitted.miss_after_hit[hb] == pytest.approx(0.08, abs=0.01)
+    assert fitted.miss_after_miss[hb] == pytest.approx(0.68, abs=0.025)
+    assert fitted.error_rho[hb] == pytest.approx((0.9, 0.6), abs=0.02)
+    band = report["bands"][1 + hb]
+    assert band["sigma_px"] == pytest.approx([4.0, 4.0], rel=0.08)
+    ind = report["independence"]
+    assert all(ind[k]["r"] > 5 * ind[k]["band"] for k in ("misses", "z_x", "z_y"))
+
+
+def test_independent_traces_fit_as_independent() -> None:
+    traces = synthetic_traces(0.2, 0.2, (0.0, 0.0), 4.0, seed=2)
+    fitted, report = fit_correlation(uniform_model(), traces, FRAME_S)
+    hb = fitted.height_bin(8.0)
+    assert fitted.miss_after_miss[hb] == pytest.approx(fitted.miss_after_hit[hb], abs=0.025)
+    assert fitted.error_rho[hb] == pytest.approx((0.0, 0.0), abs=0.02)
+    ind = report["independence"]
+    assert all(abs(ind[k]["r"]) < 1.5 * ind[k]["band"] for k in ("misses", "z_x", "z_y"))
+
+
+def test_an_episode_simulated_with_known_terms_fits_back_to_them() -> None:
+    """The environment's path (``episode_errors``) draws what the model says: fitted back at the
+    camera's frame period, and at two frames a step (the 0.1 s control period), where the
+    correlation over the gap is rho squared and the chain's memory lam squared."""
+    m = correlated(uniform_model(detect=0.8, sigma_px=5.0), 0.08, 0.68, (0.9, 0.6))
+    hb = m.height_bin(8.0)
+    fitted, _ = fit_correlation(uniform_model(sigma_px=5.0), traces_from(m, seed=3), FRAME_S)
+    assert fitted.miss_after_hit[hb] == pytest.approx(0.08, abs=0.012)
+    assert fitted.miss_after_miss[hb] == pytest.approx(0.68, abs=0.03)
+    assert fitted.error_rho[hb] == pytest.approx((0.9, 0.6), abs=0.03)
+    slow = traces_from(m, seed=4, frame_s=2 * FRAME_S)
+    fitted2, _ = fit_correlation(uniform_model(sigma_px=5.0), slow, 2 * FRAME_S)
+    lam2 = fitted2.miss_after_miss[hb] - fitted2.miss_after_hit[hb]
+    assert lam2 == pytest.approx(0.6**2, abs=0.05)
+    assert fitted2.error_rho[hb] == pytest.approx((0.81, 0.36), abs=0.04)
+
+
+def test_an_old_file_loads_as_independent_and_simulates_as_before(tmp_path: Path) -> None:
+    data = json.loads(DEFAULT_PATH.read_text())
+    for key in ("version", "frame_period_s", "miss_after_hit", "miss_after_miss", "error_rho"):
+        data.pop(key, None)
+    data.pop("outlier_after_outlier", None)
+    old = tmp_path / "v1.json"
+    old.write_text(json.dumps(data))
+    m = DetectorErrorModel.load(old)
+    assert m.version == 1 and m.error_rho == ()
+    truth = m.validation["truth"][:300]
+    errors, rng = episode_errors(m), np.random.default_rng(8)
+    trace = [errors.simulate(*t, W, H, rng, t_s=0.05 * i) for i, t in enumerate(truth)]
+    assert trace == simulate_all(m, truth, 8)
+
+
+def test_a_version_2_file_without_its_terms_is_refused_by_name(tmp_path: Path) -> None:
+    data = json.loads(DEFAULT_PATH.read_text())
+    nh = len(data["height_edges_m"]) - 1
+    data |= {"version": 2, "miss_after_hit": [0.01] * nh, "miss_after_miss": [0.5] * nh}
+    data |= {"outlier_after_outlier": [0.1] * nh, "error_rho": [[0.5, 0.5]] * (nh - 1)}
+    bad = tmp_path / "v2.json"
+    bad.write_text(json.dumps(data))
+    with pytest.raises(ValueError, match="error_rho"):
+        DetectorErrorModel.load(bad)
+    data["version"] = 3
+    bad.write_text(json.dumps(data))
+    with pytest.raises(ValueError, match="version"):
+        DetectorErrorModel.load(bad)
+
+
+def test_fast_mode_flies_the_tracking_controller_on_the_shipped_model() -> None:
+    """Fast mode on the correlated model: an episode runs to its end, the same for a seed."""
+    cfg = EnvConfig(mode="fast", control_period_s=0.1, max_speed_m_s=1.5, max_steps=400)
+
+    def fly(seed: int) -> tuple[str, float, int]:
+        env, agent = LandingEnv(cfg), TrackAgent(cfg)
+        p = Placement((2.0, -1.5), 0.5, 1.0, world_seed=seed)
+        r = run_attempt(env, agent, p, seed=seed)
+        return r["outcome"], r["t_s"], len(env._detections)
+
+    assert fly(3) == fly(3)
+    assert fly(3)[0] in ("deck", "lost", "timeout") or fly(3)[0].startswith("touchdown")

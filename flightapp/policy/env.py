@@ -57,6 +57,7 @@ from flightapp.policy.observation import ActionScaling, ObservationBuilder, get_
 from flightapp.policy.reward import LOST_D_PX, RewardKind, reward
 from flightapp.vision.detection import Detection
 from flightapp.vision.error_model import DetectorErrorModel
+from flightapp.vision.error_trace import episode_errors
 from sitl_stub.boat import BoatMotion, BoatParams, initial_boat
 from sitl_stub.camera_model import CameraParams
 from sitl_stub.render import GroundTruth, frame_inputs, ground_truth
@@ -143,6 +144,7 @@ class LandingEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         self._poses: list[PoseSample] = [self.vehicle_pose()]
         self._detections: list[tuple[float, Detection | None]] = []
         self.builder.reset()
+        self._errors = episode_errors(self.error_model)  # fast mode: errors correlated in time
         self.steps, self.prev_d_px = 0, None
         self.speed_sum = 0.0
         if self.config.mode == "pixels":
@@ -299,9 +301,8 @@ class LandingEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
             return self._detector.detect(self._renderer.render(frame_inputs(w)))
         t = self.truth()
         vis = t.visible_fraction if t.in_front else 0.0
-        seen = self.error_model.simulate(
-            t.dx_px, t.dy_px, vis, t.height_above_deck_m, c.image_w_px, c.image_h_px, self.np_random
-        )
+        args = (t.dx_px, t.dy_px, vis, t.height_above_deck_m, c.image_w_px, c.image_h_px)
+        seen = self._errors.simulate(*args, self.np_random, t_s=w.t_s)
         if seen is None:
             return None
         return Detection(seen[0], seen[1], 0.0, 1.0, c.image_w_px, c.image_h_px)

@@ -1,16 +1,16 @@
 """A statistical stand-in for the boat detector, for the training environment.
 
 Rendering and detecting every training step costs ~15 ms; this model costs microseconds. It is
-measured on the scored benchmark (``benchmarks/bench_detector.py --write-error-model``) and
-shipped as ``flightapp/vision/data/detector_error_model.json``. Given the true offset of the boat
-from the image centre, ``simulate`` answers what the detector would report::
+measured in pixels-mode flights (``benchmarks/measure_error_model.py``; version 1 files came
+from the scored benchmark, ``benchmarks/bench_detector.py --write-error-model``) and shipped as
+``flightapp/vision/data/detector_error_model.json``. Given the true offset of the boat from the
+image centre, ``simulate`` answers what the detector would report in one frame, on its own::
 
     model = DetectorErrorModel.load()
     seen = model.simulate(dx_px, dy_px, visible_fraction, height_m, 640, 480, rng)
     if seen is None: ...  # the detector saw nothing this frame
 
-What it models, per frame and independently (the real detector's errors are correlated from
-frame to frame; see docs/DETECTOR.md):
+Per frame (the marginals; ``simulate`` draws them independently):
 
 - dropouts: the probability of a detection by image region of the true centre (``centre``,
   ``edge``, ``corner``, ``outside``), height bin and visible-fraction bin;
@@ -22,6 +22,12 @@ frame to frame; see docs/DETECTOR.md):
 - false positives: with the boat out of view, ``false_positive_rate`` per frame, uniform in the
   image;
 - ``latency_s``: the detector's processing time per frame (median), to delay observations by.
+
+From one frame to the next (``version`` 2; ``flightapp.vision.error_trace`` simulates an episode
+with them, the marginals above unchanged): per height bin, dropouts are a two-state Markov chain
+(``miss_after_hit``, ``miss_after_miss``), the noise is AR(1) per axis (``error_rho``, the lag-one
+correlation at ``frame_period_s``) and outliers persist (``outlier_after_outlier``). Version 1
+files have none of these: their errors are independent from frame to frame.
 
 Pixel figures are for ``image_w_px`` wide frames; other sizes are scaled by width.
 """
@@ -94,6 +100,18 @@ class DetectorErrorModel:
     """Image width the pixel figures were measured at."""
     source: str = ""
     """How the numbers were made (command, date, frames)."""
+    version: int = 1
+    """1: independent from frame to frame; 2: with the correlation terms below."""
+    frame_period_s: float = 0.05
+    """The camera frame period the correlation terms were measured at (20 fps)."""
+    miss_after_hit: tuple[float, ...] = ()
+    """Version 2, per height bin: P(no detection on the boat | one on it the frame before)."""
+    miss_after_miss: tuple[float, ...] = ()
+    """Version 2, per height bin: P(no detection on the boat | none the frame before)."""
+    error_rho: tuple[tuple[float, float], ...] = ()
+    """Version 2, per height bin: the lag-one correlation (x, y) of the centre noise, 0..1."""
+    outlier_after_outlier: tuple[float, ...] = ()
+    """Version 2, per height bin: P(an outlier | an outlier the frame before)."""
     validation: dict[str, Any] = field(default_factory=dict, compare=False, repr=False)
     """What the benchmark measured, to check the model against: ``truth`` (a sample of held-out
     frames as [dx_px, dy_px, visible_fraction, height_m]), the real detector's
@@ -124,6 +142,30 @@ class DetectorErrorModel:
             raise ValueError("DetectorErrorModel.sigma_px: must be finite and >= 0")
         if not (self.latency_s >= 0 and math.isfinite(self.latency_s)):
             raise ValueError(f"DetectorErrorModel.latency_s: {self.latency_s!r} must be >= 0")
+        self._check_correlation(nh)
+
+    def _check_correlation(self, nh: int) -> None:
+        if self.version not in (1, 2):
+            raise ValueError(f"DetectorErrorModel.version: {self.version!r}, expected 1 or 2")
+        if not (self.frame_period_s > 0 and math.isfinite(self.frame_period_s)):
+            raise ValueError(
+                f"DetectorErrorModel.frame_period_s: {self.frame_period_s!r} must be > 0"
+            )
+        terms = {
+            "miss_after_hit": self.miss_after_hit,
+            "miss_after_miss": self.miss_after_miss,
+            "outlier_after_outlier": self.outlier_after_outlier,
+            "error_rho": tuple(r for pair in self.error_rho for r in pair),
+        }
+        want = {"error_rho": 2 * nh}
+        for name, values in terms.items():
+            n = want.get(name, nh) if self.version == 2 else 0
+            if len(values) != n:
+                raise ValueError(
+                    f"DetectorErrorModel.{name}: expected {n} values for version {self.version}"
+                )
+            if not all(0.0 <= v <= 1.0 for v in values):
+                raise ValueError(f"DetectorErrorModel.{name}: values must be in 0..1")
 
     # -- persistence ---------------------------------------------------------------------------
     @classmethod
@@ -140,12 +182,19 @@ class DetectorErrorModel:
             edge_margin=float(data.get("edge_margin", 0.1)),
             image_w_px=int(data.get("image_w_px", 640)),
             source=str(data.get("source", "")),
+            version=int(data.get("version", 1)),
+            frame_period_s=float(data.get("frame_period_s", 0.05)),
+            miss_after_hit=tuple(float(x) for x in data.get("miss_after_hit", ())),
+            miss_after_miss=tuple(float(x) for x in data.get("miss_after_miss", ())),
+            error_rho=tuple((float(x), float(y)) for x, y in data.get("error_rho", ())),
+            outlier_after_outlier=tuple(float(x) for x in data.get("outlier_after_outlier", ())),
             validation=dict(data.get("validation", {})),
         )
 
     @classmethod
     def load(cls, path: Path | None = None) -> DetectorErrorModel:
-        """Read a model written by the benchmark; the shipped one by default."""
+        """Read a model written by the benchmark; the shipped one by default. A file without a
+        ``version`` is version 1 (independent from frame to frame)."""
         path = DEFAULT_PATH if path is None else path
         try:
             data = json.loads(path.read_text())
@@ -206,22 +255,39 @@ class DetectorErrorModel:
         ``visible_fraction`` 0 (boat out of view) only a false positive can come back."""
         if not visible_fraction > 0.0:
             if rng.random() < self.false_positive_rate:
-                return self._uniform(image_w_px, image_h_px, rng)
+                return self.uniform_px(image_w_px, image_h_px, rng)
             return None
         p = self.detection_prob(dx_px, dy_px, visible_fraction, height_m, image_w_px, image_h_px)
         if rng.random() >= p:
             return None
         hb = self.height_bin(height_m)
         if rng.random() < self.outlier_prob[hb]:
-            return self._uniform(image_w_px, image_h_px, rng)
+            return self.uniform_px(image_w_px, image_h_px, rng)
+        z = (float(rng.standard_normal()), float(rng.standard_normal()))
+        return self.offset(dx_px, dy_px, visible_fraction, height_m, image_w_px, image_h_px, z)
+
+    def offset(
+        self,
+        dx_px: float,
+        dy_px: float,
+        visible_fraction: float,
+        height_m: float,
+        image_w_px: int,
+        image_h_px: int,
+        z: tuple[float, float],
+    ) -> tuple[float, float]:
+        """An inlier detection of the true centre (dx, dy) with noise ``z`` standard deviations
+        per axis (biased, scaled to the image width, kept inside the image)."""
+        hb = self.height_bin(height_m)
         scale = image_w_px / self.image_w_px
         sigma = self.sigma_px[hb][self.visible_bin(visible_fraction)] * scale
         gain = 1.0 + self.radial_bias[hb]
-        x = gain * dx_px + sigma * float(rng.standard_normal())
-        y = gain * dy_px + sigma * float(rng.standard_normal())
+        x = gain * dx_px + sigma * z[0]
+        y = gain * dy_px + sigma * z[1]
         half_w, half_h = image_w_px / 2, image_h_px / 2
         return min(max(x, -half_w), half_w - 1), min(max(y, -half_h), half_h - 1)
 
     @staticmethod
-    def _uniform(w: int, h: int, rng: np.random.Generator) -> tuple[float, float]:
+    def uniform_px(w: int, h: int, rng: np.random.Generator) -> tuple[float, float]:
+        """A point drawn uniformly in a w x h image, from its centre."""
         return float(rng.uniform(-w / 2, w / 2)), float(rng.uniform(-h / 2, h / 2))
