@@ -1,8 +1,12 @@
-"""``python -m sitl_stub``: a PX4-flavoured MAVLink vehicle over UDP with a simulated world.
+"""``python -m sitl_stub``: a PX4- or ArduCopter-flavoured MAVLink vehicle with a simulated world.
 
-Prints one line to stdout when it is ready (tests wait for it)::
+``--autopilot px4`` (the default) or ``--autopilot ardupilot`` (docs/SIMULATION.md). Prints one
+line to stdout when it is ready (tests wait for it)::
 
-    sitl_stub ready mavlink=udpout:127.0.0.1:14540 sysid=1 camera=http://127.0.0.1:8554/stream
+    sitl_stub ready mavlink=udpout:127.0.0.1:14540 sysid=1 camera=http://127.0.0.1:8554/stream \
+        autopilot=px4
+
+(one line; broken here).
 
 Exit codes: 0 after a clean stop (SIGINT, SIGTERM, the time limit), 2 for a bad option or
 scenario (the message names the key and the value).
@@ -21,7 +25,7 @@ from typing import Any
 from flightapp.yamlconfig import parse_set
 from sitl_stub.link import parse_endpoint
 from sitl_stub.runner import Runner, RunOptions
-from sitl_stub.scenario import ScenarioError, load_scenario
+from sitl_stub.scenario import AutopilotKind, ScenarioError, load_scenario
 
 EXIT_OK, EXIT_USAGE = 0, 2
 DEFAULT_CAMERA_PORT = 8554
@@ -36,6 +40,11 @@ def build_parser() -> argparse.ArgumentParser:
         default="udpout:127.0.0.1:14540",
         help="udpout:HOST:PORT (send to the app, which listens with udpin://) or "
         "udpin:HOST:PORT (listen; port 0 picks one) [%(default)s]",
+    )
+    p.add_argument(
+        "--autopilot",
+        choices=[k.value for k in AutopilotKind],
+        help="speak as PX4 or as ArduCopter (overrides the scenario's autopilot; default px4)",
     )
     p.add_argument("--sysid", type=int, default=1, help="MAVLink system id [%(default)s]")
     p.add_argument("--camera-host", default="127.0.0.1", help="[%(default)s]")
@@ -130,6 +139,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             overrides["seed"] = args.seed
         if args.time_limit_s is not None:
             overrides["time_limit_s"] = args.time_limit_s
+        if args.autopilot is not None:
+            overrides["autopilot"] = args.autopilot
         scenario = load_scenario(args.scenario, overrides)
         options = _options(args)
         runner = Runner(scenario, options)

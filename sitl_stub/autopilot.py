@@ -84,8 +84,17 @@ class Verdict:
 ACCEPTED = Verdict(True)
 
 
+MAV_AUTOPILOT_PX4 = 12
+MODE_FLAG_AUTO, MODE_FLAG_GUIDED = 4, 8
+LINK_PEER_TYPES = frozenset({6, 18})
+"""MAV_TYPE_GCS and MAV_TYPE_ONBOARD_CONTROLLER: their heartbeats keep the data link alive. (PX4
+counts only GCS heartbeats for NAV_DLL_ACT; the stub also counts a companion such as our app.)"""
+
+
 class Autopilot:
     """One vehicle's flight controller: mode, arming, failsafes, home, stepping the world."""
+
+    mav_autopilot = MAV_AUTOPILOT_PX4
 
     def __init__(self, world: World, params: ParamTable, warmup_s: float = 1.0) -> None:
         self.world = world
@@ -126,6 +135,19 @@ class Autopilot:
     @property
     def t_s(self) -> float:
         return self.world.t_s
+
+    @property
+    def mode_name(self) -> str:
+        return self.mode.name
+
+    def custom_mode(self) -> int:
+        """HEARTBEAT.custom_mode: ``main << 16 | sub << 24`` (docs/FACTS.md §3)."""
+        return self.mode.custom_mode
+
+    def mode_flags(self) -> int:
+        """MAV_MODE_FLAG bits beyond custom/stabilize/armed: AUTO and GUIDED in auto modes."""
+        auto = self.mode.main == 4 or self.mode == FlightMode.OFFBOARD
+        return MODE_FLAG_AUTO | MODE_FLAG_GUIDED if auto else 0
 
     def position_ok(self) -> bool:
         return self.t_s >= self.warmup_s and self.t_s >= self.position_lost_until_s
@@ -267,6 +289,15 @@ class Autopilot:
         self.setpoints_received += 1
         if self.mode == FlightMode.OFFBOARD:
             self.setpoints_in_offboard += 1
+
+    def on_heartbeat(self, sysid: int, mav_type: int) -> None:
+        """A HEARTBEAT from another system: a GCS or companion keeps the data link alive."""
+        if mav_type in LINK_PEER_TYPES:
+            self.gcs_heartbeat()
+
+    def request_pilot_mode(self, name: str) -> Verdict:
+        """The PILOT_MODE fault: the pilot's RC mode switch, by PX4 mode name."""
+        return self.request_mode(FlightMode.from_name(name), source="rc")
 
     def gcs_heartbeat(self) -> None:
         self.gcs_heartbeat_t_s = self.t_s

@@ -78,6 +78,46 @@ def _int_param(value: float) -> int | None:
     return int(value) if math.isfinite(value) else None
 
 
+class StreamCommands:
+    """The commands both flavours answer alike: message intervals and requested messages."""
+
+    def __init__(
+        self, streams: StreamSchedule, can_send: Callable[[int], bool], now: Callable[[], float]
+    ) -> None:
+        self.streams, self.can_send, self.now = streams, can_send, now
+
+    def table(self) -> dict[int, Callable[[Command], CommandReply]]:
+        return {
+            CMD_SET_MESSAGE_INTERVAL: self._set_interval,
+            CMD_GET_MESSAGE_INTERVAL: self._get_interval,
+            CMD_REQUEST_MESSAGE: self._request_message,
+            CMD_REQUEST_AUTOPILOT_CAPABILITIES: lambda c: CommandReply(
+                ACCEPTED, send_after=(MSG_AUTOPILOT_VERSION,)
+            ),
+            CMD_GET_HOME_POSITION: lambda c: CommandReply(
+                ACCEPTED, send_after=(MSG_HOME_POSITION,)
+            ),
+        }
+
+    def _set_interval(self, c: Command) -> CommandReply:
+        msgid, interval_us = _int_param(c.params[0]), c.params[1]
+        if msgid is None or not self.streams.set_interval(msgid, interval_us, self.now()):
+            return CommandReply(DENIED, f"Message interval denied: cannot stream id {msgid}")
+        return CommandReply(ACCEPTED)
+
+    def _get_interval(self, c: Command) -> CommandReply:
+        msgid = _int_param(c.params[0])
+        if msgid is None:
+            return CommandReply(DENIED)
+        return CommandReply(ACCEPTED, interval_for=msgid)
+
+    def _request_message(self, c: Command) -> CommandReply:
+        msgid = _int_param(c.params[0])
+        if msgid is None or not self.can_send(msgid):
+            return CommandReply(UNSUPPORTED)
+        return CommandReply(ACCEPTED, send_after=(msgid,))
+
+
 class CommandHandler:
     def __init__(
         self,
@@ -99,15 +139,7 @@ class CommandHandler:
             CMD_DO_CHANGE_SPEED: self._change_speed,
             CMD_DO_REPOSITION: self._reposition,
             CMD_DO_FLIGHTTERMINATION: self._terminate,
-            CMD_SET_MESSAGE_INTERVAL: self._set_interval,
-            CMD_GET_MESSAGE_INTERVAL: self._get_interval,
-            CMD_REQUEST_MESSAGE: self._request_message,
-            CMD_REQUEST_AUTOPILOT_CAPABILITIES: lambda c: CommandReply(
-                ACCEPTED, send_after=(MSG_AUTOPILOT_VERSION,)
-            ),
-            CMD_GET_HOME_POSITION: lambda c: CommandReply(
-                ACCEPTED, send_after=(MSG_HOME_POSITION,)
-            ),
+            **StreamCommands(streams, can_send, lambda: autopilot.t_s).table(),
         }
 
     def handle(self, cmd: Command) -> CommandReply:
@@ -168,21 +200,3 @@ class CommandHandler:
         if c.params[0] > 0.5:
             return _from(self.ap.request_disarm(force=True, reason="flight termination"))
         return CommandReply(ACCEPTED)
-
-    def _set_interval(self, c: Command) -> CommandReply:
-        msgid, interval_us = _int_param(c.params[0]), c.params[1]
-        if msgid is None or not self.streams.set_interval(msgid, interval_us, self.ap.t_s):
-            return CommandReply(DENIED, f"Message interval denied: cannot stream id {msgid}")
-        return CommandReply(ACCEPTED)
-
-    def _get_interval(self, c: Command) -> CommandReply:
-        msgid = _int_param(c.params[0])
-        if msgid is None:
-            return CommandReply(DENIED)
-        return CommandReply(ACCEPTED, interval_for=msgid)
-
-    def _request_message(self, c: Command) -> CommandReply:
-        msgid = _int_param(c.params[0])
-        if msgid is None or not self.can_send(msgid):
-            return CommandReply(UNSUPPORTED)
-        return CommandReply(ACCEPTED, send_after=(msgid,))

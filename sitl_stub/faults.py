@@ -15,9 +15,8 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from sitl_stub.autopilot import Autopilot
+from sitl_stub.flightcontroller import FlightController
 from sitl_stub.link import UdpLink
-from sitl_stub.modes import FlightMode
 from sitl_stub.scenario import Fault, FaultKind
 
 log = logging.getLogger("sitl_stub.faults")
@@ -37,7 +36,7 @@ class FaultInjector:
     def __init__(
         self,
         faults: list[Fault],
-        autopilot: Autopilot,
+        autopilot: FlightController,
         link: UdpLink,
         camera: CameraFaults | None,
         record: Callable[[str, dict[str, Any]], None],
@@ -69,7 +68,7 @@ class FaultInjector:
         elif k == FaultKind.LINK_CUT:
             link.cut(now + fault.duration_s)
         elif k == FaultKind.PILOT_MODE:
-            ap.request_mode(FlightMode.from_name(fault.mode), source="rc")
+            ap.request_pilot_mode(fault.mode)
         elif k == FaultKind.POSITION_LOSS:
             ap.lose_position(fault.duration_s)
         elif k == FaultKind.BATTERY_DRAIN:

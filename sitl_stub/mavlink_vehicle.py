@@ -15,7 +15,7 @@ from typing import Any
 
 from pymavlink.dialects.v20 import common as mavlink2
 
-from sitl_stub import statustext
+from sitl_stub.arducopter import ArduCopter
 from sitl_stub.autopilot import Autopilot, Event
 from sitl_stub.commands import (
     CMD_DO_SET_MODE,
@@ -24,19 +24,17 @@ from sitl_stub.commands import (
     CommandHandler,
     CommandReply,
 )
+from sitl_stub.copter_commands import CopterCommandHandler
 from sitl_stub.geo import geo_to_ned
 from sitl_stub.guidance import OffboardTarget
 from sitl_stub.link import UdpLink
-from sitl_stub.params import ParamError, ParamTable, ParamType, from_wire, wire_value
-from sitl_stub.streams import StreamSchedule
+from sitl_stub.params import ParamError, ParamTable, ParamType
+from sitl_stub.streams import ARDUPILOT_DEFAULT_RATES_HZ, StreamSchedule, data_stream_ids
 from sitl_stub.telemetry import Telemetry
 
 log = logging.getLogger("sitl_stub.mavlink")
 
 AUTOPILOT_COMPID = 1
-LINK_PEER_TYPES = frozenset({6, 18})
-"""MAV_TYPE_GCS and MAV_TYPE_ONBOARD_CONTROLLER: their heartbeats keep the data link alive. (PX4
-counts only GCS heartbeats for NAV_DLL_ACT; the stub also counts a companion such as our app.)"""
 FRAME_LOCAL_NED, FRAME_BODY_NED = 1, 8
 IGNORE_POS, IGNORE_VEL = 0x007, 0x038
 IGNORE_YAW, IGNORE_YAW_RATE = 0x400, 0x800
@@ -59,7 +57,7 @@ class MavlinkVehicle:
     def __init__(
         self,
         link: UdpLink,
-        autopilot: Autopilot,
+        autopilot: Autopilot | ArduCopter,
         params: ParamTable,
         sysid: int,
         record: Recorder | None = None,
@@ -70,13 +68,18 @@ class MavlinkVehicle:
         self.mav = mavlink2.MAVLink(self._outbox, srcSystem=sysid, srcComponent=AUTOPILOT_COMPID)
         self.mav.robust_parsing = True
         self.telemetry = Telemetry(autopilot.world, autopilot, sysid)
-        self.streams = StreamSchedule(self.telemetry.builders)
-        self.commands = CommandHandler(
-            autopilot,
-            self.streams,
-            lambda mid: mid in self.telemetry.builders,
-            lambda lat, lon, alt: geo_to_ned(autopilot.world, lat, lon, alt),
-        )
+        can_send = self.telemetry.builders.__contains__
+
+        def to_ned(lat: float, lon: float, alt: float) -> tuple[float, float, float]:
+            return geo_to_ned(autopilot.world, lat, lon, alt)
+
+        self.commands: CommandHandler | CopterCommandHandler
+        if isinstance(autopilot, ArduCopter):
+            self.streams = StreamSchedule(self.telemetry.builders, ARDUPILOT_DEFAULT_RATES_HZ)
+            self.commands = CopterCommandHandler(autopilot, self.streams, can_send, to_ned)
+        else:
+            self.streams = StreamSchedule(self.telemetry.builders)
+            self.commands = CommandHandler(autopilot, self.streams, can_send, to_ned)
         self._hb_revision = -1
         self._home_revision = 0
         self._warned: set[str] = set()
@@ -87,12 +90,12 @@ class MavlinkVehicle:
             "COMMAND_INT": self._on_command_int,
             "SET_MODE": self._on_set_mode,
             "SET_POSITION_TARGET_LOCAL_NED": self._on_position_target_local,
+            "REQUEST_DATA_STREAM": self._on_request_data_stream,
             "PARAM_REQUEST_READ": self._on_param_read,
             "PARAM_REQUEST_LIST": self._on_param_list,
             "PARAM_SET": self._on_param_set,
             "PING": self._on_ping,
             "TIMESYNC": self._on_timesync,
-            "STATUSTEXT": statustext.recorder(self._record),
         }
 
     # -- the runner's two calls ------------------------------------------------------------------
@@ -163,8 +166,7 @@ class MavlinkVehicle:
 
     # -- handlers --------------------------------------------------------------------------------
     def _on_heartbeat(self, msg: Any) -> None:
-        if msg.type in LINK_PEER_TYPES:
-            self.ap.gcs_heartbeat()
+        self.ap.on_heartbeat(msg.get_srcSystem(), msg.type)
 
     def _on_command_long(self, msg: Any) -> None:
         if self._for_us(msg):
@@ -181,8 +183,11 @@ class MavlinkVehicle:
         DO_SET_MODE command from the sender, so the answer is that command's ACK."""
         if msg.target_system not in (0, self.sysid):
             return
-        main, sub = (msg.custom_mode >> 16) & 0xFF, (msg.custom_mode >> 24) & 0xFF
-        reply = self.commands.set_mode(int(msg.base_mode), main, sub)
+        if isinstance(self.commands, CopterCommandHandler):  # the Copter mode number itself
+            reply = self.commands.set_mode(int(msg.base_mode), int(msg.custom_mode))
+        else:
+            main, sub = (msg.custom_mode >> 16) & 0xFF, (msg.custom_mode >> 24) & 0xFF
+            reply = self.commands.set_mode(int(msg.base_mode), main, sub)
         self._record("set_mode", {"base_mode": msg.base_mode, "custom_mode": msg.custom_mode})
         self._send(
             mavlink2.MAVLink_command_ack_message(
@@ -220,6 +225,17 @@ class MavlinkVehicle:
             self._send(
                 mavlink2.MAVLink_message_interval_message(mid, self.streams.interval_us(mid))
             )
+
+    def _on_request_data_stream(self, msg: Any) -> None:
+        """ArduPilot's older way to ask for telemetry: a group of messages at a rate (Hz);
+        PX4 ignores it (no reply either way)."""
+        if not isinstance(self.ap, ArduCopter) or not self._for_us(msg):
+            return
+        on = msg.start_stop and msg.req_message_rate > 0
+        interval_us = 1e6 / msg.req_message_rate if on else -1.0
+        for msgid in data_stream_ids(msg.req_stream_id):
+            self.streams.set_interval(msgid, interval_us, self._now)
+        self._record("data_stream", {"id": msg.req_stream_id, "hz": msg.req_message_rate})
 
     def _on_position_target_local(self, msg: Any) -> None:
         if not self._for_us(msg):
@@ -263,7 +279,7 @@ class MavlinkVehicle:
         d = self.params.definition(name)
         return mavlink2.MAVLink_param_value_message(
             name.encode(),
-            wire_value(d.type, self.params.get(name)),
+            self.params.encode(name),
             int(d.type),
             len(self.params),
             self.params.index_of(name),
@@ -297,7 +313,7 @@ class MavlinkVehicle:
             log.warning("param set %s: type %d, expected %d", name, msg.param_type, int(ptype))
         else:
             try:
-                value = self.params.set(name, from_wire(ParamType(ptype), msg.param_value))
+                value = self.params.set(name, self.params.decode(ParamType(ptype), msg.param_value))
                 self._record("param_set", {"name": name, "value": value})
             except ParamError as e:
                 for m in self.telemetry.statustext(mavlink2.MAV_SEVERITY_WARNING, str(e)):

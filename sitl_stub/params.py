@@ -115,10 +115,20 @@ def from_wire(ptype: ParamType, wire: float) -> float:
     return float(wire)
 
 
-class ParamTable:
-    """Current values by name; the order (and so each index) is that of ``PX4_PARAMS``."""
+def cast_wire_value(ptype: ParamType, value: float) -> float:
+    """ArduPilot carries ints *by cast* (1500 → 1500.0; docs/FACTS.md §3 "Int encoding")."""
+    return float(int(value)) if ptype == ParamType.INT32 else float(value)
 
-    def __init__(self, defs: tuple[ParamDef, ...] = PX4_PARAMS) -> None:
+
+class ParamTable:
+    """Current values by name; the order (and so each index) is that of ``defs``.
+
+    ``bytewise``: ints on the wire as PX4 carries them (the default); False: by cast, as
+    ArduPilot does. ``encode``/``decode`` pick the right one.
+    """
+
+    def __init__(self, defs: tuple[ParamDef, ...] = PX4_PARAMS, *, bytewise: bool = True) -> None:
+        self.bytewise = bytewise
         self._defs = {d.name: d for d in defs}
         self._order = [d.name for d in defs]
         self._values = {d.name: float(d.default) for d in defs}
@@ -159,6 +169,16 @@ class ParamTable:
         stored = float(int(value)) if d.type == ParamType.INT32 else float(value)
         self._values[name] = stored
         return stored
+
+    def encode(self, name: str) -> float:
+        """The current value as PARAM_VALUE.param_value carries it."""
+        d = self.definition(name)
+        value = self._values[name]
+        return wire_value(d.type, value) if self.bytewise else cast_wire_value(d.type, value)
+
+    def decode(self, ptype: ParamType, wire: float) -> float:
+        """PARAM_SET.param_value → the number it stands for."""
+        return from_wire(ptype, wire) if self.bytewise else float(wire)
 
     def apply_overrides(self, overrides: Mapping[str, float]) -> None:
         """Scenario ``params``; an unknown name or bad value raises ParamError naming it."""

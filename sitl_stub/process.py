@@ -145,8 +145,10 @@ def stub_command(
     camera: bool = False,
     log_level: str = "DEBUG",
     log_json: bool = True,
+    autopilot: str | None = None,
 ) -> list[str]:
-    """The command line ``start_stub`` runs (``extra`` last: a repeated option wins)."""
+    """The command line ``start_stub`` runs (``extra`` last: a repeated option wins).
+    ``autopilot``: ``--autopilot`` (px4, ardupilot); None: the scenario's (default px4)."""
     camera_args = ["--camera-port", "0"] if camera else ["--no-camera"]
     cmd = [
         sys.executable,
@@ -166,6 +168,8 @@ def stub_command(
     ]
     if log_json:
         cmd += ["--log-json", str(workdir / "events.jsonl")]
+    if autopilot is not None:
+        cmd += ["--autopilot", autopilot]
     for key, value in (sets or {}).items():
         cmd += ["--set", f"{key}={value}"]
     return cmd + list(extra)
@@ -185,11 +189,13 @@ def start_stub(
     new_session: bool = False,
     start_timeout_s: float = START_TIMEOUT_S,
     env: dict[str, str] | None = None,
+    autopilot: str | None = None,
 ) -> StubProcess:
     """Start a stub and wait for its ready line. ``camera=False`` (the default): no rendering
     and no camera server; ``camera=True``: the rendered camera on a free port (``camera_url``).
     ``port``/``sysid``: default a free UDP port and ``next_sysid()``. ``new_session``: its own
-    session, so a Ctrl-C at the terminal reaches only its parent (which then stops it)."""
+    session, so a Ctrl-C at the terminal reaches only its parent (which then stops it).
+    ``autopilot``: ``"ardupilot"`` for the ArduCopter flavour (default: the scenario's, px4)."""
     workdir.mkdir(parents=True, exist_ok=True)
     port = free_udp_port() if port is None else port
     sysid = next_sysid() if sysid is None else sysid
@@ -203,6 +209,7 @@ def start_stub(
         camera=camera,
         log_level=log_level,
         log_json=log_json,
+        autopilot=autopilot,
     )
     out = (workdir / "stdout.txt").open("wb")
     err = (workdir / "stub.log").open("wb")

@@ -23,13 +23,14 @@ from pathlib import Path
 from types import FrameType
 from typing import Any, Protocol
 
-from sitl_stub.autopilot import Autopilot, Event, Severity
+from sitl_stub.autopilot import Event, Severity
 from sitl_stub.eventlog import EventLog
 from sitl_stub.faults import FaultInjector
+from sitl_stub.flightcontroller import make_autopilot, make_params
 from sitl_stub.link import Endpoint, UdpLink
 from sitl_stub.mavlink_vehicle import MavlinkVehicle
 from sitl_stub.outcome import outcome_record, write_outcome
-from sitl_stub.params import ParamError, ParamTable
+from sitl_stub.params import ParamError
 from sitl_stub.scenario import Fault, Scenario, ScenarioError, build_world
 
 log = logging.getLogger("sitl_stub")
@@ -79,7 +80,7 @@ class Runner:
     def __init__(
         self, scenario: Scenario, options: RunOptions, clock: Callable[[], float] = time.monotonic
     ) -> None:
-        params = ParamTable()
+        params = make_params(scenario.autopilot)
         try:
             params.apply_overrides(scenario.params)
         except ParamError as e:
@@ -87,7 +88,9 @@ class Runner:
         self.scenario, self.options, self._clock = scenario, options, clock
         self.world = build_world(scenario)
         self.world_lock = threading.Lock()
-        self.autopilot = Autopilot(self.world, params, warmup_s=options.warmup_s)
+        self.autopilot = make_autopilot(
+            scenario.autopilot, self.world, params, warmup_s=options.warmup_s
+        )
         self.events = EventLog(options.log_json_path, lambda: self.world.t_s)
         self.link = UdpLink(options.endpoint, seed=scenario.seed)
         self.vehicle = MavlinkVehicle(
@@ -119,7 +122,10 @@ class Runner:
 
     def ready_line(self) -> str:
         cam = self.camera.url if self.camera is not None else "off"
-        return f"sitl_stub ready mavlink={self.link.url} sysid={self.options.sysid} camera={cam}"
+        return (
+            f"sitl_stub ready mavlink={self.link.url} sysid={self.options.sysid} camera={cam}"
+            f" autopilot={self.scenario.autopilot}"
+        )
 
     def install_signal_handlers(self) -> None:
         """Main thread only. The handlers set flags; the loop acts on them."""
@@ -208,7 +214,8 @@ class Runner:
             "stop_reason": self.stop_reason,
             "autopilot": {
                 "sysid": self.options.sysid,
-                "mode": ap.mode.name,
+                "kind": str(self.scenario.autopilot),
+                "mode": ap.mode_name,
                 "landed_state": ap.landed_state().name,
                 "yaw_deg": round(math.degrees(float(self.world.vehicle.yaw_rad)), 2),
                 "home_ned_m": [round(float(c), 3) for c in ap.home_ned_m],

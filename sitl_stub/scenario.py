@@ -10,6 +10,7 @@ the bad value and what was expected. Command-line options override the file. Exa
     camera: {fps: 30, hfov_deg: 90}
     appearance: {randomise: true, family: rib}   # domain randomisation of the picture
     params: {MIS_TAKEOFF_ALT: 8.0, COM_OF_LOSS_T: 1.0}
+    autopilot: px4                               # or ardupilot (ArduCopter's modes, params)
     faults:
       - {at_s: 40, kind: camera_blackout, duration_s: 3}
 """
@@ -27,6 +28,7 @@ from flightapp.defaults import CAMERA_HEIGHT_PX, CAMERA_HFOV_DEG, CAMERA_WIDTH_P
 from flightapp.yamlconfig import load_model
 from sitl_stub.boat import BoatMotion, BoatParams, BoatState, initial_boat
 from sitl_stub.camera_model import CameraParams
+from sitl_stub.copter_modes import CopterMode
 from sitl_stub.modes import FlightMode
 from sitl_stub.render_appearance import (
     HULL_COLOURS,
@@ -47,6 +49,21 @@ Finite = Annotated[float, Field(allow_inf_nan=False)]
 
 class _Strict(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+class AutopilotKind(enum.StrEnum):
+    """Which autopilot the stub speaks as (``--autopilot``, the scenario's ``autopilot``)."""
+
+    PX4 = "px4"
+    ARDUPILOT = "ardupilot"
+
+
+def check_pilot_mode(kind: AutopilotKind, name: str) -> None:
+    """A PILOT_MODE fault's mode must name a mode of that autopilot (ValueError naming them)."""
+    if kind == AutopilotKind.ARDUPILOT:
+        CopterMode.from_name(name)
+    else:
+        FlightMode.from_name(name)
 
 
 class FaultKind(enum.StrEnum):
@@ -81,8 +98,11 @@ class Fault(_Strict):
     @model_validator(mode="after")
     def _check_kind_specific(self) -> Fault:
         """What the field types cannot say: checked for scenario files and HTTP requests alike."""
-        if self.kind == FaultKind.PILOT_MODE:
-            FlightMode.from_name(self.mode)  # raises ValueError naming the known modes
+        if self.kind == FaultKind.PILOT_MODE:  # a mode of either autopilot (checked again
+            try:  # against the scenario's own one in Scenario)
+                FlightMode.from_name(self.mode)
+            except ValueError:
+                CopterMode.from_name(self.mode)  # raises ValueError naming the known modes
         if self.kind == FaultKind.LINK_LOSS and not 0.0 <= self.value <= 1.0:
             raise ValueError(f"value: a loss probability in 0..1 (got {self.value!r})")
         if (
@@ -206,11 +226,24 @@ class Scenario(_Strict):
     camera: CameraConfig = CameraConfig()
     pad: PadConfig = PadConfig()
     appearance: AppearanceConfig = AppearanceConfig()
+    autopilot: AutopilotKind = AutopilotKind.PX4
+    """px4, or ardupilot: ArduCopter's modes, parameters, streams and failsafes
+    (docs/SIMULATION.md); ``params`` then take ArduCopter's names."""
     params: dict[str, float] = Field(default_factory=dict)
     """Autopilot parameter overrides by name (e.g. MIS_TAKEOFF_ALT, COM_OF_LOSS_T)."""
     faults: list[Fault] = Field(default_factory=list)
     time_limit_s: Annotated[float, Field(gt=0.0)] = 900.0
     """The stub writes its outcome and exits after this much simulated time."""
+
+    @model_validator(mode="after")
+    def _pilot_modes_of_this_autopilot(self) -> Scenario:
+        for i, f in enumerate(self.faults):
+            if f.kind == FaultKind.PILOT_MODE:
+                try:
+                    check_pilot_mode(self.autopilot, f.mode)
+                except ValueError as e:
+                    raise ValueError(f"faults.{i}.mode: {e}") from None
+        return self
 
 
 class ScenarioError(ValueError):

@@ -73,3 +73,24 @@ class StreamSchedule:
             nxt = self._next[msgid] + iv
             self._next[msgid] = nxt if nxt > now_s else now_s + iv
         return out
+
+
+ARDUPILOT_DEFAULT_RATES_HZ: dict[int, float] = {0: 1.0}
+"""ArduCopter streams nothing but its HEARTBEAT until asked (docs/FACTS.md §7: default stream
+rates 0; STATUSTEXT and answers to requests still come)."""
+
+ARDUPILOT_STREAM_GROUPS: dict[int, tuple[int, ...]] = {
+    2: (1, 24),  # MAV_DATA_STREAM_EXTENDED_STATUS: SYS_STATUS, GPS_RAW_INT
+    6: (32, 33),  # POSITION: LOCAL_POSITION_NED, GLOBAL_POSITION_INT
+    10: (30,),  # EXTRA1: ATTITUDE
+    12: (132, 147),  # EXTRA3: DISTANCE_SENSOR, BATTERY_STATUS
+}
+"""REQUEST_DATA_STREAM's groups, as far as the stub has their messages (ArduCopter's grouping,
+read in its source, not measured here). MAV_DATA_STREAM_ALL (0) is every group."""
+
+
+def data_stream_ids(stream_id: int) -> tuple[int, ...]:
+    """The message ids REQUEST_DATA_STREAM ``req_stream_id`` covers (empty: none the stub has)."""
+    if stream_id == 0:
+        return tuple(m for ids in ARDUPILOT_STREAM_GROUPS.values() for m in ids)
+    return ARDUPILOT_STREAM_GROUPS.get(stream_id, ())

@@ -11,11 +11,11 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 
+from pymavlink.dialects.v20 import ardupilotmega as apm
 from pymavlink.dialects.v20 import common as mavlink2
 
-from sitl_stub.autopilot import Autopilot
+from sitl_stub.flightcontroller import FlightController
 from sitl_stub.geo import euler_to_quaternion, ned_to_geo
-from sitl_stub.modes import FlightMode
 from sitl_stub.vehicle import battery_voltage_v
 from sitl_stub.world import World
 
@@ -28,13 +28,14 @@ UINT16_UNUSED = 65535
 INT16_MAX = 32767
 PX4_VERSION = (1 << 24) | (15 << 16) | (0 << 8) | 255
 """AUTOPILOT_VERSION.flight_sw_version: v1.15.0, release (type 255)."""
+ARDUCOPTER_VERSION = (4 << 24) | (7 << 16) | (0 << 8) | 0
+"""The ArduPilot flavour: 4.7.0-dev (type 0), the ArduCopter measured in docs/FACTS.md §7."""
 CAPABILITIES = (
     mavlink2.MAV_PROTOCOL_CAPABILITY_MAVLINK2
     | mavlink2.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
-    | mavlink2.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE
     | mavlink2.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED
 )
-"""No MISSION_INT: the stub has no mission protocol."""
+"""No MISSION_INT: the stub has no mission protocol. Plus the parameter encoding's bit."""
 SENSORS = (
     mavlink2.MAV_SYS_STATUS_SENSOR_3D_GYRO
     | mavlink2.MAV_SYS_STATUS_SENSOR_3D_ACCEL
@@ -46,22 +47,21 @@ SENSORS = (
 )
 GPS_BIT = mavlink2.MAV_SYS_STATUS_SENSOR_GPS
 PREARM_BIT = mavlink2.MAV_SYS_STATUS_PREARM_CHECK
-AUTO_MODES_FLAGS = mavlink2.MAV_MODE_FLAG_AUTO_ENABLED | mavlink2.MAV_MODE_FLAG_GUIDED_ENABLED
 
 
-def base_mode(armed: bool, mode: FlightMode) -> int:
+def base_mode(armed: bool, mode_flags: int) -> int:
+    """CUSTOM_MODE_ENABLED (MAVSDK decodes the mode only with it, docs/FACTS.md §3),
+    STABILIZE, SAFETY_ARMED when armed, and the flavour's own bits for the mode."""
     flags = mavlink2.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | mavlink2.MAV_MODE_FLAG_STABILIZE_ENABLED
     if armed:
         flags |= mavlink2.MAV_MODE_FLAG_SAFETY_ARMED
-    if mode.main == 4 or mode == FlightMode.OFFBOARD:
-        flags |= AUTO_MODES_FLAGS
-    return flags
+    return flags | mode_flags
 
 
 class Telemetry:
     """Builds each streamed message (by MAVLink id) from the current state."""
 
-    def __init__(self, world: World, autopilot: Autopilot, sysid: int) -> None:
+    def __init__(self, world: World, autopilot: FlightController, sysid: int) -> None:
         self.world, self.ap, self.sysid = world, autopilot, sysid
         self._att_prev: tuple[float, float, float, float] | None = None
         self._rates = (0.0, 0.0, 0.0)
@@ -80,6 +80,9 @@ class Telemetry:
             242: self.home_position,
             245: self.extended_sys_state,
         }
+        if autopilot.mav_autopilot == mavlink2.MAV_AUTOPILOT_ARDUPILOTMEGA:
+            # MAVSDK's set_rate_health asks ArduPilot for this one too (and raises if refused)
+            self.builders[apm.MAVLINK_MSG_ID_EKF_STATUS_REPORT] = self.ekf_status_report
 
     # -- clocks ------------------------------------------------------------------------------
     def boot_ms(self) -> int:
@@ -94,9 +97,9 @@ class Telemetry:
         status = mavlink2.MAV_STATE_ACTIVE if ap.armed else mavlink2.MAV_STATE_STANDBY
         return mavlink2.MAVLink_heartbeat_message(
             mavlink2.MAV_TYPE_QUADROTOR,
-            mavlink2.MAV_AUTOPILOT_PX4,
-            base_mode(ap.armed, ap.mode),
-            ap.mode.custom_mode,
+            ap.mav_autopilot,
+            base_mode(ap.armed, ap.mode_flags()),
+            ap.custom_mode(),
             status,
             3,
         )
@@ -240,6 +243,20 @@ class Telemetry:
             self.world.height_above_surface_m(),
         )
 
+    def ekf_status_report(self) -> mavlink2.MAVLink_message:
+        """ArduPilot's estimator health (ardupilotmega dialect): all good while the position
+        is, only attitude and vertical velocity during a position loss."""
+        flags = apm.EKF_ATTITUDE | apm.EKF_VELOCITY_VERT | apm.EKF_POS_VERT_ABS
+        if self.ap.position_ok():
+            flags |= (
+                apm.EKF_VELOCITY_HORIZ
+                | apm.EKF_POS_HORIZ_REL
+                | apm.EKF_POS_HORIZ_ABS
+                | apm.EKF_PRED_POS_HORIZ_REL
+                | apm.EKF_PRED_POS_HORIZ_ABS
+            )
+        return apm.MAVLink_ekf_status_report_message(flags, 0.1, 0.1, 0.1, 0.1, 0.0, 0.0)
+
     def extended_sys_state(self) -> mavlink2.MAVLink_message:
         return mavlink2.MAVLink_extended_sys_state_message(
             mavlink2.MAV_VTOL_STATE_UNDEFINED, int(self.ap.landed_state())
@@ -281,8 +298,13 @@ class Telemetry:
 
     def autopilot_version(self) -> mavlink2.MAVLink_message:
         return mavlink2.MAVLink_autopilot_version_message(
-            CAPABILITIES,
-            PX4_VERSION,
+            CAPABILITIES
+            | (
+                mavlink2.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE
+                if self.ap.params.bytewise
+                else mavlink2.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_C_CAST
+            ),
+            PX4_VERSION if self.ap.params.bytewise else ARDUCOPTER_VERSION,
             0,
             0,
             0,
