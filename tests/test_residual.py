@@ -33,7 +33,9 @@ def field(obs: np.ndarray, name: str) -> float:
     return float(obs[V3.index(name)])
 
 
-def estimate(north: float, east: float, vn: float, ve: float, *, lost: bool = False, t: float = 0.0):
+def estimate(
+    north: float, east: float, vn: float, ve: float, *, lost: bool = False, t: float = 0.0
+) -> TargetEstimate:
     cov = tuple(tuple(0.04 if i == j else 0.0 for j in range(4)) for i in range(4))
     return TargetEstimate(t, north, east, vn, ve, cov, 0.0, None, None, 0, lost)
 
@@ -165,19 +167,29 @@ def test_the_environment_refuses_a_detection_layout() -> None:
         ResidualLandingEnv(residual_config(), reward="made-up")
 
 
-def test_an_exported_residual_loads_as_one_and_the_app_flies_it_on_the_tracker(tmp_path) -> None:
+@pytest.fixture(scope="module")
+def residual_model(tmp_path_factory: pytest.TempPathFactory):
+    """An untrained residual (TD3, small network), exported with its metadata."""
     pytest.importorskip("torch")
-    from flightapp.config import load_config
-    from flightapp.controllers import make_controller
-    from flightapp.errors import ModelError
-    from flightapp.policy.actor import OnnxActor
     from flightapp.policy.export import export_model
     from flightapp.policy.train import make_model
     from flightapp.policy.train_config import TrainConfig
 
     cfg = TrainConfig(algo="td3", residual=True, env=residual_config(), hidden=(16, 16))
     model = make_model(cfg, ResidualLandingEnv(cfg.env))
-    path = export_model(model, cfg, tmp_path / "actor.onnx", train_s=0.0, timesteps=0)
+    path = tmp_path_factory.mktemp("residual") / "actor.onnx"
+    return export_model(model, cfg, path, train_s=0.0, timesteps=0), cfg
+
+
+def test_an_exported_residual_loads_as_one_and_the_app_flies_it_on_the_tracker(
+    residual_model,
+) -> None:
+    from flightapp.config import load_config
+    from flightapp.controllers import make_controller
+    from flightapp.errors import ModelError
+    from flightapp.policy.actor import OnnxActor
+
+    path, cfg = residual_model
     actor = OnnxActor.load(path, control_period_s=cfg.env.control_period_s)
     assert actor.residual and actor.name.startswith("td3-residual v3")
     assert actor.meta.raw["residual"]["on"] == "track"
@@ -188,6 +200,27 @@ def test_an_exported_residual_loads_as_one_and_the_app_flies_it_on_the_tracker(t
     assert isinstance(flown, ResidualTracker)
     assert flown.residual_scale_m_s == cfg.env.max_speed_m_s
     assert flown.controller.gains.descent_m_s == app.mission.descent_rate_m_s
+    assert flown.policy_actor is not None
+
+
+def test_evaluate_flies_a_residual_model_next_to_track(residual_model, tmp_path) -> None:
+    import json
+
+    from flightapp.policy.cli import main
+
+    path, _ = residual_model
+    out = tmp_path / "eval.json"
+    code = main(
+        [
+            *("evaluate", "--mode", "fast", "--tests", "2", "--attempts", "1"),
+            *("--scenario", "paper", "--controller", "all", "--model", str(path)),
+            *("--out", str(out)),
+        ]
+    )
+    assert code == 0
+    results = json.loads(out.read_text())["results"]
+    assert set(results) == {"paper / actor", "paper / p-controller", "paper / track"}
+    assert all(len(r["tests"]) == 2 for r in results.values())
 
 
 def test_a_residual_training_config_needs_the_v3_layout() -> None:

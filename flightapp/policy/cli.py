@@ -168,6 +168,10 @@ def _evaluate(args: argparse.Namespace) -> int:
 
     actor = OnnxActor.load(args.model)
     base = actor_env_config(actor)
+    if actor.residual:  # a v3 model flies on the tracker: the env is v1, its P-scale as always
+        from flightapp.policy.residual_eval import evaluation_env
+
+        base = evaluation_env(base)
     if args.tune_baseline:
         return _tune(base, args)
     gains = load_gains(args.baseline)
@@ -224,7 +228,12 @@ def _factories(
 
     out: dict[str, Any] = {}
     if "actor" in wanted:
-        out["actor"] = partial(OnnxActor.load, args.model)
+        if OnnxActor.load(args.model).residual:
+            from flightapp.policy.residual_eval import load_residual_agent
+
+            out["actor"] = partial(load_residual_agent, cfg, args.model)
+        else:
+            out["actor"] = partial(OnnxActor.load, args.model)
     if "p-controller" in wanted:
         out["p-controller"] = partial(make_baseline, cfg, gains)
     if "track" in wanted:

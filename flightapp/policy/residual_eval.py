@@ -44,9 +44,20 @@ class ResidualAgent:
         return self.last.ned
 
 
+DETECTION_SCALE_M_S = 1.5
+"""The action scale of the detection-based controllers (the P-controller) in an evaluation
+built from a residual model: the v1 actor's (configs/train.yaml), as in every other one."""
+
+
 def evaluation_env(cfg: EnvConfig) -> EnvConfig:
-    """The ``LandingEnv`` config the agents fly in (its own observation is v1; it is unused)."""
-    return dataclasses.replace(cfg, layout="v1")
+    """The ``LandingEnv`` config the agents fly in, from a residual model's training config: its
+    own observation v1 (unused by the residual) and the P-controller's action scale."""
+    return dataclasses.replace(cfg, layout="v1", max_speed_m_s=DETECTION_SCALE_M_S)
+
+
+def load_residual_agent(cfg: EnvConfig, model: Path) -> ResidualAgent:
+    """A picklable factory for ``flightapp evaluate``'s worker processes."""
+    return ResidualAgent(cfg, OnnxActor.load(model, control_period_s=cfg.control_period_s))
 
 
 QUICK_SCENARIOS = {"paper": 0.0, "boat 2 m/s": 2.0, "boat 4 m/s": 4.0}
