@@ -64,8 +64,6 @@ FLIGHT_ENV = EnvConfig(
 )
 """The evaluation's environment (the shipped actor's, ``evaluate`` with ``scenario_env``): 0.1 s
 steps, two frames each; written out so a retrained actor does not change the measurement."""
-MIN_FREE_FRAMES = 100
-"""Fewer boat-free frames than this: no false-positive rate is measured (the old one is kept)."""
 HIT_TOLERANCE_PX = 3.0
 """As ``benchmarks/detector_scoring.py``: a hit lies inside the hull outline, within this."""
 FIELDS = ("episode", "t_s", "dx", "dy", "vis", "in_front", "height_m", "det", "ddx", "ddy", "hit")
@@ -165,9 +163,11 @@ def placement(seed: int, episode: int, cfg: EnvConfig) -> tuple[Placement, int]:
     return p, int(rng.integers(2**31))
 
 
-def fly(episodes: int, seed: int, max_steps: int, progress: bool, path: Path) -> Traces:
-    """Fly the episodes; the traces so far are saved to ``path`` after each one (a run that is
-    stopped keeps its data)."""
+def fly(
+    episodes: int, seed: int, max_steps: int, progress: bool, path: Path, meta: dict[str, Any]
+) -> Traces:
+    """Fly the episodes; the traces so far (with ``meta``) are saved to ``path`` after each one,
+    so a run that is stopped keeps its data."""
     from tqdm import tqdm  # type: ignore[import-untyped]
 
     cfg = dataclasses.replace(FLIGHT_ENV, max_steps=max_steps)
@@ -195,7 +195,7 @@ def fly(episodes: int, seed: int, max_steps: int, progress: bool, path: Path) ->
                     "t_s": round(float(info["t_s"]), 2),
                 }
             )
-            traces.meta = {"seed": seed, "env": dataclasses.asdict(cfg), "outcomes": outcomes}
+            traces.meta = meta | {"env": dataclasses.asdict(cfg), "outcomes": outcomes}
             traces.save(path)
             bar.set_postfix(frames=len(traces.detect_s), last=outcomes[-1]["outcome"])
             bar.update()
@@ -203,8 +203,8 @@ def fly(episodes: int, seed: int, max_steps: int, progress: bool, path: Path) ->
 
 
 def marginals(cols: dict[str, np.ndarray], detect_s: np.ndarray, source: str) -> Any:
-    """The per-frame tables, fitted as the benchmark fits them (``detector_scoring``). Too few
-    boat-free frames to measure false positives: the shipped model's rate is kept."""
+    """The per-frame tables, fitted as the benchmark fits them (``detector_scoring``), and the
+    number of boat-free frames; the false-positive rate is the shipped model's (see below)."""
     from detector_scoring import Result, Row, fit_error_model
 
     from flightapp.vision.error_model import DetectorErrorModel
@@ -220,20 +220,22 @@ def marginals(cols: dict[str, np.ndarray], detect_s: np.ndarray, source: str) ->
         row = Row(None, dx, dy, centre, vis, cols["height_m"][i], in_view, 640, 480, {"h": res})  # type: ignore[arg-type]
         rows.append(row)
     free = int(sum(not r.boat_seen for r in rows))
-    if free < MIN_FREE_FRAMES:  # fit_error_model needs a rate: give it one, then put the old back
-        old = DetectorErrorModel.load()
-        rows.append(
-            dataclasses.replace(
-                rows[0],
-                visible=0.0,
-                results={"h": Result(False, time_s=float(np.median(detect_s)))},
-            )
+    # fit_error_model measures false positives on boat-free frames; in these flights those are
+    # the last frames of a touchdown (the deck under the lens), not open water: give it one
+    # such frame and put the previous model's rate back.
+    rows.append(
+        dataclasses.replace(
+            rows[0], visible=0.0, results={"h": Result(False, time_s=float(np.median(detect_s)))}
         )
-        model = fit_error_model(rows, "h", source, np.random.default_rng(0))
-        fp = old.false_positive_rate
-        note = f"; false_positive_rate kept from the previous model ({free} boat-free frames)"
-        return dataclasses.replace(model, false_positive_rate=fp, source=source + note), free
-    return fit_error_model(rows, "h", source, np.random.default_rng(0)), free
+    )
+    model = fit_error_model(rows, "h", source, np.random.default_rng(0))
+    fp = DetectorErrorModel.load().false_positive_rate
+    note = f"; false_positive_rate {fp} kept from the previous model"
+    validation = model.validation | {"false_positive_rate": fp, "false_positive_frames": None}
+    model = dataclasses.replace(
+        model, false_positive_rate=fp, source=source + note, validation=validation
+    )
+    return model, free
 
 
 def fit_and_report(
@@ -242,10 +244,12 @@ def fit_and_report(
     from flightapp.vision.error_fit import fit_correlation
 
     episodes = len(meta.get("outcomes", []))
-    date = str(meta.get("date_utc", ""))[:10]
+    date = str(meta.get("date_utc", "date not recorded"))[:10]
+    flown = meta.get("command", "flights")
+    refit = f", fitted by {cmd}" if flown != cmd else ""
     source = (
-        f"{meta.get('command', cmd)} ({date}, {episodes} pixels-mode episodes, "
-        f"{len(cols['t_s'])} frames, hybrid detector, seed {meta.get('seed')})"
+        f"{flown} ({date}, {episodes} pixels-mode episodes, {len(cols['t_s'])} frames, "
+        f"hybrid detector, seed {meta.get('seed')}{refit})"
     )
     base, free = marginals(cols, detect_s, source)
     model, report = fit_correlation(base, cols, frame_period_s=1.0 / FLIGHT_ENV.camera_fps)
@@ -260,20 +264,25 @@ def fit_and_report(
 def markdown(model: Any, report: dict[str, Any]) -> str:
     """The fitted numbers per height bin and the independence test, as Markdown."""
     lines = [
-        "| height | pairs | miss rate | P(miss \\| hit) | P(miss \\| miss) | lam (adj.) "
-        "| sigma x / y px | rho x / y | outliers / detection | P(out \\| out) (n) |",
-        "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
+        "| height | pairs | miss rate | P(miss \\| hit) | P(miss \\| miss) (n) | lam (adj.) "
+        "| coarse share | P(coarse \\| fine) | P(coarse \\| coarse) (n) | coarse offset m "
+        "| fine sigma x / y px | rho x / y (pairs) | outliers / detection "
+        "| P(out \\| out) (n) |",
+        "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
     ]
-    for b in report["bands"]:
+    offsets = ["", *model.coarse_offset_m]
+    for b, off in zip(report["bands"], offsets, strict=True):
         if not b["pairs"]:
             continue
         lam = b["miss_after_miss"] - b["miss_after_hit"]
         lines.append(
             f"| {b['band']} | {b['pairs']} | {b['miss_rate']:.3f} | {b['miss_after_hit']:.3f} "
             f"| {b['miss_after_miss']:.3f} ({b['miss_before']}) "
-            f"| {lam:.2f} ({b['lam_adjusted']:.2f}) "
+            f"| {lam:.2f} ({b['lam_adjusted']:.2f}) | {b['coarse_rate']:.2f} "
+            f"| {b['coarse_after_fine']:.3f} | {b['coarse_after_coarse']:.3f} "
+            f"({b['coarse_before']}) | {off if off == '' else f'{off:.2f}'} "
             f"| {b['sigma_px'][0]:.1f} / {b['sigma_px'][1]:.1f} "
-            f"| {b['rho_x']:.3f} / {b['rho_y']:.3f} ({b['hit_pairs']}) "
+            f"| {b['rho_x']:.3f} / {b['rho_y']:.3f} ({b['fine_pairs']}) "
             f"| {b['outlier_rate']:.4f} "
             f"| {b['outlier_after_outlier']:.2f} ({b['outlier_before']}) |"
         )
@@ -315,13 +324,14 @@ def main(argv: list[str] | None = None) -> int:
     else:
         t0 = time.monotonic()
         path = args.traces or args.out.with_suffix(".traces.npz")
-        tr = fly(args.episodes, args.seed, args.max_steps, not args.no_progress, path)
-        tr.meta |= {
+        meta = {
             "command": cmd,
+            "seed": args.seed,
             "date_utc": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
             "machine": machine(),
-            "wall_s": round(time.monotonic() - t0, 1),
         }
+        tr = fly(args.episodes, args.seed, args.max_steps, not args.no_progress, path, meta)
+        tr.meta["wall_s"] = round(time.monotonic() - t0, 1)
         tr.save(path)
         print(f"traces: {path} ({len(tr.detect_s)} frames, {tr.meta['wall_s']} s)")
         cols, detect_s, meta = tr.arrays(), np.asarray(tr.detect_s), tr.meta

@@ -139,10 +139,21 @@ def uniform_model(detect: float = 0.8, sigma_px: float = 4.0, outliers: float = 
         miss_after_miss=(),
         error_rho=(),
         outlier_after_outlier=(),
+        coarse_after_fine=(),
+        coarse_after_coarse=(),
+        coarse_offset_m=(),
     )
 
 
-def correlated(m: DetectorErrorModel, mh: float, mm: float, rho: tuple[float, float]) -> Any:
+def correlated(
+    m: DetectorErrorModel,
+    mh: float,
+    mm: float,
+    rho: tuple[float, float],
+    coarse: tuple[float, float, float] = (0.0, 0.0, 1.0),
+) -> Any:
+    """``m`` with the same version-2 terms in every height bin; ``coarse`` is (P(coarse | fine),
+    P(coarse | coarse), offset m)."""
     nh = len(m.height_edges_m) - 1
     return replace(
         m,
@@ -152,30 +163,58 @@ def correlated(m: DetectorErrorModel, mh: float, mm: float, rho: tuple[float, fl
         miss_after_miss=(mm,) * nh,
         error_rho=(rho,) * nh,
         outlier_after_outlier=m.outlier_prob,
+        coarse_after_fine=(coarse[0],) * nh,
+        coarse_after_coarse=(coarse[1],) * nh,
+        coarse_offset_m=(coarse[2],) * nh,
     )
 
 
 def synthetic_traces(
-    mh: float, mm: float, rho: tuple[float, float], sigma_px: float, seed: int
+    mh: float,
+    mm: float,
+    rho: tuple[float, float],
+    sigma_px: float,
+    seed: int,
+    coarse: tuple[float, float, float] = (0.0, 0.0, 1.0),
 ) -> dict[str, np.ndarray]:
     """40 episodes of 500 frames drawn directly (not through ErrorTrace): misses from the
-    two-state chain, errors AR(1) per axis, the boat fully in view at 8 m."""
+    two-state chain, the coarse mode from its own (``coarse``: P(coarse | fine), P(coarse |
+    coarse), offset m, one direction an episode), errors AR(1) per axis, the boat fully in view
+    at 8 m (f = 320 px: 1 m is 40 px)."""
     rng = np.random.default_rng(seed)
     rows: dict[str, list[float]] = {k: [] for k in FIELDS}
     for ep in range(40):
         missed, z = False, rng.standard_normal(2)
+        mode, angle = False, rng.uniform(0, 2 * math.pi)
         for k in range(500):
             missed = rng.random() < (mm if missed else mh)
             z = np.array(rho) * z + np.sqrt(1 - np.array(rho) ** 2) * rng.standard_normal(2)
             dx, dy = 30.0 * math.sin(k / 50), 20.0 * math.cos(k / 70)
             row = dict(episode=ep, t_s=k * FRAME_S, dx=dx, dy=dy, vis=1.0, height_m=8.0)
-            det = (math.nan, math.nan) if missed else (dx + sigma_px * z[0], dy + sigma_px * z[1])
+            det = (math.nan, math.nan)
+            if not missed:
+                mode = rng.random() < (coarse[1] if mode else coarse[0])
+                r = coarse[2] * 320 / 8.0 if mode else 0.0
+                det = dx + r * math.cos(angle) + sigma_px * z[0]
+                det = (det, dy + r * math.sin(angle) + sigma_px * z[1])
             row |= dict(det=not missed, hit=not missed, ddx=det[0], ddy=det[1])
             for key in FIELDS:
                 rows[key].append(float(row[key]))
     return {k: np.array(v) for k, v in rows.items()}
 
 
+VERSION_2_KEYS = (
+    "version",
+    "frame_period_s",
+    "miss_after_hit",
+    "miss_after_miss",
+    "error_rho",
+    "outlier_after_outlier",
+    "coarse_after_fine",
+    "coarse_after_coarse",
+    "coarse_offset_m",
+    "hfov_deg",
+)
 FIELDS = ("episode", "t_s", "dx", "dy", "vis", "height_m", "det", "hit", "ddx", "ddy")
 
 
@@ -198,21 +237,26 @@ def traces_from(
     return {k: np.array(v) for k, v in rows.items()}
 
 
-def test_the_fit_recovers_the_chain_and_the_ar1_of_synthetic_traces() -> None:
+def test_the_fit_recovers_the_chains_and_the_ar1_of_synthetic_traces() -> None:
     """Misses P(miss | hit) 0.08, P(miss | miss) 0.68 (20 % missed, in bursts of ~3 frames),
-    errors AR(1) with rho 0.9 / 0.6 at 4 px: the fit finds them, and the independence test
-    rejects independence."""
-    traces = synthetic_traces(0.08, 0.68, (0.9, 0.6), 4.0, seed=1)
+    the coarse mode 0.1 / 0.8 (a third of the hits, 1 m off), fine errors AR(1) with rho
+    0.9 / 0.6 at 4 px: the fit finds them, and the independence test rejects independence."""
+    traces = synthetic_traces(0.08, 0.68, (0.9, 0.6), 4.0, seed=1, coarse=(0.1, 0.8, 1.0))
     fitted, report = fit_correlation(uniform_model(), traces, FRAME_S)
     hb = fitted.height_bin(8.0)
     assert fitted.version == 2
     assert fitted.miss_after_hit[hb] == pytest.approx(0.08, abs=0.01)
     assert fitted.miss_after_miss[hb] == pytest.approx(0.68, abs=0.025)
+    assert fitted.coarse_after_fine[hb] == pytest.approx(0.1, abs=0.012)
+    assert fitted.coarse_after_coarse[hb] == pytest.approx(0.8, abs=0.025)
+    assert fitted.coarse_offset_m[hb] == pytest.approx(1.0, abs=0.03)
     assert fitted.error_rho[hb] == pytest.approx((0.9, 0.6), abs=0.02)
+    assert fitted.sigma_px[hb][-1] == pytest.approx(4.0, rel=0.08)
+    assert fitted.radial_bias[hb] == pytest.approx(0.0, abs=0.02)
     band = report["bands"][1 + hb]
     assert band["sigma_px"] == pytest.approx([4.0, 4.0], rel=0.08)
     ind = report["independence"]
-    assert all(ind[k]["r"] > 5 * ind[k]["band"] for k in ("misses", "z_x", "z_y"))
+    assert all(ind[k]["r"] > 5 * ind[k]["band"] for k in ("misses", "coarse", "z_x", "z_y"))
 
 
 def test_independent_traces_fit_as_independent() -> None:
@@ -229,24 +273,30 @@ def test_an_episode_simulated_with_known_terms_fits_back_to_them() -> None:
     """The environment's path (``episode_errors``) draws what the model says: fitted back at the
     camera's frame period, and at two frames a step (the 0.1 s control period), where the
     correlation over the gap is rho squared and the chain's memory lam squared."""
-    m = correlated(uniform_model(detect=0.8, sigma_px=5.0), 0.08, 0.68, (0.9, 0.6))
+    m = correlated(uniform_model(sigma_px=5.0), 0.08, 0.68, (0.9, 0.6), (0.1, 0.8, 1.0))
     hb = m.height_bin(8.0)
     fitted, _ = fit_correlation(uniform_model(sigma_px=5.0), traces_from(m, seed=3), FRAME_S)
     assert fitted.miss_after_hit[hb] == pytest.approx(0.08, abs=0.012)
     assert fitted.miss_after_miss[hb] == pytest.approx(0.68, abs=0.03)
+    assert fitted.coarse_after_fine[hb] == pytest.approx(0.1, abs=0.015)
+    assert fitted.coarse_after_coarse[hb] == pytest.approx(0.8, abs=0.03)
+    assert fitted.coarse_offset_m[hb] == pytest.approx(1.0, abs=0.03)
     assert fitted.error_rho[hb] == pytest.approx((0.9, 0.6), abs=0.03)
     slow = traces_from(m, seed=4, frame_s=2 * FRAME_S)
     fitted2, _ = fit_correlation(uniform_model(sigma_px=5.0), slow, 2 * FRAME_S)
     lam2 = fitted2.miss_after_miss[hb] - fitted2.miss_after_hit[hb]
     assert lam2 == pytest.approx(0.6**2, abs=0.05)
+    lam_c2 = fitted2.coarse_after_coarse[hb] - fitted2.coarse_after_fine[hb]
+    assert lam_c2 == pytest.approx(0.7**2, abs=0.06)
     assert fitted2.error_rho[hb] == pytest.approx((0.81, 0.36), abs=0.04)
 
 
 def test_an_old_file_loads_as_independent_and_simulates_as_before(tmp_path: Path) -> None:
+    """A file written before version 2 (no version, no correlation terms): independent frames,
+    exactly the draws of the per-frame ``simulate``."""
     data = json.loads(DEFAULT_PATH.read_text())
-    for key in ("version", "frame_period_s", "miss_after_hit", "miss_after_miss", "error_rho"):
+    for key in VERSION_2_KEYS:
         data.pop(key, None)
-    data.pop("outlier_after_outlier", None)
     old = tmp_path / "v1.json"
     old.write_text(json.dumps(data))
     m = DetectorErrorModel.load(old)
@@ -262,6 +312,8 @@ def test_a_version_2_file_without_its_terms_is_refused_by_name(tmp_path: Path) -
     nh = len(data["height_edges_m"]) - 1
     data |= {"version": 2, "miss_after_hit": [0.01] * nh, "miss_after_miss": [0.5] * nh}
     data |= {"outlier_after_outlier": [0.1] * nh, "error_rho": [[0.5, 0.5]] * (nh - 1)}
+    data |= {"coarse_after_fine": [0.1] * nh, "coarse_after_coarse": [0.7] * nh}
+    data |= {"coarse_offset_m": [1.0] * nh}
     bad = tmp_path / "v2.json"
     bad.write_text(json.dumps(data))
     with pytest.raises(ValueError, match="error_rho"):

@@ -9,22 +9,30 @@ equal length, ``benchmarks/measure_error_model.py`` records them in pixels-mode 
 - ``det``: a detection came back (1/0); ``ddx``, ``ddy``: its offset (NaN without one);
 - ``hit``: the detection lies on the hull (the benchmark's hit; not hit = missed or outlier).
 
-Pairs are consecutive frames of one episode, one frame period apart, with the boat in view in
-both. Per height bin of the later frame, each estimate pulled towards independence by a few
-pseudo-counts (``PRIOR_K``, ``RHO_K``; the pooled estimate is reported, not used):
+First the modes (``fit_modes``): a hit further than ``COARSE_M`` from the deck centre at deck
+level is *coarse* (the hybrid's water-model region, about a metre off), else fine; per height
+bin the coarse offset is the median of the coarse hits' distances (m), and the noise tables
+(``sigma_px`` per height and visible-fraction bin, ``radial_bias`` per height bin) are refitted
+on the fine hits the way the benchmark fits them (1.4826 x MAD, sparse cells pulled towards the
+bin's value with ``POOL_K`` pseudo-counts).
+
+Then, over pairs of consecutive frames of one episode, one frame period apart, with the boat in
+view in both, per height bin of the later frame, each estimate pulled towards independence by a
+few pseudo-counts (``PRIOR_K``, ``RHO_K``; the pooled estimate is reported, not used):
 
 - dropouts ("miss" = no detection on the hull): ``P(miss | hit before)``, ``P(miss | miss
   before)``, counted;
-- noise: the hit's error less the table's bias, over the table's sigma (``z``, per axis); the
+- the mode over hit-hit pairs: ``P(coarse | fine before)``, ``P(coarse | coarse before)``;
+- noise: the fine hit's error less the bias, over the table's sigma (``z``, per axis); the
   lag-one correlation ``rho`` is the least-squares slope of ``z`` on the previous frame's ``z``
-  over hit-hit pairs (AR(1)); sigma per axis (1.4826 x MAD) is reported;
+  over fine-fine pairs (AR(1)); sigma per axis (1.4826 x MAD) is reported;
 - outliers (a detection off the hull): the rate per detection and ``P(outlier | outlier
   before)`` given a detection.
 
 ``independence`` is the test the independent model fails: the lag-one autocorrelation of the
 misses (``s - m``, the table's miss probability taken out, so that the tables' own dependence on
-the view is not counted as persistence) and of ``z`` per axis, each with ``2 / sqrt(pairs)``, the
-95 % band of an independent sequence.
+the view is not counted as persistence), of the mode and of ``z`` per axis, each with
+``2 / sqrt(pairs)``, the 95 % band of an independent sequence.
 """
 
 from __future__ import annotations
@@ -46,6 +54,13 @@ data do not show (pooling over bins would carry the deck-overflow bursts of the 
 to 10 m)."""
 RHO_K = 30.0
 """Pseudo-pairs pulling a bin's AR(1) coefficient towards 0 (independent) the same way."""
+COARSE_M = 0.5
+"""A hit this far (m, at deck level) from the deck centre is coarse. Measured in flight (hybrid
+detector, 2-10 m): fine hits are within 0.17 m (p90), coarse ones 0.9-1.3 m (quartiles)."""
+POOL_K = 5.0
+"""Pseudo-count pulling a sparse sigma cell towards its height bin's value (as the benchmark)."""
+MIN_COARSE = 10
+"""Fewer coarse hits than this in a height bin: its offset is the median over all bins."""
 
 
 def consecutive(traces: Traces, frame_period_s: float) -> np.ndarray:
@@ -77,8 +92,10 @@ def lag1(x: np.ndarray, pair: np.ndarray) -> dict[str, float]:
 def fit_correlation(
     model: DetectorErrorModel, traces: Traces, frame_period_s: float = 0.05
 ) -> tuple[DetectorErrorModel, dict[str, Any]]:
-    """``model`` (its tables) with the version-2 terms fitted to ``traces``, and the report."""
+    """``model`` (its detection and outlier tables) with the modes, the noise tables and the
+    version-2 terms fitted to ``traces``, and the report."""
     w, h = 640, 480  # the traces' frames (the model's width scales the sigma)
+    model, offset_m, coarse = fit_modes(model, traces, w)
     dx, dy, vis, hgt = (traces[k] for k in ("dx", "dy", "vis", "height_m"))
     hit, det = traces["hit"] > 0, traces["det"] > 0
     pair = consecutive(traces, frame_period_s)
@@ -88,6 +105,8 @@ def fit_correlation(
         miss=~hit,
         excess=(~hit).astype(float) - (1.0 - p_hit),
         hit=hit,
+        fine=hit & ~coarse,
+        coarse=coarse,
         det=det,
         outlier=det & ~hit & (vis > 0),
         err=np.zeros((len(dx), 2)),
@@ -108,11 +127,12 @@ def fit_correlation(
             for bd, p in zip(bins, prior, strict=True)
         )
 
+    coarse_rate = [bd["coarse_rate"] for bd in bins]
     table_miss = [1.0 - model.detect_prob["centre"][b][-1] for b in range(len(bins))]
     miss_rate = [
         bd["miss_rate"] if bd["pairs"] else m for bd, m in zip(bins, table_miss, strict=True)
     ]
-    keep = [bd["hit_pairs"] / (bd["hit_pairs"] + RHO_K) for bd in bins]
+    keep = [bd["fine_pairs"] / (bd["fine_pairs"] + RHO_K) for bd in bins]
     rho = tuple(
         (round(bd["rho_x"] * k, 4), round(bd["rho_y"] * k, 4))
         for bd, k in zip(bins, keep, strict=True)
@@ -127,16 +147,21 @@ def fit_correlation(
         outlier_after_outlier=shrunk(
             "outlier_after_outlier", "outlier_before", list(model.outlier_prob)
         ),
+        coarse_offset_m=offset_m,
+        coarse_after_fine=shrunk("coarse_after_fine", "fine_before", coarse_rate),
+        coarse_after_coarse=shrunk("coarse_after_coarse", "coarse_before", coarse_rate),
     )
     both = pair & hit & np.roll(hit, 1)
+    fine2 = pair & f.fine & np.roll(f.fine, 1)
     report = {
         "frames": len(dx),
         "pairs": int(pair.sum()),
         "bands": [pooled, *bins],
         "independence": {
             "misses": lag1(f.excess, pair),
-            "z_x": lag1(f.z[:, 0], both),
-            "z_y": lag1(f.z[:, 1], both),
+            "coarse": lag1(coarse.astype(float), both),
+            "z_x": lag1(f.z[:, 0], fine2),
+            "z_y": lag1(f.z[:, 1], fine2),
         },
     }
     return fitted, report
@@ -148,16 +173,18 @@ class _Frames:
     excess: np.ndarray
     """Miss (1/0) less the table's miss probability."""
     hit: np.ndarray
+    fine: np.ndarray
+    coarse: np.ndarray
     det: np.ndarray
     outlier: np.ndarray
     err: np.ndarray
-    """Hits: the error less the table's bias (px, per axis); 0 elsewhere."""
+    """Fine hits: the error less the table's bias (px, per axis); 0 elsewhere."""
     z: np.ndarray
     """``err`` over the table's sigma."""
 
 
 def _errors(model: DetectorErrorModel, tr: Traces, hb: np.ndarray, w: int, f: _Frames) -> None:
-    for i in np.flatnonzero(f.hit):
+    for i in np.flatnonzero(f.fine):
         true = np.array([tr["dx"][i], tr["dy"][i]])
         e = np.array([tr["ddx"][i], tr["ddy"][i]]) - (1.0 + model.radial_bias[hb[i]]) * true
         s = model.sigma_px[hb[i]][model.visible_bin(tr["vis"][i])] * w / model.image_w_px
@@ -173,7 +200,9 @@ def _band(cur: np.ndarray, f: _Frames, label: str) -> dict[str, Any]:
     prev = cur - 1
     mp, mc = f.miss[prev], f.miss[cur]
     hh = f.hit[prev] & f.hit[cur]
-    zp, zc = f.z[prev[hh]], f.z[cur[hh]]
+    ff = f.fine[prev] & f.fine[cur]
+    zp, zc = f.z[prev[ff]], f.z[cur[ff]]
+    cp, cc = f.coarse[prev[hh]], f.coarse[cur[hh]]
     od = f.det[cur]
     op = f.outlier[prev] & od
 
@@ -190,12 +219,58 @@ def _band(cur: np.ndarray, f: _Frames, label: str) -> dict[str, Any]:
         "miss_after_miss": mean(mc[mp]),
         "lam_adjusted": round(slope(f.excess[prev], f.excess[cur]), 4),
         "hit_pairs": int(hh.sum()),
+        "coarse_rate": round(mean(cc), 4),
+        "fine_before": int((~cp).sum()),
+        "coarse_before": int(cp.sum()),
+        "coarse_after_fine": mean(cc[~cp]),
+        "coarse_after_coarse": mean(cc[cp]),
+        "fine_pairs": int(ff.sum()),
         "rho_x": float(np.clip(slope(zp[:, 0], zc[:, 0]), 0.0, 0.999)),
         "rho_y": float(np.clip(slope(zp[:, 1], zc[:, 1]), 0.0, 0.999)),
-        "sigma_px": [round(_mad(f.err[cur[hh], a]), 2) for a in (0, 1)],
+        "sigma_px": [round(_mad(f.err[cur[ff], a]), 2) for a in (0, 1)],
         "z_sigma": [round(_mad(zc[:, a]), 3) for a in (0, 1)],
         "detections": int(od.sum()),
         "outlier_rate": round(mean(f.outlier[cur][od]), 4),
         "outlier_before": int(op.sum()),
         "outlier_after_outlier": mean(f.outlier[cur][op]),
     }
+
+
+def fit_modes(
+    model: DetectorErrorModel, traces: Traces, w: int = 640
+) -> tuple[DetectorErrorModel, tuple[float, ...], np.ndarray]:
+    """The model with its noise tables fitted on the fine hits, ``coarse_offset_m`` per height
+    bin (see the module docstring), and which frames are coarse hits."""
+    dx, dy, vis, hgt = (traces[k] for k in ("dx", "dy", "vis", "height_m"))
+    hit = traces["hit"] > 0
+    focal_px = w / 2 / math.tan(math.radians(model.hfov_deg) / 2)
+    true = np.stack([dx, dy], axis=1)
+    err = np.where(hit[:, None], np.stack([traces["ddx"], traces["ddy"]], axis=1) - true, 0.0)
+    err_m = np.hypot(err[:, 0], err[:, 1]) * np.maximum(hgt, 0.1) / focal_px
+    coarse = hit & (err_m > COARSE_M)
+    fine = hit & ~coarse
+    hb = np.array([model.height_bin(x) for x in hgt], dtype=int)
+    vb = np.array([model.visible_bin(x) for x in vis], dtype=int)
+    nh, nv = len(model.height_edges_m) - 1, len(model.visible_edges) - 1
+    all_coarse = float(np.median(err_m[coarse])) if coarse.any() else 0.0
+    offset, bias, sigma = [], [], []
+    s_all = _mad(err[fine].ravel()) if fine.sum() >= 5 else 2.0
+    for b in range(nh):
+        c = coarse & (hb == b)
+        offset.append(round(float(np.median(err_m[c])) if c.sum() >= MIN_COARSE else all_coarse, 3))
+        sel = fine & (hb == b)
+        t, e = true[sel], err[sel]
+        den = float((t * t).sum())
+        k = float(np.clip((e * t).sum() / den, -0.2, 0.2)) if sel.sum() >= 10 and den > 0 else 0.0
+        bias.append(round(k, 4))
+        res = err - k * true
+        s_b = _mad(res[sel].ravel()) if sel.sum() >= 5 else s_all
+        s_b = (sel.sum() * s_b + POOL_K * s_all) / (sel.sum() + POOL_K)
+        row = []
+        for v in range(nv):
+            cell = sel & (vb == v)
+            s = _mad(res[cell].ravel()) if cell.sum() >= 5 else s_b
+            row.append(round(float((cell.sum() * s + POOL_K * s_b) / (cell.sum() + POOL_K)), 3))
+        sigma.append(tuple(row))
+    fitted = dataclasses.replace(model, radial_bias=tuple(bias), sigma_px=tuple(sigma))
+    return fitted, tuple(offset), coarse

@@ -23,11 +23,17 @@ Per frame (the marginals; ``simulate`` draws them independently):
   image;
 - ``latency_s``: the detector's processing time per frame (median), to delay observations by.
 
-From one frame to the next (``version`` 2; ``flightapp.vision.error_trace`` simulates an episode
-with them, the marginals above unchanged): per height bin, dropouts are a two-state Markov chain
-(``miss_after_hit``, ``miss_after_miss``), the noise is AR(1) per axis (``error_rho``, the lag-one
-correlation at ``frame_period_s``) and outliers persist (``outlier_after_outlier``). Version 1
-files have none of these: their errors are independent from frame to frame.
+Version 2 adds the detector's *coarse* mode: the hybrid detector reports either the painted
+deck (within a few px) or, when it falls back to the water model, the hull's region, whose
+centre is about a metre from the deck centre along the hull (``coarse_offset_m`` at deck level,
+in one direction for a whole straight course). ``simulate`` draws the mode at its stationary
+rate and the direction anew each frame. From one frame to the next (``flightapp.vision.
+error_trace`` simulates an episode with these, the marginals above unchanged), per height bin:
+dropouts are a two-state Markov chain (``miss_after_hit``, ``miss_after_miss``), so is the mode
+(``coarse_after_fine``, ``coarse_after_coarse``), the fine noise is AR(1) per axis
+(``error_rho``, the lag-one correlation at ``frame_period_s``) and outliers persist
+(``outlier_after_outlier``). Version 1 files have none of these: their errors are independent
+from frame to frame.
 
 Pixel figures are for ``image_w_px`` wide frames; other sizes are scaled by width.
 """
@@ -43,7 +49,7 @@ from typing import Any
 
 import numpy as np
 
-from flightapp.defaults import CAMERA_WIDTH_PX
+from flightapp.defaults import CAMERA_HFOV_DEG, CAMERA_WIDTH_PX
 
 DEFAULT_PATH = Path(__file__).resolve().parent / "data" / "detector_error_model.json"
 REGIONS = ("centre", "edge", "corner", "outside")
@@ -112,6 +118,15 @@ class DetectorErrorModel:
     """Version 2, per height bin: the lag-one correlation (x, y) of the centre noise, 0..1."""
     outlier_after_outlier: tuple[float, ...] = ()
     """Version 2, per height bin: P(an outlier | an outlier the frame before)."""
+    coarse_after_fine: tuple[float, ...] = ()
+    """Version 2, per height bin: P(coarse | fine the frame before), both inliers."""
+    coarse_after_coarse: tuple[float, ...] = ()
+    """Version 2, per height bin: P(coarse | coarse the frame before)."""
+    coarse_offset_m: tuple[float, ...] = ()
+    """Version 2, per height bin: the coarse mode's offset from the deck centre at deck level (m;
+    ``hfov_deg`` turns it into px at the camera's height)."""
+    hfov_deg: float = CAMERA_HFOV_DEG
+    """The camera's horizontal field of view the traces were taken with."""
     validation: dict[str, Any] = field(default_factory=dict, compare=False, repr=False)
     """What the benchmark measured, to check the model against: ``truth`` (a sample of held-out
     frames as [dx_px, dy_px, visible_fraction, height_m]), the real detector's
@@ -151,21 +166,28 @@ class DetectorErrorModel:
             raise ValueError(
                 f"DetectorErrorModel.frame_period_s: {self.frame_period_s!r} must be > 0"
             )
-        terms = {
+        if not 0.0 < self.hfov_deg < 180.0:
+            raise ValueError(f"DetectorErrorModel.hfov_deg: {self.hfov_deg!r}, expected 0..180")
+        probabilities = {
             "miss_after_hit": self.miss_after_hit,
             "miss_after_miss": self.miss_after_miss,
             "outlier_after_outlier": self.outlier_after_outlier,
+            "coarse_after_fine": self.coarse_after_fine,
+            "coarse_after_coarse": self.coarse_after_coarse,
             "error_rho": tuple(r for pair in self.error_rho for r in pair),
         }
-        want = {"error_rho": 2 * nh}
-        for name, values in terms.items():
-            n = want.get(name, nh) if self.version == 2 else 0
-            if len(values) != n:
+        n = nh if self.version == 2 else 0
+        for name, values in (probabilities | {"coarse_offset_m": self.coarse_offset_m}).items():
+            want = 2 * n if name == "error_rho" else n
+            if len(values) != want:
                 raise ValueError(
-                    f"DetectorErrorModel.{name}: expected {n} values for version {self.version}"
+                    f"DetectorErrorModel.{name}: expected {want} values for version {self.version}"
                 )
+        for name, values in probabilities.items():
             if not all(0.0 <= v <= 1.0 for v in values):
                 raise ValueError(f"DetectorErrorModel.{name}: values must be in 0..1")
+        if not all(0.0 <= v < 100.0 for v in self.coarse_offset_m):
+            raise ValueError("DetectorErrorModel.coarse_offset_m: values must be in 0..100 m")
 
     # -- persistence ---------------------------------------------------------------------------
     @classmethod
@@ -188,6 +210,10 @@ class DetectorErrorModel:
             miss_after_miss=tuple(float(x) for x in data.get("miss_after_miss", ())),
             error_rho=tuple((float(x), float(y)) for x, y in data.get("error_rho", ())),
             outlier_after_outlier=tuple(float(x) for x in data.get("outlier_after_outlier", ())),
+            coarse_after_fine=tuple(float(x) for x in data.get("coarse_after_fine", ())),
+            coarse_after_coarse=tuple(float(x) for x in data.get("coarse_after_coarse", ())),
+            coarse_offset_m=tuple(float(x) for x in data.get("coarse_offset_m", ())),
+            hfov_deg=float(data.get("hfov_deg", CAMERA_HFOV_DEG)),
             validation=dict(data.get("validation", {})),
         )
 
@@ -264,7 +290,24 @@ class DetectorErrorModel:
         if rng.random() < self.outlier_prob[hb]:
             return self.uniform_px(image_w_px, image_h_px, rng)
         z = (float(rng.standard_normal()), float(rng.standard_normal()))
-        return self.offset(dx_px, dy_px, visible_fraction, height_m, image_w_px, image_h_px, z)
+        x, y = dx_px, dy_px
+        if self.version >= 2 and rng.random() < self.coarse_rate(hb):
+            x, y = self.coarse(dx_px, dy_px, height_m, image_w_px, rng.uniform(0, 2 * math.pi))
+        return self.offset(x, y, visible_fraction, height_m, image_w_px, image_h_px, z)
+
+    def coarse_rate(self, hb: int) -> float:
+        """Version 2: the stationary share of inliers in the coarse mode in height bin ``hb``."""
+        cf, cc = self.coarse_after_fine[hb], self.coarse_after_coarse[hb]
+        return cf / (1.0 - cc + cf) if cf > 0 else 0.0
+
+    def coarse(
+        self, dx_px: float, dy_px: float, height_m: float, image_w_px: int, direction_rad: float
+    ) -> tuple[float, float]:
+        """The coarse mode's centre: the true one moved by ``coarse_offset_m`` (at deck level,
+        seen from ``height_m``) towards ``direction_rad`` in the image."""
+        focal_px = image_w_px / 2 / math.tan(math.radians(self.hfov_deg) / 2)
+        r = self.coarse_offset_m[self.height_bin(height_m)] * focal_px / max(height_m, 0.1)
+        return dx_px + r * math.cos(direction_rad), dy_px + r * math.sin(direction_rad)
 
     def offset(
         self,

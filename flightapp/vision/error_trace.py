@@ -16,8 +16,12 @@ per-frame probabilities (its tables) as the marginals:
   0 detected), ``P(miss) = m + lam**n * (s - m)`` with ``lam = miss_after_miss -
   miss_after_hit`` of the height bin (a two-state Markov chain whose stationary miss rate is the
   table's; ``n`` frames of it compose to ``lam**n``);
+- mode: an inlier is *coarse* (``coarse_offset_m`` from the deck centre, in one direction
+  drawn once an episode) or fine, a two-state chain over inliers like the dropouts'
+  (``coarse_after_fine``, ``coarse_after_coarse``; stationary rate ``coarse_rate``);
 - noise: ``z`` (per axis, in standard deviations) is AR(1), ``z = rho**n z + sqrt(1 - rho**2n) e``,
-  and the detection is the table's bias plus ``sigma * z`` (``DetectorErrorModel.offset``);
+  and the detection is the table's bias plus ``sigma * z`` (``DetectorErrorModel.offset``) on
+  top of the mode's centre;
 - outliers: the rate ``q`` from the tables; after an outlier the next detection is one with
   ``q + lam_o**n (1 - q)``, ``lam_o = (outlier_after_outlier - q) / (1 - q)``, and lands where the
   last one did (the same wrong thing seen again); otherwise ``q (1 - lam_o**n)``, anywhere;
@@ -109,6 +113,12 @@ class ErrorTrace:
         """The last frame's outlier, if it was one."""
         self.z: tuple[float, float] | None = None
         self.z_t_s = 0.0
+        self.coarse = False
+        """The last inlier was in the coarse mode."""
+        self.coarse_t_s: float | None = None
+        self.direction_rad: float | None = None
+        """The coarse offset's direction in the image, drawn once an episode (a straight
+        course keeps the hull's axis where it is in the image)."""
 
     def frames_since(self, last_t_s: float | None, t_s: float) -> int | None:
         """Camera frames from ``last_t_s`` to ``t_s`` (at least 1); None: no earlier frame."""
@@ -151,7 +161,23 @@ class ErrorTrace:
             self.outlier_px = m.uniform_px(image_w_px, image_h_px, rng)
             return self.outlier_px
         z = self._noise(hb, t_s, rng)
-        return m.offset(dx_px, dy_px, visible_fraction, height_m, image_w_px, image_h_px, z)
+        x, y = dx_px, dy_px
+        if self._coarse_now(hb, t_s, rng):
+            if self.direction_rad is None:
+                self.direction_rad = float(rng.uniform(0.0, 2 * math.pi))
+            x, y = m.coarse(dx_px, dy_px, height_m, image_w_px, self.direction_rad)
+        return m.offset(x, y, visible_fraction, height_m, image_w_px, image_h_px, z)
+
+    def _coarse_now(self, hb: int, t_s: float, rng: np.random.Generator) -> bool:
+        """The mode of this inlier: a two-state chain over inliers, ``n`` frames since the last."""
+        m = self.model
+        rate = m.coarse_rate(hb)
+        n = self.frames_since(self.coarse_t_s, t_s)
+        self.coarse_t_s = t_s
+        lam = min(max(m.coarse_after_coarse[hb] - m.coarse_after_fine[hb], 0.0), 1.0)
+        p = rate if n is None else rate + lam**n * (float(self.coarse) - rate)
+        self.coarse = bool(rng.random() < p)
+        return self.coarse
 
     def _p_miss(self, miss: float, hb: int, n: int | None, missed_before: bool) -> float:
         if n is None:
