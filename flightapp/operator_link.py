@@ -40,8 +40,13 @@ STATUS_PERIOD_S = 0.25
 """The terminal line is redrawn at most 4 times a second."""
 SEND_TIMEOUT_S = 1.0
 """A send that takes longer counts as failed (MAVSDK's takes < 2 ms: it only queues a frame)."""
-DRAIN_S = 2.0
-"""At the end, how long the messages still waiting (the result) may take to go out."""
+FLUSH_S = 0.3
+"""After the last send, before MAVSDK and the link guard may be closed (without it the result
+of a SIGINT flight, sent 1 ms before the close, was lost in 2 of 9 flights against the stub)."""
+DRAIN_S = 3.5
+"""At the end, how long the messages still waiting (the result) may take to go out: behind the
+window's sends and the safe state's messages it can wait up to three windows of 1.1 s (2 s once
+lost a SIGINT flight's result, measured against the stub)."""
 
 
 class TerminalStatus:
@@ -113,6 +118,7 @@ class StatusTextLink:
         self._task: asyncio.Task[None] | None = None
         self.sent = 0
         self.failed = 0
+        self._last_send_t = -math.inf
         self._idle = asyncio.Event()
         """Set while nothing waits and nothing is being sent."""
         self._idle.set()
@@ -133,6 +139,8 @@ class StatusTextLink:
             with contextlib.suppress(TimeoutError):
                 async with asyncio.timeout(DRAIN_S):
                     await self._idle.wait()
+            # the last frame must leave MAVSDK and the link guard before they are closed
+            await asyncio.sleep(max(0.0, self._last_send_t + FLUSH_S - self._clock()))
         if self._task is not None:
             self._task.cancel()
             with contextlib.suppress(asyncio.CancelledError):
@@ -159,6 +167,8 @@ class StatusTextLink:
             async with asyncio.timeout(SEND_TIMEOUT_S):
                 await self._send(msg.severity, msg.text)
             self.sent += 1
+            self._last_send_t = self._clock()
+            log.debug("STATUSTEXT %s %r", msg.severity.name, msg.text)
         except Exception as e:  # the operator's view must never break the flight
             self.failed += 1
             if self.failed == 1:

@@ -7,13 +7,14 @@ at most 50 characters each, at most 2 in any second)."""
 from __future__ import annotations
 
 import asyncio
+import signal
 import time
 from pathlib import Path
 from typing import Any
 
 import pytest
 from conftest import StubFactory
-from test_flights import STUB_SETS, fly
+from test_flights import APP_STOP_S, STUB_SETS, descending_below, disarmed, fly, wait_stub
 
 from flightapp.operator import Severity
 from flightapp.vehicle import MavsdkVehicle, VehicleSettings
@@ -58,6 +59,28 @@ def test_the_ground_station_hears_the_descent_and_the_landing_within_the_limits(
     assert said.index(("INFO", "Boat in view: descending")) < said.index(("INFO", "Touchdown"))
     assert_within_the_limits(texts)
     assert "\x1b[K" not in app.output(), "no terminal line when stdout is not a TTY"
+
+
+@pytest.mark.timeout(150)
+def test_a_handover_on_a_signal_reaches_the_ground_station_before_the_app_exits(
+    tmp_path: Path, stub_factory: StubFactory
+) -> None:
+    """SIGINT mid-descent: the safe state (a handover) and the result are still heard, though
+    the app is on its way out (it gives the last messages up to ``DRAIN_S``)."""
+    stub = stub_factory(camera=True, sets=STUB_SETS)
+    with fly(tmp_path, stub) as app:
+        app.wait_tick("a descent below 4 m", descending_below(4.0), 90)
+        app.proc.send_signal(signal.SIGINT)
+        code = app.wait_exit(APP_STOP_S)
+    assert code == 3, app.output()[-3000:]
+    texts = received_from_app(wait_stub(stub, "disarmed", disarmed, 60))
+    said = [(t["severity"], t["text"]) for t in texts]
+    print("the ground station heard:", said)
+    stopping = [s for s in said if s[1].startswith("Stopping, ")]
+    assert stopping and stopping[0][0] == "WARNING", said
+    assert stopping[0][1].endswith(": stopped by signal"), said
+    assert said[-1] == ("WARNING", "Aborted safely: stopped by signal"), said
+    assert_within_the_limits(texts)
 
 
 @pytest.mark.timeout(60)
