@@ -123,10 +123,19 @@ class ArduCopter:
 
     def arm_refusal(self) -> str | None:
         """Why arming would be refused now (None: it would be accepted)."""
+        if self.mode in NOT_ARMABLE and self.t_s >= self.warmup_s:
+            return f"Arm: {self.mode.name} mode not armable"
+        return self.prearm_refusal()
+
+    def prearm_ok(self) -> bool:
+        """SYS_STATUS's pre-arm bit (MAVSDK's ``is_armable``): the PreArm checks only. The
+        mode check is an "Arm:" check made when arming, so a copter in BRAKE reports armable
+        and then refuses (issue 12: ``check`` passed a vehicle in BRAKE that could not arm)."""
+        return self.prearm_refusal() is None
+
+    def prearm_refusal(self) -> str | None:
         if self.t_s < self.warmup_s:
             return "PreArm: waiting for a position estimate (EKF)"
-        if self.mode in NOT_ARMABLE:
-            return f"Arm: {self.mode.name} mode not armable"
         if self.mode in NEEDS_POSITION and not self.position_ok():
             return "PreArm: Need Position Estimate"
         if float(self.world.vehicle.battery_frac) < MIN_ARM_BATTERY_FRAC:

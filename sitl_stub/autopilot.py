@@ -168,6 +168,10 @@ class Autopilot:
             return "offboard control signal lost: switch mode first"
         return None
 
+    def prearm_ok(self) -> bool:
+        """SYS_STATUS's pre-arm bit (MAVSDK's ``is_armable``): arming would be accepted."""
+        return self.arm_refusal() is None
+
     def _offboard_signal(self) -> bool:
         return self.t_s - self.setpoint_t_s <= float(self.params.get("COM_OF_LOSS_T"))
 

@@ -108,7 +108,7 @@ class Telemetry:
         health = SENSORS
         if self.ap.position_ok():
             health |= GPS_BIT
-        if self.ap.arm_refusal() is None:
+        if self.ap.prearm_ok():
             health |= PREARM_BIT
         present = SENSORS | GPS_BIT | PREARM_BIT
         v = self.world.vehicle

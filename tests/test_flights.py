@@ -57,6 +57,18 @@ APP_SETS = {
     "mission.descent_rate_m_s": "0.5",
     "log.plots": "false",
 }
+ARDUPILOT_STUB_SETS = {
+    "boat.north_m": "3",
+    "boat.east_m": "2",
+    "params.RTL_ALT": "400",
+    "params.RTL_LOIT_TIME": "1000",
+}
+"""``STUB_SETS`` for the ArduPilot flavour (ArduCopter's names and units: RTL_ALT in cm)."""
+FLAVOURS = {
+    "px4": (STUB_SETS, {}),
+    "ardupilot": (ARDUPILOT_STUB_SETS, {"vehicle.autopilot": "ardupilot"}),
+}
+"""Per stub flavour (``--autopilot``): the stub's sets and the app's sets."""
 SAFE_RESTS = {"touchdown_deck", "touchdown_hull", "touchdown_pad"}
 """Where a flight may end safely: anywhere solid. ``ditched`` and ``airborne`` are failures."""
 APP_STOP_S = 20.0
@@ -239,13 +251,23 @@ def radius(ned: list[float]) -> float:
     return math.hypot(ned[0], ned[1])
 
 
+@pytest.fixture(params=["px4", "ardupilot"])
+def flavour(request: pytest.FixtureRequest) -> str:
+    """The stub's autopilot flavour a test flies against (``sitl_stub --autopilot``)."""
+    return str(request.param)
+
+
 # -- the flights --------------------------------------------------------------------------------
 @pytest.mark.timeout(150)
-def test_static_boat_lands_on_the_deck(tmp_path: Path, stub_factory: StubFactory) -> None:
-    stub = stub_factory(camera=True, sets=STUB_SETS)
-    with fly(tmp_path, stub) as app:
+def test_static_boat_lands_on_the_deck(
+    tmp_path: Path, stub_factory: StubFactory, flavour: str
+) -> None:
+    stub_sets, app_sets = FLAVOURS[flavour]
+    stub = stub_factory(camera=True, sets=stub_sets, autopilot=flavour)
+    with fly(tmp_path, stub, app_sets) as app:
         code = app.wait_exit(120)
     snap = stub.snapshot()
+    assert snap["autopilot"]["kind"] == flavour
     assert code == 0, app.output()[-3000:]
     assert snap["outcome"] == "touchdown_deck", snap["final_touchdown"]
     assert snap["final_touchdown"]["error_m"] < 0.5

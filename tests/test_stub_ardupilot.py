@@ -421,9 +421,13 @@ def test_mode_numbers_by_do_set_mode_and_set_mode(bench: Bench) -> None:
 
 
 def test_arm_in_brake_fails_with_mav_result_failed_and_says_why(bench: Bench) -> None:
-    """§7: "Arm: BRAKE mode not armable" (MAV_RESULT_FAILED)."""
+    """§7: "Arm: BRAKE mode not armable" (MAV_RESULT_FAILED). It is an "Arm:" check, not a
+    "PreArm:" one: SYS_STATUS still says armable (issue 12, measured: `check` passed a vehicle
+    in BRAKE that could not arm)."""
     bench.serviced(WARMUP_S)
     assert bench.ack(176, 1, int(CopterMode.BRAKE)) == mavlink2.MAV_RESULT_ACCEPTED
+    (status,) = of_type(bench.command(512, 1), "SYS_STATUS")
+    assert status.onboard_control_sensors_health & mavlink2.MAV_SYS_STATUS_PREARM_CHECK
     assert bench.ack(400, 1) == mavlink2.MAV_RESULT_FAILED
     for event in bench.ap.take_events():  # as the runner publishes them
         bench.vehicle.send_statustext(event)
