@@ -83,6 +83,8 @@ def test_a_short_seeded_training_run_beats_a_random_policy(tmp_path: Path) -> No
     assert rows and set(rows[0]) >= {"episode", "reward", "outcome", "mean_speed_m_s"}
     for name in ("actor.onnx", "actor.json", "training_curves.png", "trajectories.png"):
         assert (tmp_path / name).stat().st_size > 0, name
+    events = list((tmp_path / "tensorboard").glob("events.out.tfevents.*"))
+    assert events and events[0].stat().st_size > 100, "TensorBoard logs"
 
 
 def test_the_shipped_configs_load(tmp_path: Path) -> None:

@@ -20,6 +20,7 @@ import torch
 from stable_baselines3 import DDPG, SAC, TD3
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.logger import configure
 from stable_baselines3.common.noise import OrnsteinUhlenbeckActionNoise
 
 from flightapp.policy.env import LandingEnv
@@ -128,6 +129,12 @@ class TrainingLog(BaseCallback):
             self._csv.writerow(row)
             self._file.flush()
             self.recent = [*self.recent[-19:], row]
+            self.logger.record(
+                "flightapp/success_last20", np.mean([r["success"] for r in self.recent])
+            )
+            self.logger.record("flightapp/episode_reward", row["reward"])
+            self.logger.record("flightapp/mean_speed_m_s", row["mean_speed_m_s"])
+            self.logger.record("flightapp/episode_length", row["length"])
             self.episode, self.ep_reward, self.ep_len = self.episode + 1, 0.0, 0
         n = self.num_timesteps
         if n == self.cfg.phase1_steps:
@@ -203,14 +210,13 @@ def train(cfg: TrainConfig) -> dict[str, Any]:
     env.reset(seed=cfg.seed)
     env.action_space.seed(cfg.seed)
     model = make_model(cfg, env)
+    # SB3's own scalars (losses, episode reward) and ours (TrainingLog) go to TensorBoard.
+    model.set_logger(configure(str(out / "tensorboard"), ["csv", "tensorboard"]))
     log = TrainingLog(cfg, out)
     t0 = time.monotonic()
     if cfg.demo_steps > 0:  # a deviation from the paper: start from demonstrations
-        from stable_baselines3.common.logger import configure
-
         from flightapp.policy import train_demos
 
-        model.set_logger(configure(None, []))
         obs, actions = train_demos.collect(model, env, cfg)
         if cfg.bc_steps > 0:
             train_demos.clone(model, obs, actions, cfg.bc_steps, cfg.seed)
@@ -220,6 +226,7 @@ def train(cfg: TrainConfig) -> dict[str, Any]:
     model.learn(total_timesteps=cfg.total_timesteps, callback=log)
     train_s = time.monotonic() - t0
     model.save(out / "model.zip")
+    model.logger.close()  # flushes and closes the TensorBoard and CSV files
     print(
         f"[train] done: {log.num_timesteps} steps, {log.episode} episodes, {train_s / 60:.1f} min"
     )
@@ -233,9 +240,11 @@ def train(cfg: TrainConfig) -> dict[str, Any]:
         onnx_path = select_best(cfg, out, onnx_path)
     if cfg.residual:
         from flightapp.policy.residual_eval import quick_residual_evaluation
+        from flightapp.policy.training_plots import plot_curves
 
         figures = quick_residual_evaluation(onnx_path, cfg.env, cfg.eval_tests, 10_000 + cfg.seed)
         update_evaluation(onnx_path, figures)
+        plot_curves(out / "episodes.csv", out)
     else:
         figures = quick_evaluation(onnx_path, cfg.env, cfg.eval_tests, seed=10_000 + cfg.seed)
         plot_training(out / "episodes.csv", onnx_path, cfg.env, out)
