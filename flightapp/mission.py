@@ -19,7 +19,7 @@ Only I/O is async: the vehicle, the camera and the detector's worker thread. The
 decision is applied every tick and cannot be bypassed; a separate watchdog replaces a stale
 setpoint with a stop (MAVSDK resends the last setpoint forever). The checks before arming are in
 ``mission_preflight``, the handovers and the safe state in ``handover``, the per-tick record in
-``ticklog``.
+``ticklog``, what the operator is told (STATUSTEXT, the terminal line) in ``operator``.
 """
 
 from __future__ import annotations

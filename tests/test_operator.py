@@ -17,6 +17,7 @@ from hypothesis import example, given, settings
 from hypothesis import strategies as st
 from pymavlink.dialects.v20 import common as mavlink2
 
+from flightapp.errors import PreflightError
 from flightapp.operator import (
     MAX_PENDING,
     MAX_PER_WINDOW,
@@ -362,6 +363,22 @@ async def test_a_cancelled_flight_does_not_wait_for_the_queue() -> None:
     await link.__aexit__(asyncio.CancelledError, asyncio.CancelledError(), None)
     assert loop.time() - t0 < 0.5
     assert len(send.sent) == 2
+
+
+async def test_a_refusal_raised_through_the_operator_still_goes_out() -> None:
+    """``flightapp check``: the refusal is posted and the PreflightError leaves the ``async
+    with``; the message is sent before the vehicle closes."""
+    send = Recorder()
+    with pytest.raises(PreflightError):
+        async with Operator(send, None) as op:
+            op.event("phase", {"to": "arm"})
+            op.event("phase", {"to": "takeoff"})
+            op.event("result", {"outcome": "refused", "reason": "the vehicle is already armed"})
+            raise PreflightError("the vehicle is already armed")
+    assert [x[1:] for x in send.sent] == [
+        (S.CRITICAL, "Refused: the vehicle is already armed"),  # the most important first
+        (S.INFO, "Taking off"),  # "Arming" was superseded before it went
+    ]
 
 
 def decision(action: SafetyAction, reason: str = "r") -> SafetyDecision:
