@@ -39,14 +39,13 @@ log = logging.getLogger("flightapp.operator")
 STATUS_PERIOD_S = 0.25
 """The terminal line is redrawn at most 4 times a second."""
 SEND_TIMEOUT_S = 1.0
-"""A send that takes longer counts as failed (MAVSDK's takes < 2 ms: it only queues a frame)."""
+"""A send that takes longer counts as failed (MAVSDK's took < 2 ms, docs/FACTS.md §1)."""
 FLUSH_S = 0.3
 """After the last send, before MAVSDK and the link guard may be closed (without it the result
 of a SIGINT flight, sent 1 ms before the close, was lost in 2 of 9 flights against the stub)."""
 DRAIN_S = 3.5
 """At the end, how long the messages still waiting (the result) may take to go out: behind the
-window's sends and the safe state's messages it can wait up to three windows of 1.1 s (2 s once
-lost a SIGINT flight's result, measured against the stub)."""
+window's sends and the safe state's messages it can wait up to three windows of 1.1 s."""
 
 
 class TerminalStatus:

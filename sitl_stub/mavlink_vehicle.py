@@ -15,6 +15,7 @@ from typing import Any
 
 from pymavlink.dialects.v20 import common as mavlink2
 
+from sitl_stub import statustext
 from sitl_stub.arducopter import ArduCopter
 from sitl_stub.autopilot import Autopilot, Event
 from sitl_stub.commands import (
@@ -96,6 +97,7 @@ class MavlinkVehicle:
             "PARAM_SET": self._on_param_set,
             "PING": self._on_ping,
             "TIMESYNC": self._on_timesync,
+            "STATUSTEXT": statustext.recorder(self._record),
         }
 
     # -- the runner's two calls ------------------------------------------------------------------
