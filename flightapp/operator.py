@@ -64,6 +64,7 @@ _SHORTER = (
     ("unsafe failsafe parameters: ", "failsafe "),
     ("vehicle health: not ready to arm within", "not ready to arm in"),
     ("the autopilot does nothing on data-link loss", "no action on link loss"),
+    ("ground-station link loss", "GCS link loss"),
 )
 """Long phrases of the app's reasons said shorter (the field is small)."""
 

@@ -86,6 +86,16 @@ def test_a_handover_is_a_warning_naming_the_action_and_the_reason() -> None:
     assert msg.key is None, "a handover is never coalesced away"
 
 
+def test_the_preflight_warnings_fit_without_a_cut() -> None:
+    for text in (
+        "NAV_DLL_ACT = 0: the autopilot does nothing on data-link loss",
+        "FS_GCS_ENABLE = 0: no failsafe on ground-station link loss",
+    ):
+        msg = status_message("warning", {"text": text})
+        assert msg is not None and msg.severity == S.WARNING
+        assert not msg.text.endswith(".."), msg.text
+
+
 def test_a_refusal_is_critical_and_its_long_reason_is_shortened() -> None:
     reason = (
         "unsafe failsafe parameters: COM_OBL_RC_ACT = 0 (Position mode): if the app stops, "

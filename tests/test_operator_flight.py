@@ -1,8 +1,9 @@
 """What a ground station sees of ``flightapp land``, flown for real: the app as a subprocess
-over UDP against the stub process, which records every STATUSTEXT it receives
-(``sitl_stub.statustext``) in its outcome's event log. Judged on those records: the operator
-heard the descent, the touchdown and the landing, and no message broke the limits (one frame of
-at most 50 characters each, at most 2 in any second)."""
+over UDP against the stub process (the landing against both flavours, PX4 and ArduCopter),
+which records every STATUSTEXT it receives (``sitl_stub.statustext``) in its outcome's event
+log. Judged on those records: the operator heard the descent, the touchdown and the landing (or
+the handover on a signal), and no message broke the limits (one frame of at most 50 characters
+each, at most 2 in any second)."""
 
 from __future__ import annotations
 
@@ -14,7 +15,15 @@ from typing import Any
 
 import pytest
 from conftest import StubFactory
-from test_flights import APP_STOP_S, STUB_SETS, descending_below, disarmed, fly, wait_stub
+from test_flights import (
+    APP_STOP_S,
+    FLAVOURS,
+    STUB_SETS,
+    descending_below,
+    disarmed,
+    fly,
+    wait_stub,
+)
 
 from flightapp.operator import Severity
 from flightapp.vehicle import MavsdkVehicle, VehicleSettings
@@ -43,11 +52,13 @@ def assert_within_the_limits(texts: list[dict[str, Any]]) -> None:
 
 
 @pytest.mark.timeout(150)
+@pytest.mark.parametrize("flavour", ["px4", "ardupilot"])
 def test_the_ground_station_hears_the_descent_and_the_landing_within_the_limits(
-    tmp_path: Path, stub_factory: StubFactory
+    tmp_path: Path, stub_factory: StubFactory, flavour: str
 ) -> None:
-    stub = stub_factory(camera=True, sets=STUB_SETS)
-    with fly(tmp_path, stub) as app:
+    stub_sets, app_sets = FLAVOURS[flavour]
+    stub = stub_factory(camera=True, sets=stub_sets, autopilot=flavour)
+    with fly(tmp_path, stub, app_sets) as app:
         code = app.wait_exit(120)
     assert code == 0, app.output()[-3000:]
     texts = received_from_app(stub.snapshot())
