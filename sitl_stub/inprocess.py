@@ -2,9 +2,12 @@
 virtual clock, so the mission can be flown in tests much faster than real time.
 
 ``InProcessVehicle`` offers what ``flightapp.vehicle.MavsdkVehicle`` offers (the mission's
-``VehicleLike``) and fills the same ``TelemetryCache``; ``InProcessCamera`` serves rendered frames
-stamped with the virtual clock; ``VirtualClock.sleep`` advances the world instead of waiting.
-The MAVLink contract itself is tested separately against the real process.
+``VehicleLike``) and fills the same ``TelemetryCache``; ``autopilot="ardupilot"`` puts the
+ArduCopter flavour behind it, reached the way MAVSDK 4.1 reaches ArduPilot (docs/FACTS.md §2:
+``arm()`` from LAND/RTL/AUTO goes through BRAKE, ``takeoff()`` selects GUIDED, ``hold()`` and
+``stop_offboard()`` are BRAKE, offboard is GUIDED, named OFFBOARD). ``InProcessCamera`` serves
+rendered frames stamped with the virtual clock; ``VirtualClock.sleep`` advances the world
+instead of waiting. The MAVLink contract itself is tested separately against the real process.
 """
 
 from __future__ import annotations
@@ -21,11 +24,15 @@ from flightapp.errors import CommandFailed, WaitTimeout
 from flightapp.safety.types import VelocitySetpoint
 from flightapp.telemetry import Attitude, Battery, Health, PositionNed, Stamped, TelemetryCache
 from flightapp.vision.frames import Frame
+from sitl_stub.arducopter import ArduCopter
 from sitl_stub.autopilot import Autopilot, Verdict
+from sitl_stub.copter_modes import MAVSDK_NAMES, CopterMode
+from sitl_stub.flightcontroller import make_params
 from sitl_stub.guidance import OffboardTarget
 from sitl_stub.modes import FlightMode
 from sitl_stub.params import ParamTable
 from sitl_stub.render import Renderer, RenderParams, frame_inputs, ground_truth
+from sitl_stub.scenario import AutopilotKind
 from sitl_stub.world import World
 
 SIM_DT_S = 0.01
@@ -38,6 +45,14 @@ MAVSDK_MODE_NAMES = {
     FlightMode.AUTO_MISSION: "MISSION",
 }
 LANDED_NAMES = {0: "UNKNOWN", 1: "ON_GROUND", 2: "IN_AIR", 3: "TAKING_OFF", 4: "LANDING"}
+APP_SYSID, MAV_TYPE_ONBOARD_CONTROLLER = 1, 18
+"""The app's heartbeat as the autopilot hears it (a companion with system id 1)."""
+BRAKE_FIRST = frozenset({CopterMode.LAND, CopterMode.RTL, CopterMode.AUTO})
+"""MAVSDK 4.1's arm() on ArduPilot switches to BRAKE first from these (docs/FACTS.md §2)."""
+FAILSAFE_PARAMS = {
+    AutopilotKind.PX4: ("COM_OF_LOSS_T", "COM_OBL_RC_ACT", "COM_RCL_EXCEPT", "NAV_DLL_ACT"),
+    AutopilotKind.ARDUPILOT: ("FS_GCS_ENABLE", "GUID_TIMEOUT"),
+}
 
 
 class VirtualClock:
@@ -73,20 +88,31 @@ class VirtualClock:
 
 
 class InProcessVehicle:
-    """The stub's PX4-like autopilot on the shared world, behind the mission's vehicle API."""
+    """The stub's autopilot (PX4-like, or ArduCopter with ``autopilot="ardupilot"``) on the
+    shared world, behind the mission's vehicle API."""
 
     def __init__(
-        self, world: World, params: ParamTable | None = None, warmup_s: float = 0.2
+        self,
+        world: World,
+        params: ParamTable | None = None,
+        warmup_s: float = 0.2,
+        autopilot: AutopilotKind | str = AutopilotKind.PX4,
     ) -> None:
         self.world = world
-        self.autopilot = Autopilot(world, params or ParamTable(), warmup_s=warmup_s)
+        self.kind = AutopilotKind(autopilot)
+        table = params or make_params(self.kind)
+        self.autopilot: Autopilot | ArduCopter
+        if self.kind == AutopilotKind.ARDUPILOT:
+            self.autopilot = ArduCopter(world, table, warmup_s=warmup_s)
+        else:
+            self.autopilot = Autopilot(world, table, warmup_s=warmup_s)
         self.cache = TelemetryCache()
         self.clock = VirtualClock(self.step)
         self.camera: InProcessCamera | None = None
         self.commands: list[str] = []
 
     def step(self, dt_s: float) -> None:
-        self.autopilot.gcs_heartbeat()
+        self.autopilot.on_heartbeat(APP_SYSID, MAV_TYPE_ONBOARD_CONTROLLER)
         self.autopilot.step(dt_s)
         self.autopilot.take_events()
         self._fill_cache()
@@ -107,11 +133,18 @@ class InProcessVehicle:
         c.landed_state = Stamped(LANDED_NAMES[int(ap.landed_state())], t)
         c.in_air = Stamped(not ap.landed(), t)
         c.armed = Stamped(ap.armed, t)
-        c.flight_mode = Stamped(MAVSDK_MODE_NAMES.get(ap.mode, ap.mode.name), t)
+        c.flight_mode = Stamped(self._mode_name(), t)
         ok = ap.position_ok()
-        c.health = Stamped(Health(ap.arm_refusal() is None or ap.armed, ok, ok, True), t)
+        c.health = Stamped(Health(ap.prearm_ok() or ap.armed, ok, ok, True), t)
         c.battery = Stamped(Battery(float(v.battery_frac), None), t)
         c.connected = Stamped(True, t)
+
+    def _mode_name(self) -> str:
+        """The name MAVSDK gives the mode (docs/FACTS.md §3)."""
+        ap = self.autopilot
+        if isinstance(ap, ArduCopter):
+            return MAVSDK_NAMES.get(ap.mode, ap.mode.name)
+        return MAVSDK_MODE_NAMES.get(ap.mode, ap.mode.name)
 
     def _check(self, what: str, verdict: Verdict) -> None:
         self.commands.append(what)
@@ -119,20 +152,36 @@ class InProcessVehicle:
             raise CommandFailed(f"{what}: COMMAND_DENIED ({verdict.reason})")
 
     async def arm(self) -> None:
-        self._check("arm", self.autopilot.request_arm())
+        ap = self.autopilot
+        if isinstance(ap, ArduCopter) and ap.mode in BRAKE_FIRST:
+            self._check("arm", ap.request_mode(CopterMode.BRAKE))
+        self._check("arm", ap.request_arm())
 
     async def disarm(self) -> None:
         self._check("disarm", self.autopilot.request_disarm())
 
     async def takeoff(self, altitude_m: float) -> None:
-        self.autopilot.params.set("MIS_TAKEOFF_ALT", altitude_m)
-        self._check("takeoff", self.autopilot.request_takeoff())
+        ap = self.autopilot
+        if isinstance(ap, ArduCopter):  # MAVSDK: GUIDED first, then NAV_TAKEOFF p7 (§2)
+            self._check("takeoff", ap.request_mode(CopterMode.GUIDED))
+            self._check("takeoff", ap.request_takeoff(altitude_m))
+            return
+        ap.params.set("MIS_TAKEOFF_ALT", altitude_m)
+        self._check("takeoff", ap.request_takeoff())
 
     async def hold(self) -> None:
-        self._check("hold", self.autopilot.request_mode(FlightMode.AUTO_LOITER))
+        ap = self.autopilot
+        if isinstance(ap, ArduCopter):
+            self._check("hold", ap.request_mode(CopterMode.BRAKE))
+        else:
+            self._check("hold", ap.request_mode(FlightMode.AUTO_LOITER))
 
     async def return_to_launch(self) -> None:
-        self._check("return to launch", self.autopilot.request_mode(FlightMode.AUTO_RTL))
+        ap = self.autopilot
+        if isinstance(ap, ArduCopter):
+            self._check("return to launch", ap.request_mode(CopterMode.RTL))
+        else:
+            self._check("return to launch", ap.request_mode(FlightMode.AUTO_RTL))
 
     async def land(self) -> None:
         self._check("land", self.autopilot.request_land())
@@ -150,7 +199,12 @@ class InProcessVehicle:
     async def start_offboard(self) -> None:
         await self.send_velocity(VelocitySetpoint.zero())
         await self.clock.sleep(0.1)
-        self._check("start offboard", self.autopilot.request_mode(FlightMode.OFFBOARD))
+        ap = self.autopilot
+        if isinstance(ap, ArduCopter):
+            self._check("start offboard", ap.request_mode(CopterMode.GUIDED))
+            await self.send_velocity(VelocitySetpoint.zero())  # MAVSDK keeps streaming it
+        else:
+            self._check("start offboard", ap.request_mode(FlightMode.OFFBOARD))
         await self.wait_until(
             "offboard mode",
             lambda c: bool(c.flight_mode and c.flight_mode.value == "OFFBOARD"),
@@ -169,10 +223,7 @@ class InProcessVehicle:
 
     async def read_failsafe_params(self) -> dict[str, float | int | None]:
         p = self.autopilot.params
-        return {
-            n: p.get(n)
-            for n in ("COM_OF_LOSS_T", "COM_OBL_RC_ACT", "COM_RCL_EXCEPT", "NAV_DLL_ACT")
-        }
+        return {n: p.get(n) for n in FAILSAFE_PARAMS[self.kind]}
 
     async def wait_until(
         self,

@@ -26,10 +26,13 @@ from mavsdk.asyncio.plugins.offboard import OffboardAsync, VelocityNedYaw
 from mavsdk.asyncio.plugins.telemetry import FlightMode, LandedState, TelemetryAsync
 from pymavlink.dialects.v20 import common as mavlink2
 
+from flightapp.errors import CommandFailed
+from flightapp.telemetry import TelemetryCache
 from sitl_stub.arducopter import LAND_DETECT_S, ArduCopter
 from sitl_stub.copter_modes import COPTER_PARAMS, CopterMode
 from sitl_stub.flightcontroller import make_params
 from sitl_stub.guidance import OffboardTarget
+from sitl_stub.inprocess import InProcessVehicle
 from sitl_stub.link import UdpLink, parse_endpoint
 from sitl_stub.mavlink_vehicle import MavlinkVehicle
 from sitl_stub.modes import LandedState as StubLanded
@@ -324,6 +327,30 @@ def test_scenario_autopilot_selects_the_flavour_and_its_pilot_modes() -> None:
         load_scenario(None, {"faults": [fault]})  # not a PX4 mode
     with pytest.raises(ScenarioError, match="autopilot"):
         load_scenario(None, {"autopilot": "apm"})
+
+
+async def test_the_in_process_vehicle_reaches_the_copter_as_mavsdk_does() -> None:
+    """``InProcessVehicle(autopilot="ardupilot")``: §2's MAVSDK paths (takeoff selects GUIDED,
+    reported as OFFBOARD; arm from LAND goes through BRAKE, reported as HOLD, and fails, §7)."""
+    v = InProcessVehicle(build_world(Scenario()), autopilot="ardupilot", warmup_s=WARMUP_S)
+    await v.clock.sleep(WARMUP_S + 0.1)
+    await v.arm()
+    await v.takeoff(TAKEOFF_M)
+
+    def up(c: TelemetryCache) -> bool:
+        return bool(c.position and -c.position.value.down_m > TAKEOFF_M - 0.3)
+
+    await v.wait_until("take-off", up, 10.0)
+    assert v.cache.flight_mode is not None and v.cache.flight_mode.value == "OFFBOARD"
+    await v.start_offboard()
+    await v.land()
+    await v.wait_until("disarmed", lambda c: bool(c.armed and not c.armed.value), 30.0)
+    assert v.cache.flight_mode.value == "LAND"
+    with pytest.raises(CommandFailed, match="BRAKE mode not armable"):
+        await v.arm()
+    await v.clock.sleep(0.1)
+    assert v.autopilot.mode == CopterMode.BRAKE and v.cache.flight_mode.value == "HOLD"
+    assert (await v.read_failsafe_params()) == {"FS_GCS_ENABLE": 0, "GUID_TIMEOUT": 3.0}
 
 
 # -- the MAVLink side, raw frames over loopback ---------------------------------------------------
