@@ -30,15 +30,8 @@ from numpy.typing import NDArray
 
 from sitl_stub import guidance
 from sitl_stub.autopilot import ACCEPTED, Event, Severity, Verdict
-from sitl_stub.copter_modes import (
-    FLOWN,
-    FS_OPTION_CONTINUE_IF_LANDING,
-    GCS_FAILSAFE_MODES,
-    GUIDED_FLAG_MODES,
-    NEEDS_POSITION,
-    NOT_ARMABLE,
-    CopterMode,
-)
+from sitl_stub.copter_failsafes import GcsFailsafe, GcsLink
+from sitl_stub.copter_modes import FLOWN, GUIDED_FLAG_MODES, NEEDS_POSITION, NOT_ARMABLE, CopterMode
 from sitl_stub.copter_rtl import ALT_ACCEPT_M, CopterRtl, copter_limits, land_profile
 from sitl_stub.guidance import OffboardTarget
 from sitl_stub.modes import LandedState
@@ -77,9 +70,7 @@ class ArduCopter:
         self.setpoints_received = 0
         self.setpoints_in_offboard = 0
         """...of which arrived in GUIDED, i.e. were followed."""
-        self.gcs_heartbeat_t_s: float | None = None
-        """Last heartbeat from MAV_GCS_SYSID; None: never heard (the failsafe is skipped)."""
-        self.gcs_failsafe = False
+        self.gcs = GcsFailsafe(params)
         self.position_lost_until_s = 0.0
         self.cruise_override_m_s: float | None = None
         self.rc_present = False
@@ -94,6 +85,15 @@ class ArduCopter:
     @property
     def t_s(self) -> float:
         return self.world.t_s
+
+    @property
+    def gcs_heartbeat_t_s(self) -> float | None:
+        """Last heartbeat from MAV_GCS_SYSID; None: never heard (the failsafe is skipped)."""
+        return self.gcs.last_heartbeat_t_s
+
+    @property
+    def gcs_failsafe(self) -> bool:
+        return self.gcs.state == GcsLink.LOST
 
     @property
     def mode_name(self) -> str:
@@ -251,11 +251,7 @@ class ArduCopter:
 
     def on_heartbeat(self, sysid: int, mav_type: int) -> None:
         """Only MAV_GCS_SYSID's heartbeats feed the GCS failsafe (docs/FACTS.md §7)."""
-        if sysid != int(self.params.get("MAV_GCS_SYSID")):
-            return
-        self.gcs_heartbeat_t_s = self.t_s
-        if self.gcs_failsafe:
-            self.gcs_failsafe = False
+        if self.gcs.heard(sysid, self.t_s):
             self._emit("datalink", "GCS Failsafe Cleared", Severity.INFO)
 
     def lose_position(self, duration_s: float) -> None:
@@ -354,24 +350,14 @@ class ArduCopter:
         self._check_gcs(flying)
 
     def _check_gcs(self, flying: bool) -> None:
-        enabled = int(self.params.get("FS_GCS_ENABLE"))
-        last = self.gcs_heartbeat_t_s
-        if enabled == 0 or last is None or self.gcs_failsafe:
+        if not self.gcs.trips(self.t_s):
             return
-        if self.t_s - last <= self.params.get("FS_GCS_TIMEOUT"):
-            return
-        self.gcs_failsafe = True
         self._emit("failsafe", "GCS Failsafe", Severity.CRITICAL)
-        if not self.armed:
-            return  # on the ground: announced, no action (§7)
-        if not flying:
+        action = self.gcs.action(self.armed, flying, self.mode)
+        if action == "disarm":
             self.request_disarm(force=True, reason="GCS failsafe on the ground")
-            return
-        options = int(self.params.get("FS_OPTIONS"))
-        if self.mode == CopterMode.LAND and options & FS_OPTION_CONTINUE_IF_LANDING:
-            return
-        mode = GCS_FAILSAFE_MODES.get(enabled, CopterMode.RTL)
-        self._enter(mode, "GCS failsafe")
+        elif isinstance(action, CopterMode):
+            self._enter(action, "GCS failsafe")
 
     # -- helpers -----------------------------------------------------------------------------
     def _enter(self, mode: CopterMode, why: str) -> None:
