@@ -267,18 +267,20 @@ def test_the_controller_is_reset_when_each_landing_attempt_begins(tmp_path: Path
     assert attempts and spy.resets == len(attempts) == result.attempts
 
 
-@pytest.mark.parametrize("speed_m_s", [0.0, 0.5])
+@pytest.mark.parametrize("speed_m_s", [0.0, 0.5, 1.0])
 def test_the_tracker_lands_on_the_deck_of_a_static_and_a_moving_boat(
     tmp_path: Path, speed_m_s: float
 ) -> None:
     """``controller.kind: track``: the estimator's deck velocity fed forward. The P-controller
     at its shipped limits (0.25 m/s per axis) cannot keep up with a boat at 0.5 m/s. At 1 m/s
-    the tracker did not land in this scenario (it closed the 5 m gap too slowly and the boat
-    left the 30 m fence first)."""
+    the boat sails ~30 m during the landing: with the default 30 m fence and 2 m/s speed cap
+    the fence stopped the vehicle and the boat left; with the fence and cap a moving boat
+    needs (docs/SAFETY.md) it lands."""
+    moving = {"safety.fence_radius_m": 120.0, "safety.max_horizontal_speed_m_s": 5.0}
     result, world, _, logdir = fly(
         tmp_path,
         scenario={"boat.motion": "straight", "boat.speed_m_s": speed_m_s},
-        config={"controller.kind": "track"},
+        config={"controller.kind": "track", **(moving if speed_m_s >= 1.0 else {})},
     )
     assert result.outcome == Outcome.LANDED, result.reason
     assert classify(world) == "touchdown_deck"
