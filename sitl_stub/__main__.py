@@ -3,8 +3,8 @@
 ``--autopilot px4`` (the default) or ``--autopilot ardupilot`` (docs/SIMULATION.md). Prints one
 line to stdout when it is ready (tests wait for it)::
 
-    sitl_stub ready mavlink=udpout:127.0.0.1:14540 sysid=1 camera=http://127.0.0.1:8554/stream \
-        autopilot=px4
+    sitl_stub ready mavlink=udpout:127.0.0.1:14540 sysid=1 autopilot=px4 \
+        camera=http://127.0.0.1:8554/stream
 
 (one line; broken here).
 

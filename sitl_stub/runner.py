@@ -122,9 +122,10 @@ class Runner:
 
     def ready_line(self) -> str:
         cam = self.camera.url if self.camera is not None else "off"
+        # camera= stays last: the benchmarks take everything after it as the URL
         return (
-            f"sitl_stub ready mavlink={self.link.url} sysid={self.options.sysid} camera={cam}"
-            f" autopilot={self.scenario.autopilot}"
+            f"sitl_stub ready mavlink={self.link.url} sysid={self.options.sysid}"
+            f" autopilot={self.scenario.autopilot} camera={cam}"
         )
 
     def install_signal_handlers(self) -> None:

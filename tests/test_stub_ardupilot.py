@@ -537,6 +537,7 @@ async def test_mavsdk_flies_the_ardupilot_flavour_and_meets_the_brake_arming_tra
     (reported as HOLD) and fails; takeoff() while disarmed selects GUIDED and then arm works."""
     stub = stub_factory(autopilot="ardupilot", sets={"pad.size_m": "8"})  # land where it is
     assert stub.ready_fields["autopilot"] == "ardupilot"
+    assert stub.ready_line.split()[-1].startswith("camera=")  # last: parsed as "the rest"
     log_subscribe(lambda *args: True)
     cfg = Configuration.create_with_component_type(ComponentType.GROUND_STATION)
     async with Mavsdk(cfg) as mavsdk:
