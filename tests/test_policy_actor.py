@@ -225,6 +225,7 @@ def test_the_runtime_modules_do_not_import_torch() -> None:
         "import sys\n"
         "import flightapp.policy.observation, flightapp.policy.actor, flightapp.policy.baseline\n"
         "import flightapp.policy.interface, flightapp.policy.reward, flightapp.policy.cli\n"
+        "import flightapp.policy.residual, flightapp.controllers, flightapp.app\n"
         "bad = [m for m in ('torch', 'gymnasium', 'stable_baselines3') if m in sys.modules]\n"
         "assert not bad, bad\n"
     )
