@@ -253,7 +253,14 @@ def radius(ned: list[float]) -> float:
 
 @pytest.fixture(params=["px4", "ardupilot"])
 def flavour(request: pytest.FixtureRequest) -> str:
-    """The stub's autopilot flavour a test flies against (``sitl_stub --autopilot``)."""
+    """The stub's autopilot flavour a test flies against (``sitl_stub --autopilot``).
+
+    Only one flight takes it so far. Known on the ArduPilot side (the app's, issue 12 item 2):
+    a *second* ``land`` against the same copter fails at once, because after a landing the app
+    leaves offboard with MAVSDK's hold, which is BRAKE on ArduPilot, and ArduCopter refuses to
+    arm in BRAKE ("Arm: BRAKE mode not armable", MAVSDK ``FAILED``); the app then exits 3
+    ("aborted_safe") although nothing was armed. The same after any LAND/RTL handover (MAVSDK's
+    arm goes through BRAKE). ``check`` passes such a copter (its SYS_STATUS says armable)."""
     return str(request.param)
 
 
