@@ -4,7 +4,11 @@
 # (= track); then DDPG/TD3 with TD3+BC's actor loss (lambda 2.5), which keeps the residual near
 # what was flown. Domain randomisation: boat speed 0-4.5 m/s on a random course, sea state 1-3,
 # wind 0-6 m/s with 0.8 m/s gusts, 50 ms extra command latency. Reward: residual_env's shaped
-# variant (docs/EVALUATION.md). Reproduce: flightapp train --config configs/train_residual.yaml
+# variant (docs/EVALUATION.md). The residual's scale is 0.3 m/s per axis: with track's kp = 1/s
+# a saturated residual is at worst a 0.3-0.4 m steady offset, inside the 2.0 x 2.6 m deck (at
+# 1.0 m/s, online TD3 drove it off the deck within 10,000 steps: training success 100 % -> 0 %).
+# Network 64/64 (not the paper's 300/200) and one gradient step per 4 env steps: the 2 shared
+# cores. Reproduce: flightapp train --config configs/train_residual.yaml
 algo: td3
 seed: 0
 residual: true
@@ -38,7 +42,7 @@ out_dir: out/train_residual
 env:
   mode: fast
   layout: v3
-  max_speed_m_s: 1.0
+  max_speed_m_s: 0.3
   max_delta: 0.0
   descent_m_s: 0.3
   start_altitude_m: 10.0
