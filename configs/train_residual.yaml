@@ -1,7 +1,7 @@
 # The residual actor (flightapp/policy/residual.py): a correction learned on top of the tracking
 # controller, from the landing-target estimate (observation v3), at the flight loop's 20 Hz.
 # Demonstrations are track itself (residual 0) with OU noise; cloning starts the actor at 0
-# (= track); then DDPG/TD3 with TD3+BC's actor loss (lambda 2.5), which keeps the residual near
+# (= track); then DDPG/TD3 with TD3+BC's actor loss (lambda 0.25), which keeps the residual near
 # what was flown. Domain randomisation: boat speed 0-4.5 m/s on a random course, sea state 1-3,
 # wind 0-6 m/s with 0.8 m/s gusts, 50 ms extra command latency. Reward: residual_env's shaped
 # variant (docs/EVALUATION.md). The residual's scale is 0.3 m/s per axis: with track's kp = 1/s
