@@ -67,13 +67,15 @@ class ArduCopter:
         self.setpoint: OffboardTarget | None = None
         """The GUIDED target (setpoints outside GUIDED are ignored, as ArduCopter does)."""
         self.setpoint_t_s = -math.inf
+        """When the newest setpoint arrived, in any mode (the outcome record's ``last_t_s``)."""
+        self._guided_t_s = -math.inf
+        """When the GUIDED target was last set: GUID_TIMEOUT counts from here."""
         self.setpoints_received = 0
         self.setpoints_in_offboard = 0
         """...of which arrived in GUIDED, i.e. were followed."""
         self.gcs = GcsFailsafe(params)
         self.position_lost_until_s = 0.0
         self.cruise_override_m_s: float | None = None
-        self.rc_present = False
         self.rtl = CopterRtl(params)
         self._target = world.vehicle.pos_m.copy()
         self._taking_off = False
@@ -220,8 +222,6 @@ class ArduCopter:
             return self._refuse(f"Mode change to {mode.name} failed: not supported by the stub")
         if mode in NEEDS_POSITION and not self.position_ok():
             return self._refuse(f"Mode change to {mode.name} failed: requires position")
-        if source == "rc":
-            self.rc_present = True
         self._enter(mode, "pilot (RC)" if source == "rc" else "mode command")
         return ACCEPTED
 
@@ -238,15 +238,16 @@ class ArduCopter:
         if self.mode != CopterMode.GUIDED:
             self._enter(CopterMode.GUIDED, "reposition command")
         self.setpoint = OffboardTarget((north_m, east_m, down_m), None, None, None, False)
-        self.setpoint_t_s, self._taking_off = self.t_s, False
+        self._guided_t_s, self._taking_off = self.t_s, False
         return ACCEPTED
 
     def offboard_setpoint(self, sp: OffboardTarget) -> None:
         self.setpoints_received += 1
+        self.setpoint_t_s = self.t_s
         if self.mode != CopterMode.GUIDED:
             return
         self.setpoints_in_offboard += 1
-        self.setpoint, self.setpoint_t_s = sp, self.t_s
+        self.setpoint, self._guided_t_s = sp, self.t_s
         self._taking_off = False  # a new GUIDED target replaces the take-off climb
 
     def on_heartbeat(self, sysid: int, mav_type: int) -> None:
@@ -306,7 +307,7 @@ class ArduCopter:
         return guidance.offboard(pos, float(self.world.vehicle.yaw_rad), sp, lim, dt_s)
 
     def _velocity_timed_out(self) -> bool:
-        return self.t_s - self.setpoint_t_s > self.params.get("GUID_TIMEOUT")
+        return self.t_s - self._guided_t_s > self.params.get("GUID_TIMEOUT")
 
     # -- progress and failsafes ----------------------------------------------------------------
     def _after_step(self, was_air: bool) -> None:

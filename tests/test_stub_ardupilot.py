@@ -169,6 +169,7 @@ def test_setpoints_outside_guided_are_not_followed() -> None:
     run(ap, 3.0, velocity(2.0, 0.0, 0.0))
     assert np.linalg.norm(pos(ap) - start) < 0.1
     assert ap.setpoints_received > 0 and ap.setpoints_in_offboard == 0
+    assert ap.setpoint_t_s == pytest.approx(ap.t_s, abs=0.06)  # the newest, in any mode
 
 
 def test_velocity_ned_turns_the_copter_to_its_yaw_and_body_velocity_follows_the_heading() -> None:
