@@ -12,6 +12,8 @@ import asyncio
 import math
 import select
 import socket
+import subprocess
+import sys
 import time
 from collections.abc import Awaitable, Callable, Iterator
 from dataclasses import dataclass
@@ -37,6 +39,7 @@ from sitl_stub.link import UdpLink, parse_endpoint
 from sitl_stub.mavlink_vehicle import MavlinkVehicle
 from sitl_stub.modes import LandedState as StubLanded
 from sitl_stub.params import ParamTable
+from sitl_stub.ports import free_udp_port
 from sitl_stub.scenario import AutopilotKind, Scenario, ScenarioError, build_world, load_scenario
 from sitl_stub.telemetry import Telemetry
 from sitl_stub.world import Contact
@@ -352,6 +355,20 @@ async def test_the_in_process_vehicle_reaches_the_copter_as_mavsdk_does() -> Non
     await v.clock.sleep(0.1)
     assert v.autopilot.mode == CopterMode.BRAKE and v.cache.flight_mode.value == "HOLD"
     assert (await v.read_failsafe_params()) == {"FS_GCS_ENABLE": 0, "GUID_TIMEOUT": 3.0}
+
+
+def test_the_command_line_refuses_a_px4_parameter_for_the_ardupilot_flavour() -> None:
+    """``--autopilot ardupilot`` takes ArduCopter's parameter names; a PX4 one exits 2 naming it
+    (the process ends by itself; ``subprocess.run`` kills it on a hang)."""
+    port = free_udp_port()
+    args = ["--autopilot", "ardupilot", "--no-camera", "--mavlink", f"udpout:127.0.0.1:{port}"]
+    done = subprocess.run(
+        [sys.executable, "-m", "sitl_stub", *args, "--set", "params.COM_OBL_RC_ACT=5"],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert done.returncode == 2 and "COM_OBL_RC_ACT" in done.stderr, done.stderr
 
 
 # -- the MAVLink side, raw frames over loopback ---------------------------------------------------
