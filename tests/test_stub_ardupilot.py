@@ -544,16 +544,22 @@ async def wait_until(
         await asyncio.sleep(period_s)
 
 
+LOSSY = "[{at_s: 0, kind: link_loss, value: 0.05}]"
+"""5 % of the packets dropped each way, as in tests/test_contract_mavsdk.py."""
+
+
 @pytest.mark.flight
 @pytest.mark.timeout(120)
+@pytest.mark.parametrize("faults", ["[]", LOSSY], ids=["clean-link", "5pct-loss"])
 async def test_mavsdk_flies_the_ardupilot_flavour_and_meets_the_brake_arming_trap(
-    stub_factory: Any,
+    stub_factory: Any, faults: str
 ) -> None:
     """The §7 story with MAVSDK 4.1: no telemetry until every rate is set; health armable once
     SYS_STATUS is asked for; arm, takeoff (MAVSDK switches to GUIDED), GUIDED reported as
     OFFBOARD; offboard velocity; LAND → disarmed in LAND; the next arm() goes through BRAKE
     (reported as HOLD) and fails; takeoff() while disarmed selects GUIDED and then arm works."""
-    stub = stub_factory(autopilot="ardupilot", sets={"pad.size_m": "8"})  # land where it is
+    # a wide pad: LAND comes down where the offboard leg left it, not in the water
+    stub = stub_factory(autopilot="ardupilot", sets={"pad.size_m": "8", "faults": faults})
     assert stub.ready_fields["autopilot"] == "ardupilot"
     assert stub.ready_line.split()[-1].startswith("camera=")  # last: parsed as "the rest"
     log_subscribe(lambda *args: True)
