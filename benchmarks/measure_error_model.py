@@ -64,6 +64,11 @@ FLIGHT_ENV = EnvConfig(
 )
 """The evaluation's environment (the shipped actor's, ``evaluate`` with ``scenario_env``): 0.1 s
 steps, two frames each; written out so a retrained actor does not change the measurement."""
+HEIGHT_EDGES_M = (0.0, 1.0, 1.25, 1.5, 2.0, 3.0, 4.0, 7.0, 10.0, 15.0, 20.0, 30.0)
+"""The model's height bins: the benchmark's (0-2-4-7-10-15-20-30 m) with 0-2 m cut at 1, 1.25, 1.5
+and 2-4 m at 3: in flight the hybrid detector loses the boat between 1.5 and 1 m (misses: 3 % at
+1.5-1.75 m, 42 % at 1.25-1.5 m, 92 % at 1-1.25 m), so a 0-2 m bin puts the bottom's misses, in
+long bursts, at 1.5-2 m, above the blind height where a miss loses the boat."""
 HIT_TOLERANCE_PX = 3.0
 """As ``benchmarks/detector_scoring.py``: a hit lies inside the hull outline, within this."""
 FIELDS = ("episode", "t_s", "dx", "dy", "vis", "in_front", "height_m", "det", "ddx", "ddy", "hit")
@@ -205,7 +210,11 @@ def fly(
 def marginals(cols: dict[str, np.ndarray], detect_s: np.ndarray, source: str) -> Any:
     """The per-frame tables, fitted as the benchmark fits them (``detector_scoring``), and the
     number of boat-free frames; the false-positive rate is the shipped model's (see below)."""
+    import detector_scoring
     from detector_scoring import Result, Row, fit_error_model
+
+    # The benchmark's method on finer height bins at the bottom (see HEIGHT_EDGES_M).
+    detector_scoring.HEIGHT_EDGES_M = HEIGHT_EDGES_M
 
     from flightapp.vision.error_model import DetectorErrorModel
 
@@ -244,13 +253,15 @@ def fit_and_report(
     from flightapp.vision.error_fit import fit_correlation
 
     episodes = len(meta.get("outcomes", []))
-    date = str(meta.get("date_utc", "date not recorded"))[:10]
+    date = str(meta["date_utc"])[:10] if "date_utc" in meta else "date not recorded"
     flown = meta.get("command", "flights")
     refit = f", fitted by {cmd}" if flown != cmd else ""
     source = (
         f"{flown} ({date}, {episodes} pixels-mode episodes, {len(cols['t_s'])} frames, "
         f"hybrid detector, seed {meta.get('seed')}{refit})"
     )
+    if meta.get("note"):
+        source += f"; {meta['note']}"
     base, free = marginals(cols, detect_s, source)
     model, report = fit_correlation(base, cols, frame_period_s=1.0 / FLIGHT_ENV.camera_fps)
     model.save(out)

@@ -37,7 +37,8 @@ def simulate_all(
 
 def test_the_shipped_model_loads_and_says_how_it_was_made(model: DetectorErrorModel) -> None:
     assert DEFAULT_PATH.is_file()
-    assert "bench_detector.py" in model.source
+    assert "measure_error_model.py" in model.source and "hybrid" in model.source
+    assert model.version == 2
     assert 0 < model.latency_s < 0.05
     assert len(model.validation["truth"]) >= 200
 
@@ -77,15 +78,7 @@ def test_the_same_seed_gives_the_same_detections(model: DetectorErrorModel) -> N
 
 
 def test_noise_grows_with_the_table_and_scales_with_the_image_width() -> None:
-    base = DetectorErrorModel.load()
-    nh, nv = len(base.height_edges_m) - 1, len(base.visible_edges) - 1
-    m = replace(
-        base,
-        detect_prob={r: ((1.0,) * nv,) * nh for r in base.detect_prob},
-        sigma_px=((4.0,) * nv,) * nh,
-        radial_bias=(0.0,) * nh,
-        outlier_prob=(0.0,) * nh,
-    )
+    m = uniform_model(detect=1.0, sigma_px=4.0)  # no coarse mode: the table's noise alone
     rng = np.random.default_rng(0)
     out = np.array([m.simulate(10.0, -5.0, 1.0, 8.0, W, H, rng) for _ in range(4000)])
     assert out.mean(axis=0) == pytest.approx((10.0, -5.0), abs=0.3)
@@ -289,6 +282,60 @@ def test_an_episode_simulated_with_known_terms_fits_back_to_them() -> None:
     lam_c2 = fitted2.coarse_after_coarse[hb] - fitted2.coarse_after_fine[hb]
     assert lam_c2 == pytest.approx(0.7**2, abs=0.06)
     assert fitted2.error_rho[hb] == pytest.approx((0.81, 0.36), abs=0.04)
+
+
+def test_the_shipped_models_misses_come_in_bursts_with_its_p_miss_after_miss() -> None:
+    """In the height bin with the longest bursts, with the tables set to that bin's chain's
+    own miss rate, simulated misses follow misses as often as the measured P(miss | miss) says,
+    far more often than they follow detections."""
+    shipped = DetectorErrorModel.load()
+    assert shipped.version == 2
+    lam = [mm - mh for mh, mm in zip(shipped.miss_after_hit, shipped.miss_after_miss, strict=True)]
+    b = int(np.argmax(lam))
+    mh, mm = shipped.miss_after_hit[b], shipped.miss_after_miss[b]
+    rate = mh / (1 - mm + mh)  # the chain's stationary miss rate
+    height = sum(shipped.height_edges_m[b : b + 2]) / 2
+    nh, nv = len(shipped.height_edges_m) - 1, len(shipped.visible_edges) - 1
+    m = replace(shipped, detect_prob={r: ((1 - rate,) * nv,) * nh for r in shipped.detect_prob})
+    rng = np.random.default_rng(5)
+    missed = []
+    for _ in range(20):
+        errors = episode_errors(m)
+        missed += [
+            errors.simulate(5.0, 5.0, 1.0, height, W, H, rng, t_s=k * FRAME_S) is None
+            for k in range(2000)
+        ]
+    s = np.array(missed)
+    after_miss, after_hit = s[1:][s[:-1]], s[1:][~s[:-1]]
+    assert after_miss.mean() == pytest.approx(mm, abs=0.03)
+    assert after_hit.mean() == pytest.approx(mh, abs=0.03)
+    assert after_miss.mean() > after_hit.mean() + 0.3
+
+
+def test_the_shipped_models_coarse_offsets_persist_as_measured() -> None:
+    """At 8 m, detections come in the coarse mode (about a metre off the deck centre, in one
+    direction through the episode) at the fitted share and persistence."""
+    shipped = DetectorErrorModel.load()
+    nh, nv = len(shipped.height_edges_m) - 1, len(shipped.visible_edges) - 1
+    m = replace(shipped, detect_prob={r: ((1.0,) * nv,) * nh for r in shipped.detect_prob})
+    hb = m.height_bin(8.0)
+    threshold_px = 0.5 * 320 / 8.0  # half a metre at deck level, seen from 8 m
+    rng = np.random.default_rng(6)
+    coarse, straight = [], []
+    for _ in range(20):
+        errors, offsets = episode_errors(m), []
+        for k in range(1000):
+            seen = errors.simulate(10.0, -5.0, 1.0, 8.0, W, H, rng, t_s=k * FRAME_S)
+            assert seen is not None
+            e = complex(seen[0] - 10.0, seen[1] + 5.0)
+            coarse.append(abs(e) > threshold_px)
+            offsets += [e / abs(e)] if coarse[-1] else []
+        straight.append(abs(np.mean(offsets)) > 0.9)  # one direction in the episode
+    assert all(straight)
+    c = np.array(coarse)
+    assert c.mean() == pytest.approx(m.coarse_rate(hb), abs=0.05)
+    assert c[1:][c[:-1]].mean() == pytest.approx(m.coarse_after_coarse[hb], abs=0.05)
+    assert c[1:][~c[:-1]].mean() == pytest.approx(m.coarse_after_fine[hb], abs=0.05)
 
 
 def test_an_old_file_loads_as_independent_and_simulates_as_before(tmp_path: Path) -> None:
