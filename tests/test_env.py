@@ -176,7 +176,10 @@ def test_the_p_controller_lands_on_the_deck_in_the_fast_env() -> None:
     )
     results = [fly(env, ctrl, seed) for seed in range(5)]
     assert all(r["outcome"] == "deck" for r in results), results
-    assert all(float(r["touchdown_error_m"]) < 0.5 for r in results)  # type: ignore[arg-type]
+    # Within a metre of the deck centre: the measured error model (version 2) has the real
+    # detector's 0.3 m median error at 1-1.25 m, which a held command carries to the deck (seeds
+    # 0-9: 0.03-0.78 m; pixels mode, docs/EVALUATION.md: 0.69 m median).
+    assert all(float(r["touchdown_error_m"]) < 1.0 for r in results)  # type: ignore[arg-type]
 
 
 def test_pixels_mode_renders_and_runs_the_real_detector() -> None:
