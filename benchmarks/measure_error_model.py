@@ -18,7 +18,8 @@ Every camera frame the real detector sees (the default ``BoatDetector``: the hyb
 with the truth at its capture instant: the true offset (``env.truth()``), the detection or none,
 whether it lies on the hull (the benchmark's *hit*), the height above the deck, the visible
 fraction and the detector's time. The traces go to ``--traces`` (default: ``FILE.traces.npz``
-next to ``--out``); ``--from-traces`` refits from them without flying.
+next to ``--out``); ``--from-traces`` refits from them without flying. The report (per height bin,
+JSON) goes next to the traces, so ``--out`` can be the shipped file.
 
 The fit (``fit_correlated`` in ``flightapp.vision.error_fit``): the per-frame tables as the
 benchmark fits them (``benchmarks/detector_scoring.fit_error_model``) plus, per height band,
@@ -248,7 +249,12 @@ def marginals(cols: dict[str, np.ndarray], detect_s: np.ndarray, source: str) ->
 
 
 def fit_and_report(
-    cols: dict[str, np.ndarray], detect_s: np.ndarray, meta: dict[str, Any], out: Path, cmd: str
+    cols: dict[str, np.ndarray],
+    detect_s: np.ndarray,
+    meta: dict[str, Any],
+    out: Path,
+    cmd: str,
+    report_path: Path,
 ) -> int:
     from flightapp.vision.error_fit import fit_correlation
 
@@ -266,9 +272,9 @@ def fit_and_report(
     model, report = fit_correlation(base, cols, frame_period_s=1.0 / FLIGHT_ENV.camera_fps)
     model.save(out)
     report |= {"boat_free_frames": free, "outcomes": meta.get("outcomes"), "meta": meta}
-    out.with_suffix(".report.json").write_text(json.dumps(report, indent=1, default=str))
+    report_path.write_text(json.dumps(report, indent=1, default=str))
     print(markdown(model, report))
-    print(f"\nmodel: {out}; report: {out.with_suffix('.report.json')}")
+    print(f"\nmodel: {out}; report: {report_path}")
     return 0
 
 
@@ -330,11 +336,11 @@ def main(argv: list[str] | None = None) -> int:
     if args.episodes < 1:
         ap.error(f"--episodes {args.episodes}: expected at least 1")
     cmd = "benchmarks/measure_error_model.py " + " ".join(sys.argv[1:] if argv is None else argv)
+    path = args.from_traces or args.traces or args.out.with_suffix(".traces.npz")
     if args.from_traces:
         cols, detect_s, meta = load_traces(args.from_traces)
     else:
         t0 = time.monotonic()
-        path = args.traces or args.out.with_suffix(".traces.npz")
         meta = {
             "command": cmd,
             "seed": args.seed,
@@ -346,7 +352,8 @@ def main(argv: list[str] | None = None) -> int:
         tr.save(path)
         print(f"traces: {path} ({len(tr.detect_s)} frames, {tr.meta['wall_s']} s)")
         cols, detect_s, meta = tr.arrays(), np.asarray(tr.detect_s), tr.meta
-    return fit_and_report(cols, detect_s, meta, args.out, cmd)
+    report = path.with_name(path.name.removesuffix(".npz").removesuffix(".traces") + ".report.json")
+    return fit_and_report(cols, detect_s, meta, args.out, cmd, report)
 
 
 if __name__ == "__main__":
