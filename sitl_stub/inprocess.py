@@ -151,6 +151,16 @@ class InProcessVehicle:
         if not verdict.ok:
             raise CommandFailed(f"{what}: COMMAND_DENIED ({verdict.reason})")
 
+    async def prepare_to_arm(self) -> None:
+        """As ``flightapp.vehicle.MavsdkVehicle`` does it: ArduCopter to GUIDED before arming
+        (its own DO_SET_MODE: MAVSDK's arm() would go through BRAKE, docs/FACTS.md §7)."""
+        ap = self.autopilot
+        if isinstance(ap, ArduCopter) and ap.mode != CopterMode.GUIDED and not ap.armed:
+            self._check("select GUIDED", ap.request_mode(CopterMode.GUIDED))
+            await self.wait_until(
+                "GUIDED", lambda c: bool(c.flight_mode and c.flight_mode.value == "OFFBOARD"), 3.0
+            )
+
     async def arm(self) -> None:
         ap = self.autopilot
         if isinstance(ap, ArduCopter) and ap.mode in BRAKE_FIRST:
