@@ -48,7 +48,7 @@ from flightapp.mission_io import (
     search_setpoint,
     snapshot_of,
 )
-from flightapp.mission_preflight import Preflight, disarmed, leave_offboard_after_landing
+from flightapp.mission_preflight import Preflight, arm, disarmed, leave_offboard_after_landing
 from flightapp.operator_link import Operator
 from flightapp.policy.interface import Controller
 from flightapp.policy.track import TargetTracker
@@ -231,7 +231,7 @@ class Mission:
 
     async def _arm_and_take_off(self) -> None:
         self._enter(Phase.ARM, "preflight passed")
-        await self.vehicle.arm()
+        await arm(self.vehicle, self.clock)  # refused: PreflightError (nothing was armed)
         pos = self.vehicle.cache.position
         if pos is not None:
             self._home_ned = (pos.value.north_m, pos.value.east_m, pos.value.down_m)
@@ -411,7 +411,9 @@ class Mission:
         if a == SafetyAction.DISARM:
             if not disarmed(self.vehicle.cache):
                 await self.vehicle.disarm()
-            await leave_offboard_after_landing(self.vehicle, self._event)
+            await leave_offboard_after_landing(
+                self.vehicle, self._event, self.cfg.vehicle.autopilot.value
+            )
             landed_here = h.action is None
             reason = d.reason if landed_here else h.reason
             conflicts = self.vehicle.cache.conflict_total

@@ -1,8 +1,11 @@
-"""The mission's checks before arming, and the two switches out of OFFBOARD a disarmed PX4 needs.
+"""The mission's checks before arming, the arming itself, and the switches out of OFFBOARD a
+disarmed PX4 needs.
 
 The judgements are pure (``flightapp.preflight``); this module does the I/O: it waits for the
-vehicle's health, reads (and with ``check --fix`` sets) the failsafe parameters, waits for a
-camera frame, and refuses with ``PreflightError`` naming what was wrong.
+vehicle's health, puts it in the mode it will arm in (ArduPilot: GUIDED, docs/FACTS.md §7),
+reads (and with ``check --fix`` sets) the failsafe parameters, waits for a camera frame, and
+refuses with ``PreflightError`` naming what was wrong. ``arm`` turns an arming the autopilot
+refused into the same refusal (exit 4: nothing was armed), not into a handover.
 """
 
 from __future__ import annotations
@@ -14,7 +17,7 @@ from typing import Any
 
 from flightapp import preflight
 from flightapp.config import AppConfig
-from flightapp.errors import FlightappError, PreflightError, WaitTimeout
+from flightapp.errors import CommandFailed, FlightappError, PreflightError, WaitTimeout
 from flightapp.mission_io import CameraLike, Clock, VehicleLike
 
 log = logging.getLogger("flightapp.mission")
@@ -23,6 +26,10 @@ DISARM_CONFIRM_S = 3.0
 """After our disarm, how long telemetry may take to show it."""
 CAMERA_WAIT_FACTOR = 3
 """The camera must deliver a frame within this many ``safety.camera_timeout_s``."""
+ARM_VERDICT_S = 2.5
+"""After a failed arm, how long to wait for a heartbeat newer than the failure (they come at
+1 Hz, docs/FACTS.md §3): only a fresh "disarmed" proves that nothing was armed."""
+LAST_TEXTS = 3
 
 EventLog = Callable[..., None]
 """``event(kind, **fields)``: one line in the flight's event log, stamped by the mission."""
@@ -45,13 +52,44 @@ async def leave_offboard(vehicle: VehicleLike, event: EventLog, why: str) -> Non
         event("warning", text=f"HOLD refused: {e}")
 
 
-async def leave_offboard_after_landing(vehicle: VehicleLike, event: EventLog) -> None:
+async def leave_offboard_after_landing(
+    vehicle: VehicleLike, event: EventLog, autopilot: str = "px4"
+) -> None:
     """Disarmed on the deck in OFFBOARD, PX4 stays there and refuses the next arming
-    (docs/FACTS.md §7): once the disarm shows in telemetry, switch to HOLD."""
+    (docs/FACTS.md §7): once the disarm shows in telemetry, switch to HOLD. Not on ArduPilot:
+    its OFFBOARD is GUIDED, where it arms, and MAVSDK's hold there is BRAKE, where it does not."""
+    if autopilot != "px4":
+        return
     with contextlib.suppress(WaitTimeout):
         await vehicle.wait_until("disarmed", disarmed, DISARM_CONFIRM_S)
     if disarmed_in_offboard(vehicle.cache):
         await leave_offboard(vehicle, event, "landed: PX4 would stay in OFFBOARD, unable to arm")
+
+
+def _said(cache: Any) -> str:
+    texts = [s.value for s in list(cache.status_texts)[-LAST_TEXTS:]]
+    return f"; the autopilot said: {' | '.join(texts)}" if texts else ""
+
+
+async def arm(vehicle: VehicleLike, clock: Clock) -> None:
+    """Arm; an arming the autopilot refused (its mode switch first, or the arm itself) raises
+    ``PreflightError`` once a fresh heartbeat shows it disarmed: nothing was armed, so it is a
+    refusal (exit 4), not a handover (exit 3). Armed after all, or no fresh heartbeat to tell:
+    the error itself is raised, and the mission's safe state takes over."""
+    try:
+        await vehicle.arm()
+    except CommandFailed as e:
+        failed_t = clock.now()
+        with contextlib.suppress(WaitTimeout):
+            await vehicle.wait_until(
+                "a heartbeat after the failed arm",
+                lambda c: c.armed is not None and c.armed.t_s > failed_t,
+                ARM_VERDICT_S,
+            )
+        c = vehicle.cache
+        if c.armed is None or c.armed.t_s <= failed_t or c.armed.value:
+            raise
+        raise PreflightError(f"arming refused ({e}): nothing was armed{_said(c)}") from e
 
 
 class Preflight:
@@ -73,6 +111,7 @@ class Preflight:
     async def run(self) -> None:
         await self._wait_ready_to_arm()
         await self._check_one_vehicle()
+        await self._select_arming_mode()
         await self._audit_failsafes()
         await self._wait_for_a_frame()
         cache = self.vehicle.cache
@@ -83,14 +122,15 @@ class Preflight:
         """Wait for the health flags; a vehicle left disarmed in OFFBOARD (PX4 after a landing in
         offboard, docs/FACTS.md §7) is first switched to HOLD, or it could never arm."""
         v, timeout = self.vehicle, self.cfg.vehicle.health_timeout_s
+        autopilot = self.cfg.vehicle.autopilot.value
         deadline = self.clock.now() + timeout
-        left_offboard = False
+        left_offboard = autopilot != "px4"  # ArduPilot's OFFBOARD is GUIDED: it arms there
         while not preflight.healthy(v.cache):
             if not left_offboard and disarmed_in_offboard(v.cache):
                 left_offboard = True
                 await leave_offboard(v, self.event, "disarmed in OFFBOARD before arming")
             if self.clock.now() >= deadline:
-                problems = "; ".join(preflight.health_problems(v.cache))
+                problems = "; ".join(preflight.health_problems(v.cache, autopilot=autopilot))
                 raise PreflightError(
                     f"vehicle health: not ready to arm within {timeout:g} s: {problems}"
                 )
@@ -110,13 +150,31 @@ class Preflight:
                 f"autopilots with system ids {ids} on the link: set vehicle.target_system_id"
             )
 
+    async def _select_arming_mode(self) -> None:
+        """The mode the vehicle will arm in, selected now so that ``check`` fails a vehicle
+        that could not arm (ArduPilot: GUIDED; a copter left in BRAKE after a landing reports
+        armable and then refuses, docs/FACTS.md §7). Refused: exit 4, naming why."""
+        mode = self.vehicle.cache.flight_mode
+        try:
+            await self.vehicle.prepare_to_arm()
+        except FlightappError as e:
+            raise PreflightError(
+                f"cannot arm: {e}; nothing was armed{_said(self.vehicle.cache)}"
+            ) from e
+        now = self.vehicle.cache.flight_mode
+        if mode is not None and now is not None and now.value != mode.value:
+            self.event("arming_mode", frm=mode.value, to=now.value)
+
     async def _audit_failsafes(self) -> None:
-        """Read and judge the autopilot's failsafe parameters; refuse what would come down
-        blind over water; with ``fix_params`` first set the recommended values."""
+        """Read and judge the autopilot's failsafe parameters; refuse what would leave the
+        vehicle hovering for ever or coming down blind over water if the app died; with
+        ``fix_params`` first set the recommended values (ArduPilot: ``MAV_GCS_SYSID`` to the
+        app's own system id, so that its GCS failsafe hears the app, docs/FACTS.md §7)."""
         v, autopilot = self.vehicle, self.cfg.vehicle.autopilot.value
+        app_id = self.cfg.vehicle.system_id
         params = await v.read_failsafe_params()
         self.event("failsafe_params", **params)
-        fixes = preflight.recommended_fixes(autopilot, params) if self.fix_params else {}
+        fixes = preflight.recommended_fixes(autopilot, params, app_id) if self.fix_params else {}
         if fixes:
             self.event("failsafe_fix", **fixes)
             for name, value in fixes.items():
@@ -124,9 +182,13 @@ class Preflight:
                 await v.set_param_int(name, value)
             params = await v.read_failsafe_params()
             self.event("failsafe_params", **params)
-        audit = preflight.failsafe_audit(autopilot, params)
+        audit = preflight.failsafe_audit(autopilot, params, app_id)
         for warning in audit.warnings:
             self.event("warning", text=warning)
+        if autopilot == "ardupilot":
+            for note in preflight.ardupilot_notes(params):
+                log.info("%s", note)
+                self.event("note", text=note)
         if not audit.ok:
             raise PreflightError("unsafe failsafe parameters: " + "; ".join(audit.refusals))
 

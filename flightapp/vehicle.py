@@ -8,21 +8,36 @@ setpoint is streaming, and every mode change is confirmed in telemetry.
 All MAVSDK unit and frame conversions live here: velocities go out in NED with an absolute
 heading (``set_velocity_ned`` uses the yaw: ArduPilot would turn north on a 0), see
 ``flightapp.safety.types`` for why NED.
+
+The ArduPilot quirks live here too (docs/FACTS.md §7, measured on ArduCopter SITL): every
+telemetry rate is requested (ArduCopter streams nothing until asked, ``set_rate_health``
+included); arming goes through GUIDED (MAVSDK's ``arm()`` from LAND, RTL or AUTO first selects
+BRAKE, where ArduCopter refuses: "Arm: BRAKE mode not armable"), selected by a DO_SET_MODE of our
+own through MAVSDK's MavlinkDirect plugin (MAVSDK has no mode setter) and confirmed in telemetry
+(GUIDED is reported as OFFBOARD); every NED setpoint carries a heading (the current one when none
+is given, never 0 by accident); and the failsafe parameters read include ``MAV_GCS_SYSID``, the
+only id ArduCopter's GCS failsafe listens to.
 """
 
 from __future__ import annotations
 
 import asyncio
+import json
 import logging
 import math
 import time
-from collections.abc import AsyncIterator, Awaitable, Callable
+from collections.abc import AsyncIterator, Awaitable, Callable, Mapping
 from dataclasses import dataclass
 from typing import Any, Protocol, TypeVar
 
 from mavsdk import log_subscribe
 from mavsdk.asyncio import Configuration, Mavsdk, MavsdkConnectionError, System
 from mavsdk.asyncio.plugins.action import ActionAsync, ActionError
+from mavsdk.asyncio.plugins.mavlink_direct import (
+    MavlinkDirectAsync,
+    MavlinkDirectError,
+    MavlinkMessage,
+)
 from mavsdk.asyncio.plugins.offboard import OffboardAsync, OffboardError, VelocityNedYaw
 from mavsdk.asyncio.plugins.param import ParamAsync, ParamError
 from mavsdk.asyncio.plugins.server_utility import (
@@ -74,8 +89,29 @@ FAILSAFE_PARAMS = {
         "COM_RCL_EXCEPT": int,
         "NAV_DLL_ACT": int,
     },
-    "ardupilot": {"FS_GCS_ENABLE": int, "GUID_TIMEOUT": float},
+    "ardupilot": {
+        "FS_GCS_ENABLE": int,
+        "MAV_GCS_SYSID": int,
+        "FS_OPTIONS": int,
+        "GUID_TIMEOUT": float,
+        "RTL_ALT": int,
+        "PLND_ENABLED": int,
+    },
 }
+"""What ``flightapp.preflight.failsafe_audit`` judges (and reports: ArduPilot's ``PLND_*``)."""
+FALLBACK_PARAMS = {"MAV_GCS_SYSID": ("SYSID_MYGCS", int)}
+"""Read when the first name is unknown: ArduPilot before 4.7 called it ``SYSID_MYGCS``."""
+PLND_DETAIL_PARAMS = {"PLND_TYPE": int, "PLND_EST_TYPE": int}
+"""Read only when ``PLND_ENABLED`` is set: ArduPilot hides the rest of the group until then
+(``AP_PARAM_FLAG_ENABLE`` in AC_PrecLand.cpp; read in the source), and an unknown name costs
+≈ 6 s of retries (docs/FACTS.md §7)."""
+PARAM_READ_TIMEOUT_S = 5.0
+"""MAVSDK itself gives up on an unknown parameter after 3 s."""
+COPTER_GUIDED = 4
+"""ArduCopter's GUIDED mode number (docs/FACTS.md §3), reported by MAVSDK as OFFBOARD."""
+MAV_CMD_DO_SET_MODE, MAV_MODE_FLAG_CUSTOM_MODE_ENABLED = 176, 1
+MAV_RESULT_NAMES = {0: "ACCEPTED", 1: "TEMPORARILY_REJECTED", 2: "DENIED", 3: "UNSUPPORTED"}
+MAV_RESULT_NAMES.update({4: "FAILED", 5: "IN_PROGRESS", 6: "CANCELLED"})
 
 
 class Clock(Protocol):
@@ -117,6 +153,7 @@ class MavsdkVehicle:
         self.telemetry: TelemetryAsync
         self.param: ParamAsync
         self.server_utility: ServerUtilityAsync
+        self.direct: MavlinkDirectAsync
 
     # -- lifetime -------------------------------------------------------------------------------
     async def __aenter__(self) -> MavsdkVehicle:
@@ -155,6 +192,7 @@ class MavsdkVehicle:
         self.action, self.offboard = ActionAsync(system), OffboardAsync(system)
         self.telemetry, self.param = TelemetryAsync(system), ParamAsync(system)
         self.server_utility = ServerUtilityAsync(system)
+        self.direct = MavlinkDirectAsync(system)
         await self._set_rates()
         # The connection-state stream does not replay: found means connected until it says not.
         self.cache.connected = Stamped(True, self._clock())
@@ -310,7 +348,47 @@ class MavsdkVehicle:
                 f"{what}: no answer in {self.settings.command_timeout_s:g} s"
             ) from e
 
+    async def prepare_to_arm(self) -> None:
+        """Put a disarmed vehicle in a mode it arms in, confirmed in telemetry.
+
+        ArduPilot: GUIDED, from whatever mode it is in (docs/FACTS.md §7: after a landing in LAND
+        or RTL, MAVSDK's ``arm()`` selects BRAKE and ArduCopter refuses "Arm: BRAKE mode not
+        armable"; from GUIDED it arms, and the take-off wants GUIDED anyway). PX4: nothing (a
+        PX4 left disarmed in OFFBOARD is switched to HOLD by the preflight)."""
+        if self.settings.autopilot != "ardupilot" or _mode_is(self.cache, "OFFBOARD"):
+            return
+        if self.cache.armed is not None and self.cache.armed.value:
+            raise CommandFailed("select GUIDED: the vehicle is already armed")
+        await self._set_copter_mode(COPTER_GUIDED, "GUIDED")
+        await self.wait_until(
+            "GUIDED (reported as OFFBOARD)", lambda c: _mode_is(c, "OFFBOARD"), MODE_CONFIRM_S
+        )
+
+    async def _set_copter_mode(self, number: int, name: str) -> None:
+        """DO_SET_MODE (custom mode ``number``, docs/FACTS.md §3) as MAVSDK itself sends it for
+        ``offboard.start()``, here through MavlinkDirect; a result other than ACCEPTED raises."""
+        target = self.target_system_id or 1
+        fields = {"target_system": target, "target_component": 1, "command": MAV_CMD_DO_SET_MODE}
+        fields |= {"confirmation": 0, "param1": MAV_MODE_FLAG_CUSTOM_MODE_ENABLED}
+        fields |= {"param2": number} | {f"param{i}": 0 for i in range(3, 8)}
+        message = MavlinkMessage("COMMAND_LONG", 0, 0, target, 1, json.dumps(fields))
+        what = f"select {name}"
+        try:
+            async with asyncio.timeout(self.settings.command_timeout_s):
+                ack = await self.direct.send_command(message)
+        except MavlinkDirectError as e:
+            raise CommandFailed(f"{what}: {e}") from e
+        except TimeoutError as e:
+            raise CommandFailed(
+                f"{what}: no answer in {self.settings.command_timeout_s:g} s"
+            ) from e
+        result = json.loads(ack.fields_json or "{}").get("result")
+        if result != 0:
+            raise CommandFailed(f"{what}: {MAV_RESULT_NAMES.get(result, result)}")
+
     async def arm(self) -> None:
+        """Arm (through ``prepare_to_arm``'s mode), confirmed in telemetry."""
+        await self.prepare_to_arm()
         await self._command("arm", self.action.arm)
         await self.wait_until("armed", lambda c: bool(c.armed and c.armed.value), 3.0)
 
@@ -384,13 +462,23 @@ class MavsdkVehicle:
             raise CommandFailed(f"set {name} = {value}: the autopilot reports {got}")
 
     async def read_failsafe_params(self) -> dict[str, float | int | None]:
-        """The autopilot's own failsafe settings (None where it does not know the name)."""
-        wanted = FAILSAFE_PARAMS.get(self.settings.autopilot, {})
+        """The autopilot's own failsafe settings (None where it does not know the name); on
+        ArduPilot also the old name of ``MAV_GCS_SYSID`` where the new one is unknown, and the
+        precision-landing details where it is enabled."""
+        out = await self._read_params(FAILSAFE_PARAMS.get(self.settings.autopilot, {}))
+        if self.settings.autopilot == "ardupilot":
+            for name, (old, kind) in FALLBACK_PARAMS.items():
+                if name in out and out[name] is None:
+                    out.update(await self._read_params({old: kind}))
+            if out.get("PLND_ENABLED"):
+                out.update(await self._read_params(PLND_DETAIL_PARAMS))
+        return out
 
+    async def _read_params(self, wanted: Mapping[str, type]) -> dict[str, float | int | None]:
         async def read(name: str, kind: type) -> float | int | None:
             get = self.param.get_param_int if kind is int else self.param.get_param_float
             try:
-                async with asyncio.timeout(5.0):  # MAVSDK itself times out after 3 s
+                async with asyncio.timeout(PARAM_READ_TIMEOUT_S):
                     return await get(name)
             except (ParamError, TimeoutError) as e:
                 log.warning("cannot read parameter %s: %s", name, e)
@@ -412,6 +500,10 @@ class MavsdkVehicle:
             if self._clock() >= deadline:
                 raise WaitTimeout(f"{what}: not within {timeout_s:g} s")
             await asyncio.sleep(period_s)
+
+
+def _mode_is(cache: TelemetryCache, name: str) -> bool:
+    return bool(cache.flight_mode and cache.flight_mode.value == name)
 
 
 def _frac(percent: float) -> float | None:

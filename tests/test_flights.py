@@ -57,16 +57,24 @@ APP_SETS = {
     "mission.descent_rate_m_s": "0.5",
     "log.plots": "false",
 }
+APP_SYSID = 1
+"""The app's own MAVLink system id (``vehicle.system_id``'s default); the stubs' ids differ."""
+ARDUPILOT_SAFE_PARAMS = {"params.FS_GCS_ENABLE": "1", "params.MAV_GCS_SYSID": str(APP_SYSID)}
+"""ArduCopter as ``flightapp check --fix`` leaves it: its GCS failsafe on (default 0: the app
+dies, the copter hovers in GUIDED for ever) and watching the app's id (default 255, which the
+app is not), docs/FACTS.md §7."""
 ARDUPILOT_STUB_SETS = {
     "boat.north_m": "3",
     "boat.east_m": "2",
     "params.RTL_ALT": "400",
     "params.RTL_LOIT_TIME": "1000",
+    **ARDUPILOT_SAFE_PARAMS,
 }
 """``STUB_SETS`` for the ArduPilot flavour (ArduCopter's names and units: RTL_ALT in cm)."""
+ARDUPILOT_APP_SETS = {"vehicle.autopilot": "ardupilot"}
 FLAVOURS = {
     "px4": (STUB_SETS, {}),
-    "ardupilot": (ARDUPILOT_STUB_SETS, {"vehicle.autopilot": "ardupilot"}),
+    "ardupilot": (ARDUPILOT_STUB_SETS, ARDUPILOT_APP_SETS),
 }
 """Per stub flavour (``--autopilot``): the stub's sets and the app's sets."""
 SAFE_RESTS = {"touchdown_deck", "touchdown_hull", "touchdown_pad"}
@@ -253,14 +261,8 @@ def radius(ned: list[float]) -> float:
 
 @pytest.fixture(params=["px4", "ardupilot"])
 def flavour(request: pytest.FixtureRequest) -> str:
-    """The stub's autopilot flavour a test flies against (``sitl_stub --autopilot``).
-
-    Only one flight takes it so far. Known on the ArduPilot side (the app's, issue 12 item 2):
-    a *second* ``land`` against the same copter fails at once, because after a landing the app
-    leaves offboard with MAVSDK's hold, which is BRAKE on ArduPilot, and ArduCopter refuses to
-    arm in BRAKE ("Arm: BRAKE mode not armable", MAVSDK ``FAILED``); the app then exits 3
-    ("aborted_safe") although nothing was armed. The same after any LAND/RTL handover (MAVSDK's
-    arm goes through BRAKE). ``check`` passes such a copter (its SYS_STATUS says armable)."""
+    """The stub's autopilot flavour a test flies against (``sitl_stub --autopilot``). The
+    ArduPilot-only flights (arming after a landing, the GCS failsafe) are at the end."""
     return str(request.param)
 
 
@@ -667,3 +669,115 @@ def test_land_with_a_bad_config_exits_2_without_connecting(
         assert not app.log_root.exists(), "no flight log: nothing was started"
         with pytest.raises(TimeoutError):
             listener.recv(65535)
+
+
+# -- ArduCopter: arming after a landing, the GCS failsafe (docs/FACTS.md §7) --------------------
+def ardupilot_url(stub: StubProcess) -> str:
+    return f"udpin://127.0.0.1:{stub.port}"
+
+
+def brake_events(snap: dict[str, Any], after_t_s: float = -math.inf) -> list[dict[str, Any]]:
+    return [
+        e
+        for e in snap["events"]
+        if e["kind"] == "mode" and e["mode"] == "BRAKE" and e["t_s"] > after_t_s
+    ]
+
+
+@pytest.mark.timeout(300)
+def test_arducopter_after_an_rtl_handover_checks_arms_through_guided_and_lands_again(
+    tmp_path: Path, stub_factory: StubFactory
+) -> None:
+    """Issue 12: after a flight that ended in RTL (every handover of ours, every ArduCopter
+    failsafe) the next ``land`` used to fail in 2 s (MAVSDK's arm selected BRAKE, "Arm: BRAKE
+    mode not armable") and exit 3 with nothing armed, and ``check`` passed. Now: a SIGINT
+    mid-descent returns (RTL lands at home, disarmed in RTL); ``check`` selects GUIDED and
+    passes; the next ``land`` arms there and lands on the deck. BRAKE is never selected on the
+    ground."""
+    stub = stub_factory(camera=True, sets=ARDUPILOT_STUB_SETS, autopilot="ardupilot")
+    with fly(tmp_path, stub, ARDUPILOT_APP_SETS, name="first") as app:
+        app.wait_tick("a descent below 5.5 m", descending_below(5.5), 90)
+        app.proc.send_signal(signal.SIGINT)
+        code = app.wait_exit(APP_STOP_S)
+    assert code == 3, app.output()[-3000:]
+    snap = wait_stub(stub, "disarmed at home", disarmed, 90)
+    assert snap["outcome"] == "touchdown_pad", snap["final_touchdown"]
+    assert snap["autopilot"]["mode"] in ("RTL", "LAND"), "ArduCopter stays in its landing mode"
+    landed_t = snap["sim_time_s"]
+    url = ardupilot_url(stub)
+    with flightapp(
+        tmp_path, "check", url, stub.camera_url, ARDUPILOT_APP_SETS, name="check"
+    ) as app:
+        code = app.wait_exit(45)
+    assert code == 0, app.output()[-3000:]
+    moved = [e for e in app.events() if e["kind"] == "arming_mode"]
+    assert [(e["frm"], e["to"]) for e in moved] in (
+        [("RETURN_TO_LAUNCH", "OFFBOARD")],
+        [("LAND", "OFFBOARD")],
+    ), moved
+    assert stub.snapshot()["autopilot"]["mode"] == "GUIDED"
+    with fly(tmp_path, stub, ARDUPILOT_APP_SETS, name="second") as app:
+        code = app.wait_exit(120)
+    snap = stub.snapshot()
+    assert code == 0, app.output()[-3000:]
+    assert snap["outcome"] == "touchdown_deck", snap["final_touchdown"]
+    assert not snap["armed"]
+    assert brake_events(snap, after_t_s=landed_t) == [], "no BRAKE on the way to the next arm"
+    assert snap["autopilot"]["mode"] == "GUIDED", "our own landing leaves it armable"
+
+
+@pytest.mark.timeout(120)
+def test_check_refuses_arducopters_default_gcs_failsafe_and_fix_makes_it_hear_the_app(
+    tmp_path: Path, stub_factory: StubFactory
+) -> None:
+    """ArduCopter's defaults: ``FS_GCS_ENABLE`` 0, and ``MAV_GCS_SYSID`` 255, which the app
+    (here id 250) is not: either way a dead app leaves the copter hovering in GUIDED for ever
+    (docs/FACTS.md §7). ``check`` refuses both (exit 4, each named with the safe values);
+    ``check --fix`` sets the failsafe to RTL and ``MAV_GCS_SYSID`` to the app's id, then passes.
+    Nothing is armed."""
+    app_sets = {**ARDUPILOT_APP_SETS, "vehicle.system_id": "250"}
+    stub = stub_factory(
+        camera=True, sets={"boat.north_m": "3", "boat.east_m": "2"}, autopilot="ardupilot"
+    )
+    url = ardupilot_url(stub)
+    with flightapp(tmp_path, "check", url, stub.camera_url, app_sets, name="refused") as app:
+        code = app.wait_exit(45)
+    out = app.output()
+    assert code == 4, out[-3000:]
+    assert "FS_GCS_ENABLE = 0 (Disabled" in out and "1 (RTL)" in out
+    assert "MAV_GCS_SYSID = 255 but the app's system id is 250" in out
+    extra = ["--fix"]
+    with flightapp(tmp_path, "check", url, stub.camera_url, app_sets, "fixed", extra) as app:
+        code = app.wait_exit(45)
+    assert code == 0, app.output()[-3000:]
+    fixes = [e for e in app.events() if e["kind"] == "failsafe_fix"]
+    assert fixes and fixes[0]["FS_GCS_ENABLE"] == 1 and fixes[0]["MAV_GCS_SYSID"] == 250
+    snap = stub.snapshot()
+    assert snap["autopilot"]["params"]["MAV_GCS_SYSID"] == 250
+    assert snap["autopilot"]["params"]["FS_GCS_ENABLE"] == 1
+    assert snap["outcome"] == "never_flew" and not snap["armed"]
+
+
+@pytest.mark.timeout(180)
+def test_arducopters_gcs_failsafe_returns_the_copter_when_the_app_is_killed(
+    tmp_path: Path, stub_factory: StubFactory
+) -> None:
+    """SIGKILL mid-descent (no handover at all). With the ids matched, as the preflight demands,
+    ArduCopter hears the app's heartbeat stop: its GUIDED velocity times out (``GUID_TIMEOUT``)
+    and then "GCS Failsafe" (``FS_GCS_TIMEOUT`` 5 s) selects RTL, which lands at home. Measured
+    on real ArduCopter SITL: 4.3 s after the kill; with the ids unmatched it hovered for ever."""
+    stub = stub_factory(camera=True, sets=ARDUPILOT_STUB_SETS, autopilot="ardupilot")
+    with fly(tmp_path, stub, ARDUPILOT_APP_SETS) as app:
+        app.wait_tick("a descent below 5 m", descending_below(5.0), 90)
+        app.proc.kill()
+        app.proc.wait(timeout=10)
+    killed_t = stub.snapshot()["sim_time_s"]
+    snap = wait_stub(stub, "disarmed at home", disarmed, 120)
+    assert_safe_end(snap)
+    assert snap["outcome"] == "touchdown_pad"
+    failsafes = [e for e in snap["events"] if e["kind"] == "failsafe" and e["t_s"] > killed_t]
+    assert failsafes and failsafes[0]["text"] == "GCS Failsafe", failsafes
+    assert failsafes[0]["t_s"] - killed_t < 8.0, "within FS_GCS_TIMEOUT (5 s) of the last beat"
+    after = [e["mode"] for e in snap["events"] if e["kind"] == "mode" and e["t_s"] > killed_t]
+    assert after and after[0] == "RTL", after
+    print(f"GCS failsafe {failsafes[0]['t_s'] - killed_t:.1f} s (sim) after the kill; {after}")

@@ -22,6 +22,7 @@ from flightapp.mission_io import MonotonicClock
 from flightapp.safety.supervisor import Supervisor
 from flightapp.safety.types import SafetyAction, VelocitySetpoint
 from flightapp.telemetry import PositionNed, Stamped, TelemetryCache
+from sitl_stub.copter_modes import MAVSDK_NAMES, CopterMode
 from sitl_stub.inprocess import InProcessCamera, InProcessVehicle
 from sitl_stub.modes import FlightMode
 from sitl_stub.outcome import classify
@@ -193,6 +194,84 @@ def test_a_vehicle_left_disarmed_in_offboard_is_switched_to_hold_before_arming(
     kinds = [e.get("kind") for e in read_jsonl(logdir / "events.jsonl")]
     assert "leave_offboard" in kinds
     assert vehicle.commands.index("hold") < vehicle.commands.index("arm")
+
+
+# -- ArduCopter (docs/FACTS.md §7): arming after a landing, a refused arm -------------------------
+ARDUPILOT = {"vehicle.autopilot": "ardupilot"}
+
+
+def ardu_vehicle() -> InProcessVehicle:
+    """The in-process ArduCopter with its GCS failsafe on (the preflight refuses 0)."""
+    world = build_world(load_scenario(None, {"boat.north_m": 3.0, "boat.east_m": 2.0}))
+    vehicle = InProcessVehicle(world, autopilot="ardupilot")
+    vehicle.autopilot.params.set("FS_GCS_ENABLE", 1)
+    return vehicle
+
+
+@pytest.mark.parametrize("left_in", [CopterMode.LAND, CopterMode.RTL, CopterMode.BRAKE])
+def test_arducopter_left_by_a_landing_in_any_mode_is_armed_through_guided(
+    tmp_path: Path, left_in: CopterMode
+) -> None:
+    """After a LAND or RTL landing (every handover, every ArduCopter failsafe) MAVSDK's arm goes
+    through BRAKE, where ArduCopter refuses; the app selects GUIDED first and flies."""
+    vehicle = ardu_vehicle()
+    vehicle.autopilot.mode = left_in
+    asyncio.run(vehicle.clock.sleep(0.5))  # past the estimator's warm-up
+    assert vehicle.autopilot.arm_refusal() == f"Arm: {left_in.name} mode not armable"
+    result, world, _, logdir = fly(tmp_path, vehicle=vehicle, config=ARDUPILOT)
+    assert result.outcome == Outcome.LANDED, result.reason
+    assert classify(world) == "touchdown_deck"
+    assert vehicle.commands.index("select GUIDED") < vehicle.commands.index("arm")
+    moved = [e for e in read_jsonl(logdir / "events.jsonl") if e.get("kind") == "arming_mode"]
+    assert [(e["frm"], e["to"]) for e in moved] == [(MAVSDK_NAMES[left_in], "OFFBOARD")]
+    # our own landing leaves it in GUIDED (no BRAKE after it): the next flight arms as it is
+    assert vehicle.autopilot.mode == CopterMode.GUIDED and not vehicle.autopilot.armed
+    assert vehicle.autopilot.arm_refusal() is None
+
+
+class _NoGuided(InProcessVehicle):
+    """An ArduCopter that will not take GUIDED (as without a position estimate)."""
+
+    async def prepare_to_arm(self) -> None:
+        self.commands.append("select GUIDED")
+        raise CommandFailed("select GUIDED: FAILED")
+
+
+def test_a_copter_that_cannot_take_its_arming_mode_is_refused_before_arming(
+    tmp_path: Path,
+) -> None:
+    """The preflight (``check`` and ``land`` alike) selects the mode the copter will arm in, so
+    a copter that could not arm is refused there: exit 4, naming why, nothing armed."""
+    world = build_world(load_scenario(None, {"boat.north_m": 3.0, "boat.east_m": 2.0}))
+    vehicle = _NoGuided(world, autopilot="ardupilot")
+    vehicle.autopilot.params.set("FS_GCS_ENABLE", 1)
+    result, _, _, _ = fly(tmp_path, vehicle=vehicle, config=ARDUPILOT)
+    assert result.outcome == Outcome.REFUSED, result.reason
+    assert result.reason.startswith("cannot arm: select GUIDED: FAILED; nothing was armed")
+    assert vehicle.commands == ["select GUIDED"] and not vehicle.autopilot.armed
+
+
+class _ArmRefused(InProcessVehicle):
+    """The autopilot says no to the arm itself (MAVSDK: ``FAILED``), as in BRAKE."""
+
+    async def arm(self) -> None:
+        self.commands.append("arm")
+        raise CommandFailed("arm: FAILED; origin: arm()")
+
+
+def test_a_refused_arm_is_a_refusal_with_nothing_armed_not_a_handover(tmp_path: Path) -> None:
+    world = build_world(load_scenario(None, {"boat.north_m": 3.0, "boat.east_m": 2.0}))
+    table = ParamTable()
+    table.apply_overrides(SAFE_PARAMS)
+    vehicle = _ArmRefused(world, table)
+    result, _, _, logdir = fly(tmp_path, vehicle=vehicle)
+    assert result.outcome == Outcome.REFUSED, result.reason
+    assert result.reason.startswith("arming refused (arm: FAILED")
+    assert "nothing was armed" in result.reason
+    assert not vehicle.autopilot.armed
+    kinds = [e.get("kind") for e in read_jsonl(logdir / "events.jsonl")]
+    assert "safe_state" not in kinds and "handover" not in kinds
+    assert vehicle.commands == ["arm"], "nothing after the refusal: no hold, no return"
 
 
 class _Broken:

@@ -103,3 +103,71 @@ async def test_a_malformed_url_names_itself() -> None:
     with pytest.raises(VehicleError, match="bogus"):
         async with MavsdkVehicle(VehicleSettings(url="bogus://nowhere", connect_timeout_s=1.0)):
             pass
+
+
+def armable_with_position(c: TelemetryCache) -> bool:
+    h = c.health.value if c.health else None
+    return bool(h and h.armable and h.global_position_ok and h.home_ok and c.position)
+
+
+async def test_on_arducopter_every_stream_is_requested_and_each_setpoint_keeps_the_heading(
+    stub_factory: StubFactory,
+) -> None:
+    """docs/FACTS.md §7 on the stub's ArduCopter: nothing streams until asked, so every feed
+    the cache has must arrive because the adapter asked for it; ``set_velocity_ned`` turns the
+    copter to the yaw it is given, so a setpoint without a heading must carry the current one
+    (not 0: a copter facing east would turn north); arming after a LAND landing goes through
+    GUIDED (MAVSDK's own arm would select BRAKE and fail)."""
+    stub = stub_factory(autopilot="ardupilot", sets={"pad.size_m": "8"})
+    async with MavsdkVehicle(settings(stub.port, autopilot="ardupilot")) as v:
+        await v.wait_until("health, position and home", armable_with_position, 10.0)
+        await v.wait_until(
+            "every feed",
+            lambda c: all(
+                getattr(c, name) is not None
+                for name in ("attitude", "rangefinder_m", "battery", "landed_state", "in_air")
+            ),
+            5.0,
+        )
+        assert v.cache.relative_alt_m is not None
+        params = await v.read_failsafe_params()
+        assert params == {
+            "FS_GCS_ENABLE": 0,
+            "MAV_GCS_SYSID": 255,
+            "FS_OPTIONS": 0,
+            "GUID_TIMEOUT": pytest.approx(3.0),
+            "RTL_ALT": 1500,
+            "PLND_ENABLED": 0,
+        }
+        assert stub.snapshot()["autopilot"]["mode"] == "STABILIZE"
+        await v.arm()
+        assert stub.snapshot()["autopilot"]["mode"] == "GUIDED", "armed through GUIDED"
+        await v.takeoff(3.0)
+        await v.wait_until(
+            "3 m", lambda c: bool(c.position and c.position.value.down_m < -2.7), 15.0
+        )
+        await v.start_offboard()
+        await v.send_velocity(VelocitySetpoint(0.0, 0.0, 0.0, 90.0))  # face east
+        await v.wait_until(
+            "facing east",
+            lambda c: bool(c.attitude and abs(c.attitude.value.yaw_deg - 90.0) < 3.0),
+            10.0,
+        )
+        await v.send_velocity(VelocitySetpoint(0.0, 1.0, 0.0))  # no heading given: keep east
+        await asyncio.sleep(2.0)
+        await v.send_velocity(VelocitySetpoint(0.0, -1.0, 0.0))
+        await asyncio.sleep(2.0)
+        snap = stub.snapshot()
+        assert abs(snap["autopilot"]["yaw_deg"] - 90.0) < 5.0, "kept east, not turned north"
+        await v.send_velocity(VelocitySetpoint.zero())
+        await v.land()
+        await v.wait_until(
+            "disarmed after landing", lambda c: bool(c.armed and not c.armed.value), 30.0
+        )
+        assert stub.snapshot()["autopilot"]["mode"] == "LAND"
+        await v.arm()  # from LAND: GUIDED first, then arm (MAVSDK alone: BRAKE, refused)
+        snap = stub.snapshot()
+        assert snap["armed"] and snap["autopilot"]["mode"] == "GUIDED"
+        assert not [e for e in snap["events"] if e["kind"] == "mode" and e["mode"] == "BRAKE"]
+        await v.disarm()
+    assert not stub.snapshot()["armed"]
