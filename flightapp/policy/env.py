@@ -9,7 +9,8 @@ Two observation modes:
 - ``pixels``: every step the camera frame is rendered (``sitl_stub.render.Renderer``) and the real
   detector (``flightapp.vision.detector.BoatDetector``) runs on it: faithful to the paper.
 - ``fast``: the true boat position is projected through the (tilted) camera and passed through the
-  detector's measured error model (dropouts, noise, outliers; ``flightapp.vision.error_model``).
+  detector's measured error model (dropouts, noise, outliers; ``flightapp.vision.error_model``),
+  correlated from frame to frame within an episode (``flightapp.vision.error_trace``).
 
 One step (``control_period_s``): the action [-1, 1]² is scaled to a
 horizontal velocity in the level body frame, the descent rate is constant, and the world advances
