@@ -25,8 +25,8 @@ Per frame (the marginals; ``simulate`` draws them independently):
 
 Version 2 adds the detector's *coarse* mode: the hybrid detector reports either the painted
 deck (within a few px) or, when it falls back to the water model, the hull's region, whose
-centre is about a metre from the deck centre along the hull (``coarse_offset_m`` at deck level,
-in one direction for a whole straight course). ``simulate`` draws the mode at its stationary
+centre is about a metre from the deck centre (``coarse_offset_m`` at deck level; in flight, in
+one direction for a whole straight course). ``simulate`` draws the mode at its stationary
 rate and the direction anew each frame. From one frame to the next (``flightapp.vision.
 error_trace`` simulates an episode with these, the marginals above unchanged), per height bin:
 dropouts are a two-state Markov chain (``miss_after_hit``, ``miss_after_miss``), so is the mode

@@ -1,10 +1,10 @@
 """One episode of the detector's errors, correlated in time as the real detector's are.
 
-``DetectorErrorModel.simulate`` draws every frame on its own. The real detector's errors persist:
-a boat inside a glint patch stays missed for several frames, an offset of the found region (a
-cabin's shadow, part of the hull cut by the border) lasts as long as the view does. A trace keeps
-the episode's state and draws each frame given the frames before, with the model's version-2
-terms (``flightapp.vision.error_model``)::
+``DetectorErrorModel.simulate`` draws every frame on its own. The real detector's errors persist
+(measured in flight, docs/DETECTOR.md): below 1.5 m a miss is followed by a miss 98-99 % of
+the time, and its water-model fallback reports a point a metre off the deck centre for many
+frames in a row. A trace keeps the episode's state and draws each frame given the frames
+before, with the model's version-2 terms (``flightapp.vision.error_model``)::
 
     errors = episode_errors(model)  # at the start of every episode
     seen = errors.simulate(dx_px, dy_px, visible_fraction, height_m, 640, 480, rng, t_s=t)
