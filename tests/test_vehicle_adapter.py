@@ -4,12 +4,15 @@ named errors, offboard is entered only with a confirmed mode; judged on the stub
 from __future__ import annotations
 
 import asyncio
+from dataclasses import replace
 
 import pytest
 from conftest import StubFactory
 from stubproc import free_udp_port
 
-from flightapp.errors import CommandFailed, ConnectTimeout, VehicleError
+from flightapp.errors import CommandFailed, ConnectTimeout, PreflightError, VehicleError
+from flightapp.mission_io import MonotonicClock
+from flightapp.mission_preflight import arm as mission_arm
 from flightapp.safety.types import VelocitySetpoint
 from flightapp.telemetry import TelemetryCache
 from flightapp.vehicle import MavsdkVehicle, VehicleSettings
@@ -171,3 +174,35 @@ async def test_on_arducopter_every_stream_is_requested_and_each_setpoint_keeps_t
         assert not [e for e in snap["events"] if e["kind"] == "mode" and e["mode"] == "BRAKE"]
         await v.disarm()
     assert not stub.snapshot()["armed"]
+
+
+async def test_a_refused_arm_through_the_adapter_is_a_refusal_naming_the_autopilots_words(
+    stub_factory: StubFactory,
+) -> None:
+    """The adapter told the copter is PX4 (so no GUIDED first), the copter disarmed in LAND:
+    MAVSDK's arm selects BRAKE and ArduCopter refuses (docs/FACTS.md §7). The mission's arm
+    turns that into a ``PreflightError`` (exit 4) once a fresh heartbeat shows nothing armed,
+    with the autopilot's own words. Told the truth, the adapter arms the same copter (now in
+    BRAKE) through GUIDED."""
+    stub = stub_factory(
+        autopilot="ardupilot", sets={"faults": "[{at_s: 0.5, kind: pilot_mode, mode: LAND}]"}
+    )
+    async with MavsdkVehicle(settings(stub.port, autopilot="px4")) as v:
+        await v.wait_until("health, position and home", armable_with_position, 10.0)
+        await v.wait_until("LAND", lambda c: _mode(c) == "LAND", 5.0)
+        with pytest.raises(PreflightError) as refused:
+            await mission_arm(v, MonotonicClock())
+        reason = str(refused.value)
+        assert reason.startswith("arming refused (arm: ")
+        assert "nothing was armed" in reason and "Arm: BRAKE mode not armable" in reason
+        snap = stub.snapshot()
+        assert not snap["armed"] and snap["autopilot"]["mode"] == "BRAKE"
+        v.settings = replace(v.settings, autopilot="ardupilot")  # the truth, same connection
+        await mission_arm(v, MonotonicClock())
+        assert stub.snapshot()["armed"] and stub.snapshot()["autopilot"]["mode"] == "GUIDED"
+        await v.disarm()
+    assert not stub.snapshot()["armed"]
+
+
+def _mode(c: TelemetryCache) -> str | None:
+    return c.flight_mode.value if c.flight_mode else None
