@@ -78,8 +78,9 @@ MAX_GUIDED_TIMEOUT_S = 3.0
 """``GUID_TIMEOUT`` above ArduCopter's default (3 s, measured: ≈ 0.9 m lower after a SIGKILL at
 6 m): the copter flies on the dead app's last velocity for longer."""
 MIN_RTL_ALT_CM = 300
-"""``RTL_ALT`` (cm) below this: the failsafe's return flies home lower than 3 m (a judgement, not
-a measurement: the height of a boat's rigging); ArduCopter's default is 1500."""
+"""``RTL_ALT`` (cm; ``RTL_ALT_M`` in m from 4.7) below this: the failsafe's return flies home
+lower than 3 m (a judgement, not a measurement: the height of a boat's rigging); ArduCopter's
+default is 1500."""
 
 
 @dataclass(frozen=True)
@@ -183,10 +184,15 @@ def _audit_ardupilot(
             f"GUID_TIMEOUT = {t:g}: the copter flies on a dead app's last velocity for more "
             f"than {MAX_GUIDED_TIMEOUT_S:g} s"
         )
-    rtl = params.get("RTL_ALT")
+    rtl, rtl_m = params.get("RTL_ALT"), params.get("RTL_ALT_M")
     if rtl is not None and rtl < MIN_RTL_ALT_CM:
         warnings.append(
             f"RTL_ALT = {int(rtl)} cm: the failsafe's return flies home lower than "
+            f"{MIN_RTL_ALT_CM / 100:g} m"
+        )
+    elif rtl is None and rtl_m is not None and rtl_m * 100.0 < MIN_RTL_ALT_CM:
+        warnings.append(
+            f"RTL_ALT_M = {rtl_m:g} m: the failsafe's return flies home lower than "
             f"{MIN_RTL_ALT_CM / 100:g} m"
         )
 

@@ -99,8 +99,10 @@ FAILSAFE_PARAMS = {
     },
 }
 """What ``flightapp.preflight.failsafe_audit`` judges (and reports: ArduPilot's ``PLND_*``)."""
-FALLBACK_PARAMS = {"MAV_GCS_SYSID": ("SYSID_MYGCS", int)}
-"""Read when the first name is unknown: ArduPilot before 4.7 called it ``SYSID_MYGCS``."""
+FALLBACK_PARAMS = {"MAV_GCS_SYSID": ("SYSID_MYGCS", int), "RTL_ALT": ("RTL_ALT_M", float)}
+"""Read when the first name is unknown (ArduPilot 4.7 renamed parameters: ``SYSID_MYGCS`` became
+``MAV_GCS_SYSID``, measured; ``RTL_ALT`` in cm became ``RTL_ALT_M`` in m, which MAVSDK itself
+tries first, docs/FACTS.md §2); only the name that answered is reported."""
 PLND_DETAIL_PARAMS = {"PLND_TYPE": int, "PLND_EST_TYPE": int}
 """Read only when ``PLND_ENABLED`` is set: ArduPilot hides the rest of the group until then
 (``AP_PARAM_FLAG_ENABLE`` in AC_PrecLand.cpp; read in the source), and an unknown name costs
@@ -467,9 +469,12 @@ class MavsdkVehicle:
         precision-landing details where it is enabled."""
         out = await self._read_params(FAILSAFE_PARAMS.get(self.settings.autopilot, {}))
         if self.settings.autopilot == "ardupilot":
-            for name, (old, kind) in FALLBACK_PARAMS.items():
+            for name, (other, kind) in FALLBACK_PARAMS.items():
                 if name in out and out[name] is None:
-                    out.update(await self._read_params({old: kind}))
+                    found = await self._read_params({other: kind})
+                    if found[other] is not None:
+                        del out[name]
+                        out.update(found)
             if out.get("PLND_ENABLED"):
                 out.update(await self._read_params(PLND_DETAIL_PARAMS))
         return out

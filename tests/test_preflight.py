@@ -154,6 +154,7 @@ def test_ardupilot_fs_options_without_continue_if_landing_is_a_warning() -> None
         ("GUID_TIMEOUT", 5.0, "GUID_TIMEOUT = 5: the copter flies on a dead app's last velocity"),
         ("GUID_TIMEOUT", float("nan"), "GUID_TIMEOUT = nan"),
         ("RTL_ALT", 200, "RTL_ALT = 200 cm: the failsafe's return flies home lower than 3 m"),
+        ("RTL_ALT", None, "RTL_ALT could not be read"),
     ],
 )
 def test_ardupilot_unwise_timeouts_and_altitudes_are_warnings(
@@ -162,6 +163,14 @@ def test_ardupilot_unwise_timeouts_and_altitudes_are_warnings(
     result = audit({**ARDUPILOT_SAFE, key: value})
     assert result.ok
     assert len(result.warnings) == 1 and result.warnings[0].startswith(words)
+
+
+def test_ardupilot_4_7s_return_altitude_in_metres_is_judged_as_the_old_one_in_cm() -> None:
+    params = {k: v for k, v in ARDUPILOT_SAFE.items() if k != "RTL_ALT"}
+    assert audit({**params, "RTL_ALT_M": 15.0}).warnings == []
+    assert audit({**params, "RTL_ALT_M": 2.5}).warnings == [
+        "RTL_ALT_M = 2.5 m: the failsafe's return flies home lower than 3 m"
+    ]
 
 
 def test_ardupilot_without_the_apps_id_the_sysid_rule_is_not_judged() -> None:

@@ -8,6 +8,7 @@ from dataclasses import replace
 
 import pytest
 from conftest import StubFactory
+from mavsdk.asyncio.plugins.param import ParamError, ParamResult
 from stubproc import free_udp_port
 
 from flightapp.errors import CommandFailed, ConnectTimeout, PreflightError, VehicleError
@@ -206,3 +207,36 @@ async def test_a_refused_arm_through_the_adapter_is_a_refusal_naming_the_autopil
 
 def _mode(c: TelemetryCache) -> str | None:
     return c.flight_mode.value if c.flight_mode else None
+
+
+class _Params:
+    """ParamAsync with a given table: an unknown name fails as MAVSDK's TIMEOUT does."""
+
+    def __init__(self, table: dict[str, float]) -> None:
+        self.table = table
+        self.asked: list[str] = []
+
+    async def _get(self, name: str) -> float:
+        self.asked.append(name)
+        if name not in self.table:
+            raise ParamError(ParamResult.TIMEOUT, "get_param()", name)
+        return self.table[name]
+
+    get_param_int = get_param_float = _get
+
+
+async def test_arducopters_renamed_parameters_are_read_by_their_other_name() -> None:
+    """4.7 renamed SYSID_MYGCS to MAV_GCS_SYSID and RTL_ALT (cm) to RTL_ALT_M (m): whichever
+    answers is reported, once; PLND details only when precision landing is enabled (ArduPilot
+    hides them otherwise)."""
+    v = MavsdkVehicle(VehicleSettings(url="udpin://127.0.0.1:9", autopilot="ardupilot"))
+    old = {"FS_GCS_ENABLE": 1, "SYSID_MYGCS": 1, "FS_OPTIONS": 8, "GUID_TIMEOUT": 3.0}
+    v.param = _Params({**old, "RTL_ALT": 1500, "PLND_ENABLED": 0})  # type: ignore[assignment]
+    got = await v.read_failsafe_params()
+    assert got == {**old, "RTL_ALT": 1500, "PLND_ENABLED": 0}
+    new = {**old, "MAV_GCS_SYSID": 1, "RTL_ALT_M": 15.0, "PLND_ENABLED": 1, "PLND_TYPE": 1}
+    del new["SYSID_MYGCS"]
+    v.param = fake = _Params({**new, "PLND_EST_TYPE": 0})  # type: ignore[assignment]
+    got = await v.read_failsafe_params()
+    assert got == {**new, "PLND_EST_TYPE": 0}
+    assert "SYSID_MYGCS" not in fake.asked, "the new name answered"
