@@ -357,10 +357,9 @@ class MavsdkVehicle:
         or RTL, MAVSDK's ``arm()`` selects BRAKE and ArduCopter refuses "Arm: BRAKE mode not
         armable"; from GUIDED it arms, and the take-off wants GUIDED anyway). PX4: nothing (a
         PX4 left disarmed in OFFBOARD is switched to HOLD by the preflight)."""
-        if self.settings.autopilot != "ardupilot" or _mode_is(self.cache, "OFFBOARD"):
-            return
-        if self.cache.armed is not None and self.cache.armed.value:
-            raise CommandFailed("select GUIDED: the vehicle is already armed")
+        armed = self.cache.armed is not None and self.cache.armed.value
+        if self.settings.autopilot != "ardupilot" or _mode_is(self.cache, "OFFBOARD") or armed:
+            return  # an armed vehicle's mode is never ours to change (the preflight refuses it)
         await self._set_copter_mode(COPTER_GUIDED, "GUIDED")
         await self.wait_until(
             "GUIDED (reported as OFFBOARD)", lambda c: _mode_is(c, "OFFBOARD"), MODE_CONFIRM_S

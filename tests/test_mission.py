@@ -251,6 +251,17 @@ def test_a_copter_that_cannot_take_its_arming_mode_is_refused_before_arming(
     assert vehicle.commands == ["select GUIDED"] and not vehicle.autopilot.armed
 
 
+def test_an_armed_copter_is_refused_and_its_mode_left_alone(tmp_path: Path) -> None:
+    vehicle = ardu_vehicle()
+    asyncio.run(vehicle.clock.sleep(0.5))
+    vehicle.autopilot.mode = CopterMode.LOITER
+    assert vehicle.autopilot.request_arm().ok
+    result, _, _, _ = fly(tmp_path, vehicle=vehicle, config=ARDUPILOT)
+    assert result.outcome == Outcome.REFUSED, result.reason
+    assert "already armed" in result.reason
+    assert vehicle.autopilot.mode == CopterMode.LOITER and "select GUIDED" not in vehicle.commands
+
+
 class _ArmRefused(InProcessVehicle):
     """The autopilot says no to the arm itself (MAVSDK: ``FAILED``), as in BRAKE."""
 
