@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from typing import TYPE_CHECKING
 
@@ -11,7 +12,7 @@ from flightapp.estimation.measurement import CameraGeometry
 from flightapp.policy.baseline import PController, PGains
 from flightapp.policy.interface import Controller
 from flightapp.policy.observation import ActionScaling
-from flightapp.policy.residual import ResidualTracker, actor_policy
+from flightapp.policy.residual import ResidualTracker, actor_policy, recorded_gains
 from flightapp.policy.track import TargetTracker, TrackGains
 
 if TYPE_CHECKING:
@@ -42,12 +43,18 @@ def make_residual(cfg: AppConfig, actor: OnnxActor) -> ResidualTracker:
             f"{actor.path.name}: a residual model decides every tick; it was trained at "
             f"{actor.meta.control_period_s} s, the loop runs at {1 / cfg.mission.control_rate_hz} s"
         )
-    cam = cfg.camera
+    cam, flown = cfg.camera, track_gains(cfg)
+    # The law the residual was trained on, at the mission's descent rate and final height.
+    gains = dataclasses.replace(
+        recorded_gains(actor.meta.raw),
+        descent_m_s=flown.descent_m_s,
+        commit_below_m=flown.commit_below_m,
+    )
     tracker = ResidualTracker(
         CameraGeometry(cam.width_px, cam.height_px, cam.hfov_deg),
         actor_policy(actor),
         actor.scaling.max_speed_m_s,
-        track_gains(cfg),
+        gains,
         name=f"{actor.name} on track",
     )
     tracker.policy_actor = actor

@@ -109,6 +109,19 @@ def test_descent_only_inside_the_cone() -> None:
     assert not held.descending and held.down_m_s == 0.0 and held.north_m_s > 0
 
 
+def test_the_final_approach_descends_at_its_own_rate_only_if_faster() -> None:
+    g = TrackGains(descent_m_s=0.3, final_descent_m_s=0.7, commit_below_m=1.5)
+    assert track_command(estimate(0.1), vehicle(), 1.4, g).down_m_s == pytest.approx(0.7)
+    assert track_command(estimate(0.1), vehicle(), 1.6, g).down_m_s == pytest.approx(0.3)
+    assert track_command(estimate(0.6), vehicle(), 1.4, g).down_m_s == 0.0  # outside the cone
+    lost = track_command(estimate(0.1, lost=True), vehicle(), 1.0, g)
+    assert lost.committed and lost.down_m_s == pytest.approx(0.7)
+    fast = dataclasses.replace(g, descent_m_s=1.0)
+    assert track_command(estimate(0.1), vehicle(), 1.4, fast).down_m_s == pytest.approx(1.0)
+    off = dataclasses.replace(g, final_descent_m_s=0.0)
+    assert track_command(estimate(0.1), vehicle(), 1.4, off).down_m_s == pytest.approx(0.3)
+
+
 def test_no_estimate_or_a_lost_one_is_a_stop_and_hold() -> None:
     for est in (None, estimate(1.0, 1.0, 2.0, 2.0, lost=True)):
         c = track_command(est, vehicle(vn=2.0), 5.0)
@@ -262,7 +275,8 @@ def test_it_lands_on_a_boat_at_2_m_s_within_0_3_m() -> None:
     f = fly(TrackGains(kp_per_s=1.0, kd=0.0, descent_m_s=0.3))
     assert f.on_deck, f
     assert f.touchdown_error_m is not None and f.touchdown_error_m < 0.3, f.touchdown_error_m
-    assert 30.0 < f.t_s < 35.0  # 9.2 m at 0.3 m/s is 31 s, plus the first convergence
+    # 7.7 m at 0.3 m/s and the final 1.5 m at 0.7 m/s: 27.8 s, plus the first convergence.
+    assert 28.0 < f.t_s < 33.0
     # While descending it kept up with the boat (after the first 5 s of convergence): measured
     # 0.03-0.08 m on seeds 0-7.
     assert max(abs(x) for x in f.lags_m[100:]) < 0.2

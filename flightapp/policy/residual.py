@@ -135,6 +135,14 @@ def actor_policy(actor: OnnxActor) -> Policy:
     return policy
 
 
+def recorded_gains(meta: dict[str, Any]) -> TrackGains:
+    """The gains a residual model was trained on, from its metadata (``residual.gains``). A model
+    exported before ``final_descent_m_s`` existed was trained without it (0)."""
+    gains = dict(meta["residual"]["gains"])
+    gains.setdefault("final_descent_m_s", 0.0)
+    return TrackGains(**gains)
+
+
 _NOWHERE = PoseSample(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
 
 

@@ -15,21 +15,43 @@ from typing import Any
 from flightapp.estimation.measurement import CameraGeometry
 from flightapp.policy.actor import OnnxActor
 from flightapp.policy.env_config import EnvConfig
-from flightapp.policy.residual import ResidualTracker, actor_policy, feed_tracker
+from flightapp.policy.residual import (
+    ResidualTracker,
+    actor_policy,
+    feed_tracker,
+    recorded_gains,
+)
 from flightapp.policy.residual_env import residual_gains
-from flightapp.policy.track import TrackCommand
+from flightapp.policy.track import TrackCommand, TrackGains
 from sitl_stub.boat import BoatParams
 
 
 class ResidualAgent:
     """``ResidualTracker`` as an evaluation agent (``NedController``)."""
 
-    def __init__(self, cfg: EnvConfig, actor: OnnxActor | None, scale_m_s: float = 1.0) -> None:
+    def __init__(
+        self,
+        cfg: EnvConfig,
+        actor: OnnxActor | None,
+        scale_m_s: float = 1.0,
+        gains: TrackGains | None = None,
+    ) -> None:
+        """``gains``: the tracking law under the residual; default, for a model, the gains it
+        was trained on (its metadata) at this scenario's descent rate and blind height, else
+        ``residual_gains(cfg)``."""
         camera = CameraGeometry(cfg.image_w_px, cfg.image_h_px, cfg.hfov_deg)
         policy = None if actor is None else actor_policy(actor)
         scale = scale_m_s if actor is None else actor.scaling.max_speed_m_s
+        if gains is None:
+            gains = residual_gains(cfg)
+            if actor is not None:
+                gains = dataclasses.replace(
+                    recorded_gains(actor.meta.raw),
+                    descent_m_s=gains.descent_m_s,
+                    commit_below_m=gains.commit_below_m,
+                )
         self.tracker = ResidualTracker(
-            camera, policy, scale, residual_gains(cfg), deck_down_m=-BoatParams().deck_height_m
+            camera, policy, scale, gains, deck_down_m=-BoatParams().deck_height_m
         )
         self.name = actor.name if actor is not None else f"{self.tracker.controller.name} (r=0)"
         self.last: TrackCommand | None = None
@@ -67,7 +89,8 @@ QUICK_SCENARIOS = {"paper": 0.0, "boat 2 m/s": 2.0, "boat 4 m/s": 4.0}
 def quick_residual_evaluation(
     onnx_path: Path, env: EnvConfig, tests: int, seed: int, attempts: int = 3
 ) -> dict[str, Any]:
-    """Fast mode, the residual and ``track`` (r = 0) on the same placements and seeds."""
+    """Fast mode, the residual and its starting point (``track`` with the gains it was trained
+    on, residual 0) on the same placements and seeds."""
     from flightapp.policy.evaluation import run_protocol, scenario_env, summarise
 
     actor = OnnxActor.load(onnx_path)
@@ -75,8 +98,9 @@ def quick_residual_evaluation(
     for name, speed in QUICK_SCENARIOS.items():
         base = scenario_env(env, "paper" if speed == 0 else "boat 2 m/s", "fast")
         cfg = evaluation_env(dataclasses.replace(base, boat_speed_m_s=(speed, speed)))
-        for who, agent in (("residual", ResidualAgent(cfg, actor)), ("track", None)):
-            agent = agent or ResidualAgent(cfg, None)
+        residual = ResidualAgent(cfg, actor)
+        start = ResidualAgent(cfg, None, gains=residual.tracker.controller.gains)
+        for who, agent in (("residual", residual), ("track", start)):
             s = summarise(run_protocol(agent, cfg, tests=tests, attempts=attempts, seed=seed))
             figures[f"fast {name}, {attempts} attempts, {who}"] = {
                 k: s[k] for k in ("tests", "success_pct", "first_attempt_pct", "time_median_s")

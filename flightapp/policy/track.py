@@ -46,6 +46,17 @@ vehicle hovering while the boat sails away (seen in closed loop, sea state 3: th
 became lost 4.4 s into the blind final metre, the vehicle stopped 0.1 m above a deck in a
 wave trough, the boat left).
 
+Final approach: below ``commit_below_m`` the descent is ``final_descent_m_s`` (0.7 m/s, PX4's
+``MPC_LAND_SPEED``) when that is faster. There the detector misses most frames and the estimate
+is a constant-velocity prediction; a deck turning at 0.2 m/s² (2 m/s on a 20 m circle) drifts
+from it by a·t²/2, 2.5 m over the 5 s that 1.5 m take at 0.3 m/s, 0.5 m over the 2.1 s at
+0.7 m/s. Measured 2026-12-15 (``flightapp evaluate --controller track --track-set
+final_descent_m_s=0|0.7``, 20 tests × 3, detector error model v2): fast mode, seed 77 (tuning),
+turning boat 20 / 5 % → 100 / 100 % (success / first attempt), 2 m/s 100 / 90 → 100 / 100 %,
+static 100 / 95 → 100 / 100 %; seed 1000, turning 5 / 0 → 100 / 75 %, 4 m/s 90 / 60 → 90 / 85 %,
+the other scenarios unchanged; pixels mode, seed 1000, 10 tests × 3, turning boat 0 / 0 %
+(docs/EVALUATION.md) → 100 / 90 %, 2 m/s 100 / 100 %.
+
 Pure and synchronous: a ``TargetEstimate`` and a ``PoseSample`` in, a ``TrackCommand`` out.
 :class:`TargetTracker` bundles what one flight needs (pose buffer, measurement, filter, this law)
 behind three calls with injected times: ``on_pose``, ``on_detection``, ``command``.
@@ -102,9 +113,22 @@ class TrackGains:
     commit_below_m: float = 1.5
     """Below this height a lost estimate is still flown (the safety config's
     ``final_descent_height_m``); 0 never."""
+    final_descent_m_s: float = 0.7
+    """Descent rate below ``commit_below_m`` inside the cone (the final approach, which the
+    detector sees badly or not at all), if faster than ``descent_m_s``; 0: ``descent_m_s``.
+    PX4's own touchdown speed (``MPC_LAND_SPEED`` default 0.7 m/s). Less blind time for the
+    estimate's straight-line prediction to drift off a turning deck (module docstring)."""
 
     def __post_init__(self) -> None:
-        for name in ("kp_per_s", "kd", "descent_m_s", "cone_min_m", "cone_slope", "commit_below_m"):
+        for name in (
+            "kp_per_s",
+            "kd",
+            "descent_m_s",
+            "cone_min_m",
+            "cone_slope",
+            "commit_below_m",
+            "final_descent_m_s",
+        ):
             v = getattr(self, name)
             if not (math.isfinite(v) and v >= 0):
                 raise ValueError(f"TrackGains.{name}: {v!r} must be finite and >= 0")
@@ -184,7 +208,8 @@ def track_command(
         vn, ve = vehicle.vn_m_s + k * lead_n, vehicle.ve_m_s + k * lead_e
     error = math.hypot(rel_n, rel_e)
     descending = error <= cone
-    down = g.descent_m_s if descending else 0.0
+    rate = max(g.final_descent_m_s, g.descent_m_s) if final else g.descent_m_s
+    down = rate if descending else 0.0
     return TrackCommand(vn, ve, down, error, cone, descending, saturated, True, estimate.lost)
 
 
