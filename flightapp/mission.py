@@ -34,6 +34,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from flightapp.config import AppConfig
+from flightapp.deck_check import DeckAltitude, is_centred
 from flightapp.errors import FlightappError, PreflightError
 from flightapp.estimation.pose_buffer import PoseSample
 from flightapp.flightlog import FlightLog
@@ -101,6 +102,11 @@ class Outcome(enum.StrEnum):
     ERROR = "error"
 
 
+RANGEFINDER_MAX_AGE_S = 0.5
+"""A rangefinder reading older than this is not used for the deck's altitude (as telemetry's
+``height_m``)."""
+
+
 @dataclass
 class MissionResult:
     outcome: Outcome
@@ -139,6 +145,7 @@ class Mission:
         self.result = MissionResult(Outcome.ERROR, "not run")
         self._t0 = clock.now()
         self._home_ned: tuple[float, float, float] = (0.0, 0.0, 0.0)
+        self._deck = DeckAltitude()
         """The local position where the vehicle armed: positions and heights are from here."""
         self._last_frame_seq = -1
         self._frame_fingerprint: int | None = None
@@ -324,6 +331,14 @@ class Mission:
             self.controller.reset()
             self._event("attempt", number=self._attempt)
         detection = (self._detection, self._detection_t, self._detection_seq)
+        if self.phase in (Phase.TRACK, Phase.TOUCHDOWN):
+            rf = cache.rangefinder_m
+            ok = rf is not None and rf.age_s(now) <= RANGEFINDER_MAX_AGE_S
+            det_now = inputs.detection
+            centred = det_now is not None and is_centred(
+                det_now.dx_px, det_now.dy_px, det_now.image_w_px
+            )
+            self._deck.observe(-snap.position_ned_m[2], rf.value if rf and ok else None, centred)
         self._ticks.build(now, self._loop_t, self.phase.value, snap, detection, proposal, decision)
         if self.operator is not None:
             tracker = self.controller if isinstance(self.controller, TargetTracker) else None
@@ -394,6 +409,10 @@ class Mission:
             )
         return self._search.velocity_ne((snap.position_ned_m[0], snap.position_ned_m[1]))
 
+    def _off_deck(self) -> str | None:
+        snap = snapshot_of(self.vehicle.cache, self.clock.now(), self._home_ned)
+        return self._deck.off_deck_reason(-snap.position_ned_m[2])
+
     async def _apply(self, d: SafetyDecision, now: float) -> bool:
         """Carry out the supervisor's decision; True when the mission is over."""
         a = d.action
@@ -420,7 +439,11 @@ class Mission:
             if landed_here and conflicts:  # a landing we cannot vouch for is not claimed
                 landed_here = False
                 reason = f"{d.reason}, but {conflicts} telemetry conflicts this flight"
+            off_deck = self._off_deck() if landed_here else None
             self._enter(Phase.DISARMED, d.reason)
+            if off_deck is not None:  # landed, but not where the deck was (deck_check.py)
+                self._finish(Outcome.ERROR, f"{d.reason}, but {off_deck}")
+                return True
             self._finish(Outcome.LANDED if landed_here else Outcome.ABORTED, reason)
             return True
         if a != h.action:  # a first handover, or an escalation (HOLD → RETURN → LAND)
