@@ -177,7 +177,7 @@ def test_fault_endpoint_validates_and_forwards(service: tuple[CameraService, Tic
     with urllib.request.urlopen(urllib.request.Request(base + "/fault", data=body), timeout=5):
         pass
     assert got and got[0].kind == FaultKind.WIND_GUST
-    for bad in ({"at_s": 0, "kind": "meteor"}, {"at_s": 0, "kind": "pilot_mode", "mode": "SPORT"}):
+    for bad in ({"at_s": 0, "kind": "meteor"}, {"at_s": 0, "kind": "pilot_mode", "mode": "WARP"}):
         body = json.dumps(bad).encode()
         with pytest.raises(urllib.error.HTTPError) as e:
             urllib.request.urlopen(urllib.request.Request(base + "/fault", data=body), timeout=5)
