@@ -230,3 +230,26 @@ def test_a_residual_training_config_needs_the_v3_layout() -> None:
         TrainConfig(residual=True)
     with pytest.raises(ValueError, match="set residual: true"):
         TrainConfig(env=residual_config())
+
+
+def test_residual_demonstrations_are_track_with_noise_and_cloning_starts_at_zero() -> None:
+    torch = pytest.importorskip("torch")
+    from flightapp.policy import train_demos
+    from flightapp.policy.train import make_model
+    from flightapp.policy.train_config import TrainConfig
+
+    cfg = TrainConfig(
+        algo="td3", residual=True, env=residual_config(), hidden=(16, 16), demo_steps=200
+    )
+    env = ResidualLandingEnv(cfg.env)
+    env.reset(seed=0)
+    model = make_model(cfg, env)
+    obs, clean = train_demos.collect(model, env, cfg)
+    assert len(obs) >= 200 and model.replay_buffer.size() == len(obs)
+    assert not clean.any(), "the demonstrator is track: residual 0"
+    stored = model.replay_buffer.actions[: len(obs)].reshape(-1, 2)
+    assert np.abs(stored).max() > 0.01, "the applied (noisy) actions are what is stored"
+    train_demos.clone(model, obs, clean, steps=300, seed=0)
+    with torch.no_grad():
+        out = model.actor(torch.from_numpy(obs[:50]))
+    assert float(out.abs().max()) < 0.05

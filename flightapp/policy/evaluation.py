@@ -31,6 +31,7 @@ from flightapp.policy.evaluation_report import summarise  # also imported from h
 from flightapp.policy.interface import Controller
 from flightapp.policy.observation import ActionScaling
 from flightapp.policy.progress import ProgressBar
+from flightapp.policy.residual import feed_tracker
 from flightapp.policy.track import TargetTracker, TrackCommand, TrackGains
 from sitl_stub.boat import BoatParams
 
@@ -163,14 +164,8 @@ class TrackAgent:
         self.last = None
 
     def act_ned(self, info: dict[str, Any]) -> tuple[float, float, float]:
-        tr = self.tracker
-        for pose in info["poses"]:
-            tr.on_pose(pose)
-        tr.on_pose(info["pose"])  # the same instant as the last substep's: ignored then
-        for t_s, detection in info["detections"]:
-            if detection is not None:
-                tr.on_detection(detection, t_s)
-        self.last = tr.command(info["t_s"])
+        feed_tracker(self.tracker, info)
+        self.last = self.tracker.command(info["t_s"])
         return self.last.ned
 
 

@@ -23,17 +23,16 @@ import torch
 from stable_baselines3.common.noise import OrnsteinUhlenbeckActionNoise
 
 from flightapp.policy.baseline import PGains
-from flightapp.policy.env import LandingEnv
 from flightapp.policy.evaluation import make_baseline
 from flightapp.policy.train_config import TrainConfig
 
 
-def collect(model: Any, env: LandingEnv, cfg: TrainConfig) -> tuple[np.ndarray, np.ndarray]:
-    """Fly ``cfg.demo_steps`` steps with the noisy P-controller into ``model.replay_buffer``;
-    returns the observations and the demonstrator's clean actions (for cloning)."""
-    if cfg.residual:  # the demonstrator is track itself: residual action 0
-        return _collect_residual(model, env, cfg)
-    ctrl = make_baseline(cfg.env, PGains(cfg.demo_kp_per_s))
+def collect(model: Any, env: Any, cfg: TrainConfig) -> tuple[np.ndarray, np.ndarray]:
+    """Fly ``cfg.demo_steps`` steps with the noisy P-controller (for a residual: track, action
+    0) into ``model.replay_buffer``; returns the observations and the demonstrator's clean
+    actions (for cloning)."""
+    # A residual's demonstrator is track itself (residual action 0), inside the environment.
+    ctrl = None if cfg.residual else make_baseline(cfg.env, PGains(cfg.demo_kp_per_s))
     noise = OrnsteinUhlenbeckActionNoise(
         np.zeros(2), cfg.demo_noise_sigma * np.ones(2), theta=cfg.ou_theta, dt=cfg.ou_dt
     )
@@ -42,14 +41,19 @@ def collect(model: Any, env: LandingEnv, cfg: TrainConfig) -> tuple[np.ndarray, 
     episodes, landed = 0, 0
     while len(observations) < cfg.demo_steps:
         obs, info = env.reset()
-        ctrl.reset()
+        if ctrl is not None:
+            ctrl.reset()
         noise.reset()
         done = False
         while not done:
-            clean = env.action_for(ctrl.act(info["detection"], info["height_m"]))
+            if ctrl is None:
+                clean = np.zeros(2, np.float32)
+            else:
+                clean = env.action_for(ctrl.act(info["detection"], info["height_m"]))
             action = np.clip(clean + noise(), -1.0, 1.0).astype(np.float32)
             next_obs, reward, terminated, truncated, info = env.step(action)
-            applied = env.builder.last_action  # the env may have held the previous command
+            # The P-controller's env may have held the previous command; a residual's is applied.
+            applied = action if ctrl is None else env.builder.last_action
             model.replay_buffer.add(
                 obs[None], next_obs[None], applied[None], np.array([reward]),
                 np.array([terminated]), [{}],
@@ -62,34 +66,6 @@ def collect(model: Any, env: LandingEnv, cfg: TrainConfig) -> tuple[np.ndarray, 
     print(f"[train] demonstrations: {len(observations)} steps, {episodes} episodes, "
           f"{landed} landed", flush=True)  # fmt: skip
     return np.array(observations, np.float32), np.array(targets, np.float32)
-
-
-def _collect_residual(model: Any, env: Any, cfg: TrainConfig) -> tuple[np.ndarray, np.ndarray]:
-    """``collect`` for a residual actor: ``track`` (action 0) plus OU noise; clean action 0."""
-    noise = OrnsteinUhlenbeckActionNoise(
-        np.zeros(2), cfg.demo_noise_sigma * np.ones(2), theta=cfg.ou_theta, dt=cfg.ou_dt
-    )
-    observations: list[np.ndarray] = []
-    episodes, landed = 0, 0
-    while len(observations) < cfg.demo_steps:
-        obs, info = env.reset()
-        noise.reset()
-        done = False
-        while not done:
-            action = np.clip(noise(), -1.0, 1.0).astype(np.float32)
-            next_obs, reward, terminated, truncated, info = env.step(action)
-            model.replay_buffer.add(
-                obs[None], next_obs[None], action[None], np.array([reward]),
-                np.array([terminated]), [{}],
-            )  # fmt: skip
-            observations.append(obs)
-            obs, done = next_obs, terminated or truncated
-        episodes += 1
-        landed += int(bool(info["is_success"]))
-    print(f"[train] demonstrations (track + noise): {len(observations)} steps, {episodes} "
-          f"episodes, {landed} landed", flush=True)  # fmt: skip
-    obs_arr = np.array(observations, np.float32)
-    return obs_arr, np.zeros((len(obs_arr), 2), np.float32)
 
 
 def clone(model: Any, obs: np.ndarray, actions: np.ndarray, steps: int, seed: int) -> float:
