@@ -256,6 +256,10 @@ class ObservationBuilder:
         self.last_action = np.clip(np.asarray(action, np.float32).reshape(2), -1.0, 1.0)
 
 
+_V3_BOUNDS = LAYOUTS["v3"].bounds(1, 1)
+"""v3's bounds do not depend on the image size (no pixel field): built once, not every tick."""
+
+
 def level_body(north: float, east: float, yaw_deg: float) -> tuple[float, float]:
     """A horizontal NED vector in the level body frame: (forward, right)."""
     y = math.radians(yaw_deg)
@@ -279,7 +283,7 @@ def estimate_observation(
     """The v3 observation (module docstring): the estimate predicted to the vehicle's time, in
     the level body frame, normalised and clipped. The one builder of v3, in training and flight."""
     layout = LAYOUTS["v3"]
-    lo, hi = layout.bounds(1, 1)
+    lo, hi = _V3_BOUNDS
     values = dict.fromkeys(layout.fields, 0.0)
     last = np.clip(np.asarray(last_action, np.float64).reshape(2), -1.0, 1.0)
     values["last_forward"], values["last_right"] = float(last[0]), float(last[1])
