@@ -111,7 +111,7 @@ TRIGGER_TIMEOUT_S = 150.0
 """From the app's start to the trigger tick; after it the fault is not injected (recorded)."""
 SETTLE_TIMEOUT_S = 240.0
 """From the trigger to the app's exit and the vehicle's disarm; a process still running then is
-hung. The app itself watches a handed-over vehicle for up to 300 s (``mission.ABORT_WAIT_S``),
+hung. The app itself watches a handed-over vehicle for up to 300 s (``mission_loop.ABORT_WAIT_S``),
 but every landing here is from at most 6 m and 4 m from home: under a minute."""
 APP_AFTER_DISARM_S = 30.0
 """The app must exit this soon after the vehicle is disarmed, or it is hung."""

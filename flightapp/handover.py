@@ -8,20 +8,25 @@ error. The supervisor decides; this carries it out and remembers what was handed
   (seen against the stub: RTL → HOLD, then the app exited).
 - The shutdown's safe state runs shielded, under a timeout, and waits until the mode shows in
   telemetry: the process must not end (taking MAVSDK with it) while the command is on its way.
+- While the app still commands, a stalled control loop is replaced by a stop on a timer of its
+  own (``setpoint_watchdog``): MAVSDK resends the last setpoint forever.
 """
 
 from __future__ import annotations
 
 import asyncio
 import contextlib
+import logging
 import math
-from collections.abc import Callable
+from collections.abc import AsyncIterator, Callable
 
 from flightapp.errors import FlightappError, WaitTimeout
-from flightapp.mission_io import VehicleLike
+from flightapp.mission_io import Clock, VehicleLike
 from flightapp.mission_preflight import EventLog, disarmed
 from flightapp.safety.supervisor import HANDOVER_MODES, Supervisor
 from flightapp.safety.types import SafetyAction, SafetyDecision, VelocitySetpoint
+
+log = logging.getLogger("flightapp.mission")
 
 SAFE_STATE_TIMEOUT_S = 10.0
 """Ctrl-C/SIGTERM: how long the shielded hand-over to the autopilot may take."""
@@ -115,3 +120,27 @@ class Handover:
             action=d.action.value,
             mode=mode.value if mode else None,
         )
+
+    @contextlib.asynccontextmanager
+    async def setpoint_watchdog(self, clock: Clock) -> AsyncIterator[None]:
+        """The supervisor's stall check, polled on its own timer while the block runs: a stalled
+        loop's last setpoint (resent by MAVSDK) is replaced by a stop at once. Quiet after a
+        handover: the autopilot has the vehicle."""
+        period = self.supervisor.config.setpoint_timeout_s / 3
+
+        async def watch() -> None:
+            while True:
+                await clock.sleep(period)
+                d = self.supervisor.setpoint_watchdog()
+                if d is not None and d.setpoint is not None and self.action is None:
+                    log.warning("control loop stalled: %s", d.reason)
+                    self.event("watchdog", reason=d.reason)
+                    await self.vehicle.send_velocity(d.setpoint)
+
+        task = asyncio.create_task(watch(), name="setpoint-watchdog")
+        try:
+            yield
+        finally:
+            task.cancel()
+            with contextlib.suppress(asyncio.CancelledError):
+                await task

@@ -539,7 +539,7 @@ def test_link_loss_mid_descent_ends_safe(tmp_path: Path, stub_factory: StubFacto
     Hold, as the preflight demands) acts first. The app notices the loss (HOLD), its commands
     time out, and its shutdown RETURN too; 7 s puts the link's return inside the app's old HOLD
     fallback, which used to override the autopilot's RTL with a hover before exiting (fixed in
-    mission.py).
+    handover.py).
     The vehicle must never be taken back to OFFBOARD, nor weakened once it returns."""
     stub = stub_factory(
         camera=True,

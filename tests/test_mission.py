@@ -148,7 +148,7 @@ def test_a_return_that_cannot_be_delivered_does_not_fall_back_to_hold(
         supervisor = Supervisor(safety, clock.now)
         camera: Any = None  # not used by a handover
         mission = Mission(cfg, vehicle, camera, detector, controller, supervisor, flog, clock)
-        asyncio.run(mission._handover.give(SafetyAction.RETURN, "test", clock.now()))
+        asyncio.run(mission.handover.give(SafetyAction.RETURN, "test", clock.now()))
     assert vehicle.calls == calls
 
 

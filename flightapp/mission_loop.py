@@ -1,0 +1,218 @@
+"""The mission's control loop (``Mission`` runs it once the vehicle is in offboard): every tick
+the camera's newest frame, the proposal, the supervisor's decision carried out, the record.
+
+The supervisor's decision is applied every tick and cannot be bypassed; after a handover to the
+autopilot the loop keeps consulting it (HOLD → RETURN → LAND) until the vehicle is disarmed.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import logging
+from collections.abc import Awaitable, Callable
+from typing import TYPE_CHECKING, Any
+
+from flightapp.deck_check import DeckAltitude, is_centred
+from flightapp.errors import FlightappError
+from flightapp.frame_intake import FrameIntake
+from flightapp.mission_io import TickInputs, snapshot_of
+from flightapp.mission_preflight import disarmed, leave_offboard_after_landing
+from flightapp.mission_types import SAFETY_PHASE, Outcome, Phase
+from flightapp.safety.supervisor import HANDOVER_MODES
+from flightapp.safety.types import SafetyAction, SafetyDecision, VelocitySetpoint
+from flightapp.steering import Steering
+from flightapp.ticklog import TickLog
+
+if TYPE_CHECKING:
+    from flightapp.mission import Mission
+
+log = logging.getLogger("flightapp.mission")
+
+ABORT_WAIT_S = 300.0
+"""After an abort, how long to watch the autopilot's return/land before giving up watching."""
+RANGEFINDER_MAX_AGE_S = 0.5
+"""A rangefinder reading older than this is not used for the deck's altitude (as telemetry's
+``height_m``)."""
+
+Offload = Callable[..., Awaitable[Any]]
+
+
+class ControlLoop:
+    def __init__(self, mission: Mission, offload: Offload) -> None:
+        m = self.m = mission
+        self.cfg, self.vehicle, self.supervisor, self.clock = (
+            m.cfg,
+            m.vehicle,
+            m.supervisor,
+            m.clock,
+        )
+        self.safety, self.controller, self.detector = m.safety, m.controller, m.detector
+        self.operator, self.video, self.precland = m.operator, m.video, m.precland
+        self._handover = m.handover
+        self.intake = FrameIntake(m.camera, m.detector, offload, m.event)
+        self.steering = Steering(m.cfg, m.safety, m.controller)
+        self._deck = DeckAltitude()
+        self._ticks = TickLog(m.flog, m.t0)
+        self._expected_mode = "OFFBOARD"
+        self._attempt = 0
+        """The supervisor's attempt the controller's history belongs to."""
+        self._loop_t = float("nan")
+        """When this control-loop iteration began (tick intervals: the control rate)."""
+
+    async def run(self) -> None:
+        """Tick until the supervisor says the flight is over (DISARM, RELEASE) or, after a
+        handover to the autopilot, until the vehicle is disarmed. After a handover the
+        supervisor is still consulted every tick: it may escalate HOLD → RETURN → LAND."""
+        period = 1.0 / self.cfg.mission.control_rate_hz
+        self.supervisor.start_flight_timer(self.cfg.mission.flight_timeout_s)
+        next_t = self.clock.now()
+        while True:
+            now = self._loop_t = self.clock.now()
+            try:
+                decision = await self._tick(now)
+            except (FlightappError, asyncio.CancelledError):
+                raise
+            except Exception as e:  # a broken part is an input to the supervisor
+                log.exception("fault in a control tick")
+                decision = self.supervisor.on_fault(f"{type(e).__name__}: {e}")
+                self.m.event("fault", error=f"{type(e).__name__}: {e}")
+            try:
+                done = await self._apply(decision, now)
+            finally:
+                self._ticks.write()  # after the send, so the record has the time it went out
+            if done:
+                return
+            h = self._handover
+            if h.action is not None and disarmed(self.vehicle.cache):
+                self.m.finish(Outcome.ABORTED, h.reason)
+                return
+            if now - h.since_t > ABORT_WAIT_S:
+                self.m.finish(
+                    Outcome.ERROR, f"{h.reason}; the vehicle did not land within {ABORT_WAIT_S:g} s"
+                )
+                return
+            next_t += period
+            await self.clock.sleep(max(0.0, next_t - self.clock.now()))
+
+    async def _tick(self, now: float) -> SafetyDecision:
+        intake = self.intake
+        await intake.update()
+        # The detector took time and telemetry kept arriving: stamp the snapshot after it, or
+        # fresh telemetry would look as if it came from the future.
+        now = self.clock.now()
+        cache = self.vehicle.cache
+        snap = snapshot_of(cache, now, self.m.home_ned)
+        det_age = intake.detection_age(now)
+        fresh = det_age is not None and det_age <= self.safety.max_frame_age_s
+        if fresh and self.m.phase == Phase.ACQUIRE:
+            self.m.enter(Phase.TRACK, "boat in view")
+        inputs = TickInputs(intake.detection if fresh else None, snap, self.cfg, self.safety)
+        proposal = None
+        steering = self.steering
+        if self._handover.action is None:
+            searching = self.m.phase == Phase.ACQUIRE
+            proposal = steering.propose(inputs, intake, cache, now, searching)
+            if self.precland is not None and steering.tracker and steering.tracking:
+                await self.precland.stream(steering.tracker, snap.height_m, now)
+        decision = self.supervisor.decide(
+            snap,
+            proposal,
+            det_age,
+            intake.frame_age(now),
+            self._expected_mode,
+            SAFETY_PHASE[self.m.phase],
+            inputs.detection,
+        )
+        if snap.landed and self.m.phase == Phase.TRACK:
+            self.m.enter(Phase.TOUCHDOWN, "the autopilot reports landed")
+        if self.supervisor.attempt != self._attempt:  # a new landing attempt: fresh history
+            self._attempt = self.supervisor.attempt
+            self.controller.reset()
+            self.m.event("attempt", number=self._attempt)
+        self._record(now, inputs, proposal, decision)
+        return decision
+
+    def _record(
+        self,
+        now: float,
+        inputs: TickInputs,
+        proposal: VelocitySetpoint | None,
+        decision: SafetyDecision,
+    ) -> None:
+        """What the tick saw and did: the deck's altitude, the tick log, the operator, video."""
+        snap, det_now, intake = inputs.snapshot, inputs.detection, self.intake
+        if self.m.phase in (Phase.TRACK, Phase.TOUCHDOWN):
+            rf = self.vehicle.cache.rangefinder_m
+            ok = rf is not None and rf.age_s(now) <= RANGEFINDER_MAX_AGE_S
+            centred = det_now is not None and is_centred(
+                det_now.dx_px, det_now.dy_px, det_now.image_w_px
+            )
+            self._deck.observe(-snap.position_ned_m[2], rf.value if rf and ok else None, centred)
+        tracker = self.steering.tracker
+        estimate = None if tracker is None else tracker.estimate(now)
+        detection = (intake.detection, intake.detection_t, intake.detection_seq)
+        self._ticks.build(
+            now, self._loop_t, self.m.phase.value, snap, detection, proposal, decision, estimate
+        )
+        if self.operator is not None:
+            self.operator.tick(now, self.m.phase.value, snap, det_now, decision, tracker)
+        if self.video is not None:
+            v = (intake.seen_frame, self.detector, self.m.phase.value, snap, det_now)
+            self.video.observe(now, *v, decision, self.controller)
+
+    def _off_deck(self) -> str | None:
+        snap = snapshot_of(self.vehicle.cache, self.clock.now(), self.m.home_ned)
+        return self._deck.off_deck_reason(-snap.position_ned_m[2])
+
+    async def _apply(self, d: SafetyDecision, now: float) -> bool:
+        """Carry out the supervisor's decision; True when the mission is over."""
+        a = d.action
+        if a.commands_offboard:
+            assert d.setpoint is not None
+            if self.precland is not None:
+                track = self.m.phase == Phase.TRACK
+                tracking = self.steering.tracking
+                skip, mode = await self.precland.before_send(d, tracking, track, now)
+                self._expected_mode = mode or self._expected_mode
+                if skip:
+                    return False
+            await self._send(d.setpoint, now)
+            return False
+        h = self._handover
+        if a == SafetyAction.RELEASE:
+            if h.action is None:  # anything MAVSDK still resends is then a stop
+                await self._send(VelocitySetpoint.zero(), now)
+            self.m.enter(Phase.ABORTED, d.reason)
+            self.m.finish(Outcome.ABORTED, d.reason)
+            return True
+        if a == SafetyAction.DISARM:
+            if not disarmed(self.vehicle.cache):
+                await self.vehicle.disarm()
+            await leave_offboard_after_landing(
+                self.vehicle, self.m.event, self.cfg.vehicle.autopilot.value
+            )
+            landed_here = h.action is None
+            reason = d.reason if landed_here else h.reason
+            conflicts = self.vehicle.cache.conflict_total
+            if landed_here and conflicts:  # a landing we cannot vouch for is not claimed
+                landed_here = False
+                reason = f"{d.reason}, but {conflicts} telemetry conflicts this flight"
+            off_deck = self._off_deck() if landed_here else None
+            self.m.enter(Phase.DISARMED, d.reason)
+            if off_deck is not None:  # landed, but not where the deck was (deck_check.py)
+                self.m.finish(Outcome.ERROR, f"{d.reason}, but {off_deck}")
+                return True
+            self.m.finish(Outcome.LANDED if landed_here else Outcome.ABORTED, reason)
+            return True
+        if a != h.action:  # a first handover, or an escalation (HOLD → RETURN → LAND)
+            if h.action is None:
+                self.m.enter(Phase.ABORTED, d.reason)
+            self._expected_mode = HANDOVER_MODES[a]
+            if self.precland is not None:
+                self.precland.handed_over()
+            await h.give(a, d.reason, now)
+        return False
+
+    async def _send(self, sp: VelocitySetpoint, now: float) -> None:
+        await self.vehicle.send_velocity(sp)
+        self._ticks.sent_t = self.clock.now()
