@@ -327,8 +327,18 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="6 m, 0.5 m/s, the boat close")
     ap.add_argument("--keep", type=Path, help="keep the flight's files in this directory")
+    ap.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="an app config override (flightapp land --set), e.g. controller.kind=track",
+    )
     args = ap.parse_args()
-    app_sets = {"log.plots": "false", **(QUICK_APP if args.quick else {})}
+    overrides = dict(item.split("=", 1) for item in args.set if "=" in item)
+    if len(overrides) != len(args.set):
+        ap.error("--set takes KEY=VALUE")
+    app_sets = {"log.plots": "false", **(QUICK_APP if args.quick else {}), **overrides}
     # The vehicle as `flightapp check --fix` leaves it (PX4's default 0 is refused).
     stub_sets = {"params.COM_OBL_RC_ACT": "5", **(QUICK_STUB if args.quick else {})}
     tmp = tempfile.TemporaryDirectory(prefix="bench_flight_")
@@ -339,7 +349,7 @@ def main() -> int:
         f"# bench_flight {time.strftime('%Y-%m-%d %H:%M:%S %Z')} on {platform.node()}: "
         f"{os.cpu_count()} cores, {platform.processor() or platform.machine()}, "
         f"Python {platform.python_version()}, mavsdk {metadata.version('mavsdk')}; "
-        f"load average {load0[0]:.2f}"
+        f"load average {load0[0]:.2f}; app --set {json.dumps(app_sets)}"
     )
     stub, port, camera = start_stub(work, stub_sets)
     app: subprocess.Popen[bytes] | None = None

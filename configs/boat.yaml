@@ -47,6 +47,7 @@ mission:
   search_speed_m_s: 1.0           # expanding-square search when the boat is not in view
   search_leg_m: 4.0               # its first leg (<= the camera footprint's width)
   control_rate_hz: 20.0           # >= 20
+  tick_on_frame: true             # track / landing_target: tick on each new frame (p, actor: timer)
   flight_timeout_s: 600.0         # the whole landing; then return to launch
 
 detector: {}                      # detector parameter overrides, checked at start-up: names,

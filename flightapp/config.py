@@ -242,6 +242,11 @@ class MissionConfig(_Section):
         float, Field(strict=True, ge=CONTROL_RATE_HZ, le=100.0, allow_inf_nan=False)
     ] = CONTROL_RATE_HZ
     """At least 20 Hz: PX4 needs > 2 Hz; the design asks for 20."""
+    tick_on_frame: Annotated[bool, Field(strict=True)] = True
+    """``track`` and ``landing_target``: a control tick as soon as a new frame arrives (at most
+    twice ``control_rate_hz``, never less often than it), instead of waiting for the next timer
+    tick. The pixel controllers (``p``, ``actor``, a residual model) keep the fixed rate they
+    were trained at, whatever this says."""
     flight_timeout_s: Pos = 600.0
     """The whole landing must finish within this; then the vehicle returns."""
 

@@ -37,6 +37,11 @@ class FrameIntake:
         self._fingerprint: int | None = None
         self._frozen_logged = False
 
+    @property
+    def last_seq(self) -> int:
+        """The newest frame looked at (-1: none yet)."""
+        return self._last_seq
+
     def detection_age(self, now: float) -> float | None:
         return None if self.detection_t is None else now - self.detection_t
 

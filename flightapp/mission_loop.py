@@ -13,7 +13,7 @@ from collections.abc import Awaitable, Callable
 from typing import TYPE_CHECKING, Any
 
 from flightapp.deck_check import DeckAltitude, is_centred
-from flightapp.errors import FlightappError
+from flightapp.errors import CameraError, FlightappError
 from flightapp.frame_intake import FrameIntake
 from flightapp.mission_io import TickInputs, snapshot_of
 from flightapp.mission_preflight import disarmed, leave_offboard_after_landing
@@ -22,6 +22,7 @@ from flightapp.safety.supervisor import HANDOVER_MODES
 from flightapp.safety.types import SafetyAction, SafetyDecision, VelocitySetpoint
 from flightapp.steering import Steering
 from flightapp.ticklog import TickLog
+from flightapp.vision.sources import FrameSource
 
 if TYPE_CHECKING:
     from flightapp.mission import Mission
@@ -58,6 +59,11 @@ class ControlLoop:
         """The supervisor's attempt the controller's history belongs to."""
         self._loop_t = float("nan")
         """When this control-loop iteration began (tick intervals: the control rate)."""
+        self._waiter: FrameSource | None = None
+        """The camera, when ticks follow its frames (``mission.tick_on_frame``)."""
+        steps_on_time = getattr(m.controller, "steps_on_time", False)
+        if m.cfg.mission.tick_on_frame and steps_on_time and isinstance(m.camera, FrameSource):
+            self._waiter = m.camera
 
     async def run(self) -> None:
         """Tick until the supervisor says the flight is over (DISARM, RELEASE) or, after a
@@ -91,8 +97,26 @@ class ControlLoop:
                     Outcome.ERROR, f"{h.reason}; the vehicle did not land within {ABORT_WAIT_S:g} s"
                 )
                 return
+            if self._waiter is not None:
+                await self._until_a_frame(now, period)
+                continue
             next_t += period
             await self.clock.sleep(max(0.0, next_t - self.clock.now()))
+
+    async def _until_a_frame(self, tick_t: float, period: float) -> None:
+        """Frame-driven ticks (``mission.tick_on_frame``): the next tick begins when a frame
+        newer than the last one looked at arrives, but not before half a period has passed
+        since this tick began and not after a whole period (the timer's rate is the floor)."""
+        assert self._waiter is not None
+        earliest, deadline = tick_t + period / 2, tick_t + period
+        await self.clock.sleep(max(0.0, earliest - self.clock.now()))
+        remaining = deadline - self.clock.now()
+        if remaining <= 0:
+            return
+        try:
+            await self._waiter.wait_newer(self.intake.last_seq, remaining)
+        except CameraError:  # no new frame in time (or the camera ended): the timer's tick
+            await self.clock.sleep(max(0.0, deadline - self.clock.now()))
 
     async def _tick(self, now: float) -> SafetyDecision:
         intake = self.intake

@@ -61,7 +61,7 @@ class VirtualClock:
     """Time that moves only when every task is asleep on it: sleeping steps the world."""
 
     def __init__(self, step: Callable[[float], None], t0_s: float = 0.0) -> None:
-        self._t = t0_s
+        self._t = self._world_t = t0_s
         self._step = step
         self._sleepers: list[tuple[float, int, asyncio.Future[None]]] = []
         self._ids = itertools.count()
@@ -81,9 +81,13 @@ class VirtualClock:
         while self._sleepers:
             await asyncio.sleep(0.0005)  # let tasks and worker threads reach their next sleep
             wake, _, fut = heapq.heappop(self._sleepers)
-            while self._t + SIM_DT_S <= wake + 1e-9:
+            # The world steps on its own grid: a sleep that ends between two steps moves the
+            # clock but not the world, and the next sleep steps from where the world is (the
+            # world is never more than one step behind the clock, however short the sleeps).
+            while self._world_t + SIM_DT_S <= wake + 1e-9:
+                self._world_t += SIM_DT_S
+                self._t = max(self._t, self._world_t)  # the step's state is of this instant
                 self._step(SIM_DT_S)
-                self._t += SIM_DT_S
             self._t = max(self._t, wake)
             if not fut.done():
                 fut.set_result(None)
@@ -124,7 +128,10 @@ class InProcessVehicle(PrecisionLandingMixin):
             self.camera.on_tick(self.world)
 
     def _fill_cache(self) -> None:
-        ap, w, c, t = self.autopilot, self.world, self.cache, self.clock.now()
+        # Stamped with the world's time, as the camera's frames are: the instant this state is
+        # of (the clock may be up to a step ahead after a sleep that ended between steps).
+        ap, w, c = self.autopilot, self.world, self.cache
+        t = w.t_s
         v = w.vehicle
         home = ap.home_ned_m
         pos = v.pos_m - home

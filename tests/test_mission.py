@@ -50,7 +50,11 @@ def fly(
     vehicle: InProcessVehicle | None = None,
     controller: Any = None,
     fix_params: bool = False,
+    fps: float = 15.0,
+    camera_wrap: Callable[[InProcessCamera, InProcessVehicle], Any] | None = None,
 ) -> tuple[MissionResult, World, InProcessVehicle, Path]:
+    """An in-process landing on the vehicle's virtual clock; ``camera_wrap`` gives the mission
+    another view of the camera (the camera itself still goes to ``during``)."""
     if vehicle is None:
         world = build_world(
             load_scenario(None, {"boat.north_m": 3.0, "boat.east_m": 2.0, **(scenario or {})})
@@ -59,7 +63,7 @@ def fly(
         table.apply_overrides(SAFE_PARAMS if params is None else params)
         vehicle = InProcessVehicle(world, table)
     world = vehicle.world
-    camera = InProcessCamera(vehicle, fps=15.0)
+    camera = InProcessCamera(vehicle, fps=fps)
     cfg: AppConfig = load_config(
         None,
         {
@@ -77,7 +81,7 @@ def fly(
     mission = Mission(
         cfg,
         vehicle,
-        camera,
+        camera if camera_wrap is None else camera_wrap(camera, vehicle),
         detector,
         controller or built,
         supervisor,

@@ -59,6 +59,9 @@ class Observed:
 class ResidualTracker(TargetTracker):
     """A ``TargetTracker`` whose command is ``track``'s plus the policy's residual."""
 
+    steps_on_time = False
+    """The policy was trained at a fixed control period: ticked on the timer only."""
+
     def __init__(
         self,
         camera: CameraGeometry,

@@ -244,6 +244,10 @@ class TargetTracker:
     z = 0), else the detection is skipped and the cone is the minimum.
     """
 
+    steps_on_time = True
+    """Its command depends on the time stamps, not on how often it is asked: the mission may
+    tick it on each new frame (``mission.tick_on_frame``)."""
+
     def __init__(
         self,
         camera: CameraGeometry,
