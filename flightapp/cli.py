@@ -11,8 +11,10 @@ import argparse
 import asyncio
 import importlib.util
 import logging
+import os
+import signal
 import sys
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 
 from flightapp import __version__
@@ -37,6 +39,25 @@ def _sim(rest: Sequence[str]) -> int:
     return stub_main(list(rest))
 
 
+def hold_late_signals(code: int, exit_now: Callable[[int], object] = os._exit) -> None:
+    """After the flight: the event loop is closed and with it the app's signal handlers (asyncio
+    restores the default action, which kills). A SIGTERM/SIGINT now (``timeout`` and systemd send
+    a second one) must not turn the flight's exit code into -15 (fault campaign: 1 of 12 double
+    SIGTERMs, after the safe state and the summary): the first is noted, a second exits at once
+    with the flight's code, for a teardown that hangs."""
+    late = 0
+
+    def on_late(signum: int, _frame: object) -> None:
+        nonlocal late
+        late += 1
+        print(f"flightapp: signal {signum} after the flight: exiting ({code})", file=sys.stderr)
+        if late > 1:
+            exit_now(code)
+
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, on_late)
+
+
 def _land(args: argparse.Namespace, *, check_only: bool) -> int:
     """Load and check the whole config first (before the heavy imports and before anything is
     opened); ``fly`` then creates the flight log before it connects to the vehicle."""
@@ -48,6 +69,7 @@ def _land(args: argparse.Namespace, *, check_only: bool) -> int:
 
         fix = bool(getattr(args, "fix", False))
         code, result = asyncio.run(fly(cfg, check_only=check_only, fix_params=fix))
+        hold_late_signals(code)
     except ConfigError as e:
         print(f"flightapp: {e}", file=sys.stderr)
         return EXIT_CONFIG

@@ -62,3 +62,31 @@ def test_land_with_a_bad_config_exits_2_naming_the_key(
     bad.write_text("mission:\n  control_rate_hz: 5\n")
     assert main(["land", "--config", str(bad)]) == 2
     assert "mission.control_rate_hz" in capsys.readouterr().err
+
+
+def test_a_signal_after_the_flight_does_not_replace_its_exit_code() -> None:
+    """After ``asyncio.run`` the loop's signal handlers are gone; a late SIGTERM is noted and
+    a second one exits at once with the flight's own code, never -15 (flightapp/cli.py)."""
+    script = (
+        "import os, signal, sys, time\n"
+        "from flightapp.cli import hold_late_signals\n"
+        "hold_late_signals(3)\n"
+        "os.kill(os.getpid(), signal.SIGTERM)\n"
+        "time.sleep(0.2)\n"
+        "print('alive after the first', flush=True)\n"
+        "os.kill(os.getpid(), signal.SIGTERM)\n"
+        "time.sleep(5)\n"
+        "print('not reached', flush=True)\n"
+    )
+    proc = subprocess.Popen(
+        [sys.executable, "-c", script], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
+    )
+    try:
+        out, err = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert proc.returncode == 3, (proc.returncode, err)
+    assert out.splitlines() == ["alive after the first"]
+    assert err.count("after the flight: exiting (3)") == 2
