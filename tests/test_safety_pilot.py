@@ -99,6 +99,6 @@ def test_the_mode_of_our_own_handover_is_ours_even_if_the_mission_still_expects_
     h.vehicle(telemetry_age_s=3.0)
     assert h.tick().action == A.HOLD
     h.vehicle(telemetry_age_s=0.05, flight_mode="HOLD")  # the autopilot did what we asked
-    assert h.run(5.0).action == A.HOLD
+    assert h.run(1.5).action == A.HOLD  # (after give_up_hold_s of link the HOLD escalates)
     h.vehicle(flight_mode="POSCTL")  # and then the pilot takes it
     assert h.tick().action == A.RELEASE

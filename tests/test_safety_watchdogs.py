@@ -43,8 +43,37 @@ def test_a_lost_link_asks_for_hold_and_never_commands_again() -> None:
     assert d.action == A.HOLD and d.setpoint is None and d.rule == Rule.LINK
     assert "autopilot's own link-loss failsafe" in d.reason
     h.vehicle(telemetry_age_s=0.05)
-    h.run(2.0)
-    assert h.last.action == A.HOLD, "once handed over, the autopilot keeps it"
+    h.run(1.5)
+    assert h.last.action == A.HOLD, "the link must be back for give_up_hold_s first"
+    assert h.last.setpoint is None
+
+
+def test_a_link_back_after_a_loss_returns_instead_of_hovering_for_ever() -> None:
+    """A lossy link (three heartbeats missed in a row) ended the landing in HOLD, and the HOLD
+    lasted until the pilot (fault campaign, docs/RELIABILITY.md). Once the link has been back for
+    give_up_hold_s the supervisor escalates to RETURN, which can then arrive; never offboard."""
+    h = Harness()
+    h.vehicle(heartbeat_age_s=2.6)
+    assert h.tick().action == A.HOLD
+    h.vehicle(heartbeat_age_s=0.3)
+    h.run(1.0)
+    h.vehicle(heartbeat_age_s=2.7)  # lost again: the count starts over
+    assert h.tick().action == A.HOLD
+    h.vehicle(heartbeat_age_s=0.3)
+    h.run(1.5)
+    assert h.last.action == A.HOLD
+    d = h.run(1.0)
+    assert d.action == A.RETURN and d.rule == Rule.LINK and d.setpoint is None
+    assert "link back" in d.reason
+    assert h.run(2.0).action == A.RETURN, "latched: never back to offboard"
+
+
+def test_a_link_back_over_the_deck_lands_rather_than_leaving_it() -> None:
+    h = over_the_deck(Harness())
+    h.vehicle(position_ned_m=(0.0, 0.0, -0.5), height_m=0.5, heartbeat_age_s=2.6)
+    assert h.tick().action == A.LAND, "a handover in the final descent lands"
+    h.vehicle(position_ned_m=(0.0, 0.0, -0.5), height_m=0.5, heartbeat_age_s=0.3)
+    assert h.run(3.0).action == A.LAND, "never weakened to a RETURN off the deck"
 
 
 @pytest.mark.parametrize(

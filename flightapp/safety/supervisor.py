@@ -8,7 +8,7 @@ then the first rule with an opinion decides::
      - conflict    HOLD                     telemetry two vehicles with one id would send
      2 touchdown   DISARM / RELEASE / HOLD  on the deck; disarmed by someone else; landed elsewhere
      - timeout     RETURN                   the flight timer ran out (never over RELEASE/DISARM)
-     3 link        HOLD / STOP              lost / telemetry stale
+     3 link        HOLD / STOP / RETURN     lost / telemetry stale / back after a loss
      4 nan_guard   STOP / HOLD              NaN/inf in the proposal this tick / repeatedly
      5 estimator   HOLD|RETURN / STOP       unhealthy for the grace period / within it
      6 battery     RETURN / LAND            low or critical; critical over the deck lands
@@ -245,7 +245,7 @@ class Supervisor:
         in_cone = inp.offset_frac is None or inp.offset_frac <= self.config.descent_cone_frac
         self._target.update(now, phase, inp.fresh, in_cone, inp.height_m, inp.altitude_m)
         self._touchdown.update(now, snap.armed, snap.landed, self._target.over_deck, phase.offboard)
-        self._link.update(snap.link_ok, inp.telemetry_age_s, inp.heartbeat_age_s)
+        self._link.update(now, snap.link_ok, inp.telemetry_age_s, inp.heartbeat_age_s)
         self._guard.update(now, inp.proposed, self._commanding(phase))
         self._estimator.update(now, snap.position_ok, snap.home_ok, inp.pose_finite)
         self._battery.update(now, inp.battery_frac, inp.battery_v)
@@ -264,7 +264,7 @@ class Supervisor:
             self._conflict_verdict() if airborne else None,
             self._touchdown.verdict(),
             self._timeout_verdict(inp.now) if airborne else None,
-            self._link.verdict() if airborne else None,
+            self._link.verdict(inp.now) if airborne else None,
             self._guard.verdict() if offboard else None,
             self._estimator.verdict(inp.now) if airborne else None,
             self._battery.verdict(over_deck) if airborne else None,

@@ -59,16 +59,40 @@ def link_state(
 
 
 class LinkWatchdog:
+    """Lost: HOLD (latched by the supervisor). Back for ``give_up_hold_s`` after a loss: RETURN,
+    while commands can arrive. The landing was abandoned at the loss; without this a HOLD on a
+    lossy link (three 1 Hz heartbeats missed in a row) hovered until the pilot or the battery
+    (fault campaign: 2 of 12 flights at 25 % loss; PX4's default ``NAV_DLL_ACT`` 0 does nothing)."""
+
     def __init__(self, config: SafetyConfig) -> None:
         self.config = config
         self.state = LinkState.OK
         self._why = ""
+        self._lost_seen = False
+        self._ok_since: float | None = None
+        """Since when the link has been OK again after a loss."""
 
-    def update(self, link_ok: bool, telemetry_age_s: float, heartbeat_age_s: float) -> None:
+    def update(
+        self, now: float, link_ok: bool, telemetry_age_s: float, heartbeat_age_s: float
+    ) -> None:
         """Ages are already sanitised: NaN arrives here as inf."""
         self.state, self._why = link_state(self.config, link_ok, telemetry_age_s, heartbeat_age_s)
+        if self.state == LinkState.LOST:
+            self._lost_seen, self._ok_since = True, None
+        elif self.state != LinkState.OK:
+            self._ok_since = None
+        elif self._lost_seen and self._ok_since is None:
+            self._ok_since = now
 
-    def verdict(self) -> Verdict | None:
+    def verdict(self, now: float) -> Verdict | None:
+        back = self._ok_since
+        if back is not None and now - back >= self.config.give_up_hold_s:
+            return Verdict(
+                Rule.LINK,
+                SafetyAction.RETURN,
+                f"link back for {now - back:.1f} s after a loss: the landing was abandoned; "
+                "returning while commands arrive",
+            )
         if self.state == LinkState.DEGRADED:
             return Verdict(Rule.LINK, SafetyAction.STOP, f"link degraded: {self._why}; stopping")
         if self.state == LinkState.LOST:
