@@ -8,6 +8,7 @@ from collections.abc import Awaitable, Callable
 from typing import Any
 
 from flightapp.mission_io import CameraLike, DetectorLike
+from flightapp.mission_preflight import EventLog
 from flightapp.vision.detection import Detection
 from flightapp.vision.frames import Frame
 
@@ -15,12 +16,12 @@ FINGERPRINT_STEP = 8
 """Every 8th pixel each way (4,800 of 640×480) tells a repeated frame from a new one."""
 
 Offload = Callable[..., Awaitable[Any]]
-EventSink = Callable[..., None]
+"""Runs the detector off the event loop (``asyncio.to_thread``; inline in virtual-clock tests)."""
 
 
 class FrameIntake:
     def __init__(
-        self, camera: CameraLike, detector: DetectorLike, offload: Offload, event: EventSink
+        self, camera: CameraLike, detector: DetectorLike, offload: Offload, event: EventLog
     ) -> None:
         self.camera, self.detector = camera, detector
         self._offload, self._event = offload, event

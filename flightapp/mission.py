@@ -29,12 +29,12 @@ from __future__ import annotations
 
 import asyncio
 import logging
-from collections.abc import Awaitable, Callable
 from typing import TYPE_CHECKING, Any
 
 from flightapp.config import AppConfig, ControllerKind
 from flightapp.errors import FlightappError, PreflightError
 from flightapp.flightlog import FlightLog
+from flightapp.frame_intake import Offload
 from flightapp.handover import Handover
 from flightapp.mission_io import (
     CameraLike,
@@ -58,8 +58,6 @@ if TYPE_CHECKING:
 __all__ = ["Mission", "MissionResult", "Outcome", "Phase"]
 
 log = logging.getLogger("flightapp.mission")
-
-Offload = Callable[..., Awaitable[Any]]
 
 
 class Mission:

@@ -9,12 +9,11 @@ from __future__ import annotations
 
 import asyncio
 import logging
-from collections.abc import Awaitable, Callable
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
 from flightapp.deck_check import DeckAltitude, is_centred
 from flightapp.errors import CameraError, FlightappError
-from flightapp.frame_intake import FrameIntake
+from flightapp.frame_intake import FrameIntake, Offload
 from flightapp.mission_io import TickInputs, snapshot_of
 from flightapp.mission_preflight import disarmed, leave_offboard_after_landing
 from flightapp.mission_types import SAFETY_PHASE, Outcome, Phase
@@ -34,8 +33,6 @@ ABORT_WAIT_S = 300.0
 RANGEFINDER_MAX_AGE_S = 0.5
 """A rangefinder reading older than this is not used for the deck's altitude (as telemetry's
 ``height_m``)."""
-
-Offload = Callable[..., Awaitable[Any]]
 
 
 class ControlLoop:
@@ -61,8 +58,9 @@ class ControlLoop:
         """When this control-loop iteration began (tick intervals: the control rate)."""
         self._waiter: FrameSource | None = None
         """The camera, when ticks follow its frames (``mission.tick_on_frame``)."""
-        steps_on_time = getattr(m.controller, "steps_on_time", False)
-        if m.cfg.mission.tick_on_frame and steps_on_time and isinstance(m.camera, FrameSource):
+        tracker = self.steering.tracker  # the pixel controllers are stepped at a fixed rate
+        on_time = tracker is not None and tracker.steps_on_time
+        if m.cfg.mission.tick_on_frame and on_time and isinstance(m.camera, FrameSource):
             self._waiter = m.camera
 
     async def run(self) -> None:
@@ -136,7 +134,7 @@ class ControlLoop:
         if self._handover.action is None:
             searching = self.m.phase == Phase.ACQUIRE
             proposal = steering.propose(inputs, intake, cache, now, searching)
-            if self.precland is not None and steering.tracker and steering.tracking:
+            if self.precland is not None and steering.tracker is not None and steering.tracking:
                 await self.precland.stream(steering.tracker, snap.height_m, now)
         decision = self.supervisor.decide(
             snap,
