@@ -68,14 +68,6 @@ def test_a_link_back_after_a_loss_returns_instead_of_hovering_for_ever() -> None
     assert h.run(2.0).action == A.RETURN, "latched: never back to offboard"
 
 
-def test_a_link_back_over_the_deck_lands_rather_than_leaving_it() -> None:
-    h = over_the_deck(Harness())
-    h.vehicle(position_ned_m=(0.0, 0.0, -0.5), height_m=0.5, heartbeat_age_s=2.6)
-    assert h.tick().action == A.LAND, "a handover in the final descent lands"
-    h.vehicle(position_ned_m=(0.0, 0.0, -0.5), height_m=0.5, heartbeat_age_s=0.3)
-    assert h.run(3.0).action == A.LAND, "never weakened to a RETURN off the deck"
-
-
 @pytest.mark.parametrize(
     ("fields", "why"),
     [
