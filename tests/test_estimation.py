@@ -537,6 +537,29 @@ def test_the_estimate_is_lost_after_a_long_blackout_and_a_new_fix_starts_over() 
     assert TargetFilter().predict(0.0) is None and TargetFilter().lost(0.0)
 
 
+def test_a_velocity_prior_seeds_the_next_initialisation_only() -> None:
+    """The mission's restart after a loss or the take-off: the new track starts moving as the
+    datum did, with the prior's sigma; the one after starts at rest again."""
+    f = TargetFilter()
+    f.velocity_prior(1.8, -0.6, 0.5)
+    fix = DeckMeasurement(1.0, 2.0, 3.0, ((0.04, 0.0), (0.0, 0.04)), 0.0, 0.0, 9.0)
+    assert f.update(fix).status == UpdateStatus.INITIALISED
+    est = f.predict(1.0)
+    assert est is not None
+    assert (est.vn_m_s, est.ve_m_s) == (1.8, -0.6)
+    assert (est.covariance[2][2], est.covariance[3][3]) == pytest.approx((0.25, 0.25))
+    later = f.predict(2.0)
+    assert later is not None and later.north_m == pytest.approx(2.0 + 1.8)
+    f.reset()
+    f.update(fix)
+    plain = f.predict(1.0)
+    assert plain is not None and (plain.vn_m_s, plain.ve_m_s) == (0.0, 0.0)
+    assert plain.covariance[2][2] == pytest.approx(f.params.init_velocity_sigma_m_s**2)
+    for bad in ((math.nan, 0.0, 0.5), (0.0, 0.0, 0.0), (0.0, math.inf, 1.0)):
+        with pytest.raises(ValueError, match="velocity prior"):
+            f.velocity_prior(*bad)
+
+
 def test_estimate_record_for_the_log() -> None:
     f = TargetFilter()
     f.update(DeckMeasurement(1.0, 2.0, 3.0, ((0.04, 0.0), (0.0, 0.04)), 0.0, 0.0, 9.0))

@@ -186,3 +186,29 @@ def test_in_the_final_descent_nothing_proposed_still_goes_down_at_the_last_horiz
     d = h.tick()
     assert d.action == A.CONTINUE and d.rule == Rule.TARGET, d.reason
     assert d.setpoint == VelocitySetpoint(0.2, 0.0, 0.5, yaw_deg=0.0), "down at >= 0.5 m/s"
+
+
+def test_the_lost_boat_climb_flies_the_missions_search_within_the_limits() -> None:
+    """The tracker searches around where the lost boat is predicted to be, drifting with it; the
+    climb carries that search's horizontal velocity, cut to the speed limit, and stays in place
+    when the mission proposes none (test above) or the camera is blind."""
+    h = descending(fly=True)
+    lose_the_boat(h)
+    h.proposed = VelocitySetpoint(1.2, -0.9, -0.2)
+    d = h.run_until(lambda d: d.action == A.CLIMB_SEARCH, timeout_s=3.0)
+    assert d.setpoint is not None and d.rule == Rule.TARGET
+    assert (d.setpoint.north_m_s, d.setpoint.east_m_s) == pytest.approx((1.2, -0.9))
+    assert d.setpoint.down_m_s < 0.0, "still climbing toward the search altitude"
+    h.proposed = VelocitySetpoint(6.0, 8.0, 0.0)  # 10 m/s
+    d = h.tick()
+    limit = h.config.max_horizontal_speed_m_s
+    assert d.action == A.CLIMB_SEARCH and d.setpoint is not None
+    assert (d.setpoint.north_m_s, d.setpoint.east_m_s) == pytest.approx((0.6 * limit, 0.8 * limit))
+
+    blind = descending(fly=True)
+    lose_the_boat(blind)
+    blind.proposed = VelocitySetpoint(1.2, -0.9, 0.0)
+    blind.frame_age_s = 2.5  # no frames at all: the camera rule's climb
+    d = blind.run_until(lambda d: d.action == A.CLIMB_SEARCH, timeout_s=3.0)
+    assert d.rule == Rule.CAMERA and d.setpoint is not None
+    assert (d.setpoint.north_m_s, d.setpoint.east_m_s) == (0.0, 0.0)

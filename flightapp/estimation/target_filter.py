@@ -22,7 +22,9 @@ latency needs no fixed rate. Times are injected (any clock in seconds, the calle
   row the filter restarts from the newest measurement, so a wrong first fix (a false positive)
   or a jump it cannot follow cannot lock it out for good.
 - Initialisation: from the first measurement, position covariance R, velocity 0 with variance
-  ``init_velocity_sigma_m_s²`` per axis (large: the boat's speed is unknown).
+  ``init_velocity_sigma_m_s²`` per axis (large: the boat's speed is unknown), or the velocity
+  given by ``velocity_prior`` (what an earlier track said; the mission's take-off watch) with
+  its own variance, for the next initialisation only.
 - ``lost``: the position's 1-sigma (square root of the larger eigenvalue of the 2×2 position
   covariance) is above ``lost_sigma_m``; the next measurement then starts a new track.
 - A measurement older than the state (captured before the last one applied) is refused as
@@ -204,6 +206,15 @@ class TargetFilter:
         self.last_innovation: tuple[float, float] | None = None
         self.last_nis: float | None = None
         self.initialised = False
+        self._velocity_prior: tuple[float, float, float] | None = None
+
+    def velocity_prior(self, vn_m_s: float, ve_m_s: float, sigma_m_s: float) -> None:
+        """The next initialisation starts at this velocity (1-sigma ``sigma_m_s`` per axis)
+        instead of at rest; a later one starts at rest again."""
+        vals = (vn_m_s, ve_m_s, sigma_m_s)
+        if not (all(math.isfinite(v) for v in vals) and sigma_m_s > 0):
+            raise ValueError(f"velocity prior {vals}: must be finite, sigma > 0")
+        self._velocity_prior = vals
 
     # -- prediction ----------------------------------------------------------------------------
     def _propagate(self, t_s: float) -> tuple[FloatArray, FloatArray]:
@@ -245,8 +256,10 @@ class TargetFilter:
 
     # -- correction ----------------------------------------------------------------------------
     def _initialise(self, m: DeckMeasurement) -> None:
-        s2 = self.params.init_velocity_sigma_m_s**2
-        self.x = np.array([m.north_m, m.east_m, 0.0, 0.0])
+        vn, ve, sigma = self._velocity_prior or (0.0, 0.0, self.params.init_velocity_sigma_m_s)
+        self._velocity_prior = None
+        s2 = sigma**2
+        self.x = np.array([m.north_m, m.east_m, vn, ve])
         self.p = np.zeros((4, 4))
         self.p[:2, :2] = m.covariance
         self.p[2:, 2:] = s2 * np.eye(2)

@@ -347,9 +347,23 @@ class Supervisor:
         if inp.altitude_m is not None:
             to_go = self.config.search_altitude_m - inp.altitude_m
             up = min(max(to_go * CLIMB_GAIN_PER_S, 0.0), self.config.climb_speed_m_s)
-        climb, note = self._fence.clamp(VelocitySetpoint(0.0, 0.0, -up, yaw), inp.position, False)
+        vn, ve = self._search_horizontal(verdict, inp)
+        climb, _ = self._guard.limit(VelocitySetpoint(vn, ve, -up, yaw))
+        climb, note = self._fence.clamp(climb, inp.position, False)
         reason = verdict.reason if note is None else f"{verdict.reason}; {note}"
         return SafetyDecision(A.CLIMB_SEARCH, climb, reason, verdict.rule)
+
+    @staticmethod
+    def _search_horizontal(verdict: Verdict, inp: TickInputs) -> tuple[float, float]:
+        """The lost-target climb's horizontal velocity: the mission's proposal (its search
+        around where the lost boat is predicted to be, drifting with it) if it made a finite
+        one, else none (climb in place). A blind camera's climb stays in place."""
+        sp = inp.proposed
+        if verdict.rule != Rule.TARGET or sp is None:
+            return 0.0, 0.0
+        if not (math.isfinite(sp.north_m_s) and math.isfinite(sp.east_m_s)):
+            return 0.0, 0.0
+        return sp.north_m_s, sp.east_m_s
 
     def _continue(self, inp: TickInputs, phase: Phase) -> SafetyDecision:
         sp, yaw = inp.proposed, self._yaw(inp)
