@@ -51,6 +51,7 @@ from flightapp.operator_link import Operator
 from flightapp.policy.interface import Controller
 from flightapp.policy.track import TargetTracker
 from flightapp.safety.supervisor import Supervisor
+from flightapp.telemetry import TelemetryCache
 
 if TYPE_CHECKING:
     from flightapp.video_stream import VideoStream
@@ -177,11 +178,15 @@ class Mission:
         # Height above home from the local position (EKF down), not the relative altitude:
         # PX4's is off by up to 1.7 m for minutes after start (docs/FACTS.md §7).
         home_down = self.home_ned[2]
-        await self.vehicle.wait_until(
-            f"take-off to {alt:g} m",
-            lambda c: bool(c.position and home_down - c.position.value.down_m >= alt - 0.5),
-            60.0,
-        )
+        what, timeout_s = f"take-off to {alt:g} m", 60.0
+
+        def at_height(c: TelemetryCache) -> bool:
+            return bool(c.position and home_down - c.position.value.down_m >= alt - 0.5)
+
+        if self._loop.watches_takeoff:  # the estimator already follows the boat in the climb
+            await self._loop.watch_takeoff(what, at_height, timeout_s)
+        else:
+            await self.vehicle.wait_until(what, at_height, timeout_s)
 
     def _link_lost(self) -> bool:
         """The supervisor's link-loss rule on the telemetry as it is now."""

@@ -9,17 +9,24 @@ from __future__ import annotations
 
 import asyncio
 import logging
+from collections.abc import Callable
 from typing import TYPE_CHECKING
 
 from flightapp.deck_check import DeckAltitude, is_centred
-from flightapp.errors import CameraError, FlightappError
+from flightapp.errors import CameraError, FlightappError, WaitTimeout
 from flightapp.frame_intake import FrameIntake, Offload
 from flightapp.mission_io import TickInputs, snapshot_of
 from flightapp.mission_preflight import disarmed, leave_offboard_after_landing
 from flightapp.mission_types import SAFETY_PHASE, Outcome, Phase
 from flightapp.safety.supervisor import HANDOVER_MODES
-from flightapp.safety.types import SafetyAction, SafetyDecision, VelocitySetpoint
+from flightapp.safety.types import (
+    SafetyAction,
+    SafetyDecision,
+    VehicleSnapshot,
+    VelocitySetpoint,
+)
 from flightapp.steering import Steering
+from flightapp.telemetry import TelemetryCache
 from flightapp.ticklog import TickLog
 from flightapp.vision.sources import FrameSource
 
@@ -33,6 +40,11 @@ ABORT_WAIT_S = 300.0
 RANGEFINDER_MAX_AGE_S = 0.5
 """A rangefinder reading older than this is not used for the deck's altitude (as telemetry's
 ``height_m``)."""
+
+WATCH_MIN_HEIGHT_M = 3.0
+"""The take-off watch uses detections from this height above home up: lower, the deck (if any)
+overflows the view and the take-off pad looks like one (in the stub the pad under the vehicle
+was detected up to 2.07 m, measured 2026-12-23)."""
 
 
 class ControlLoop:
@@ -48,7 +60,7 @@ class ControlLoop:
         self.operator, self.video, self.precland = m.operator, m.video, m.precland
         self._handover = m.handover
         self.intake = FrameIntake(m.camera, m.detector, offload, m.event)
-        self.steering = Steering(m.cfg, m.safety, m.controller)
+        self.steering = Steering(m.cfg, m.safety, m.controller, lambda: m.home_ned)
         self._deck = DeckAltitude()
         self._ticks = TickLog(m.flog, m.t0)
         self._expected_mode = "OFFBOARD"
@@ -56,6 +68,8 @@ class ControlLoop:
         """The supervisor's attempt the controller's history belongs to."""
         self._loop_t = float("nan")
         """When this control-loop iteration began (tick intervals: the control rate)."""
+        self._first_seq = -1
+        """The newest frame looked at before the loop began (the take-off's)."""
         self._waiter: FrameSource | None = None
         """The camera, when ticks follow its frames (``mission.tick_on_frame``)."""
         tracker = self.steering.tracker  # the pixel controllers are stepped at a fixed rate
@@ -63,11 +77,60 @@ class ControlLoop:
         if m.cfg.mission.tick_on_frame and on_time and isinstance(m.camera, FrameSource):
             self._waiter = m.camera
 
+    @property
+    def watches_takeoff(self) -> bool:
+        """The estimator (``track``, ``landing_target``) is fed during the take-off."""
+        return self.steering.tracker is not None
+
+    async def watch_takeoff(
+        self, what: str, done: Callable[[TelemetryCache], bool], timeout_s: float
+    ) -> None:
+        """Wait for the take-off (``done``, else ``WaitTimeout``) while the autopilot flies it,
+        feeding the camera's frames, the detector and the estimator at the control rate: a boat
+        under way sails out of the view in the climb (2 m/s: 11 m in a 5.6 s climb to 8 m), and
+        the search then starts from where the estimate says it went. Nothing is sent to the
+        vehicle. A fault here only ends the watching: the take-off is the autopilot's, and the
+        control loop's fault rules apply once it begins."""
+        period = 1.0 / self.cfg.mission.control_rate_hz
+        deadline = self.clock.now() + timeout_s
+        watching, frames, used = True, 0, 0
+        while not done(self.vehicle.cache):
+            if self.clock.now() >= deadline:
+                raise WaitTimeout(f"{what}: not within {timeout_s:g} s")
+            if watching:
+                try:
+                    seq = self.intake.last_seq
+                    await self.intake.update()
+                    frames += self.intake.last_seq != seq
+                    snap = snapshot_of(self.vehicle.cache, self.clock.now(), self.m.home_ned)
+                    high = snap.height_m is not None and snap.height_m >= WATCH_MIN_HEIGHT_M
+                    cache = self.vehicle.cache
+                    used += self.steering.observe(self.intake, cache, snap.height_m, use=high)
+                except (FlightappError, asyncio.CancelledError):
+                    raise
+                except Exception as e:
+                    log.exception("fault while watching the take-off; watching stopped")
+                    self.m.event("fault", error=f"take-off watch: {type(e).__name__}: {e}")
+                    watching = False
+            await self.clock.sleep(period)
+        tracker = self.steering.tracker
+        est = None if tracker is None else tracker.estimate(self.clock.now())
+        self.m.event(
+            "takeoff_watch",
+            frames=frames,
+            detections_used=used,
+            estimate=None if est is None else est.as_dict(),
+        )
+
     async def run(self) -> None:
         """Tick until the supervisor says the flight is over (DISARM, RELEASE) or, after a
         handover to the autopilot, until the vehicle is disarmed. After a handover the
         supervisor is still consulted every tick: it may escalate HOLD → RETURN → LAND."""
         period = 1.0 / self.cfg.mission.control_rate_hz
+        self._first_seq = self.intake.last_seq
+        if self.steering.tracker is not None:  # a search around what the take-off saw
+            snap = snapshot_of(self.vehicle.cache, self.clock.now(), self.m.home_ned)
+            self._restart(snap, self.clock.now(), "take-off", keep_a_good_track=False)
         self.supervisor.start_flight_timer(self.cfg.mission.flight_timeout_s)
         next_t = self.clock.now()
         while True:
@@ -126,7 +189,10 @@ class ControlLoop:
         snap = snapshot_of(cache, now, self.m.home_ned)
         det_age = intake.detection_age(now)
         fresh = det_age is not None and det_age <= self.safety.max_frame_age_s
-        if fresh and self.m.phase == Phase.ACQUIRE:
+        # The descent's attempt begins on a boat seen in offboard: one seen in the take-off
+        # (``watch_takeoff``) is the estimator's, and the approach to it is still the search.
+        seen = fresh and intake.detection_seq is not None and intake.detection_seq > self._first_seq
+        if seen and self.m.phase == Phase.ACQUIRE:
             self.m.enter(Phase.TRACK, "boat in view")
         inputs = TickInputs(intake.detection if fresh else None, snap, self.cfg, self.safety)
         proposal = None
@@ -148,11 +214,22 @@ class ControlLoop:
         if snap.landed and self.m.phase == Phase.TRACK:
             self.m.enter(Phase.TOUCHDOWN, "the autopilot reports landed")
         if self.supervisor.attempt != self._attempt:  # a new landing attempt: fresh history
-            self._attempt = self.supervisor.attempt
-            self.controller.reset()
+            first, self._attempt = self._attempt == 0, self.supervisor.attempt
+            # ...but the estimator's first attempt is the flight so far: what it learnt of the
+            # deck in the search (its velocity, above all) is kept.
+            if not (first and self.steering.tracker is not None):
+                self._restart(snap, now, f"attempt {self._attempt}")
             self.m.event("attempt", number=self._attempt)
         self._record(now, inputs, proposal, decision)
         return decision
+
+    def _restart(
+        self, snap: VehicleSnapshot, now: float, why: str, keep_a_good_track: bool = True
+    ) -> None:
+        """The controller's fresh start (``Steering.restart``)."""
+        datum = self.steering.restart(snap, now, keep_a_good_track)
+        if datum is not None:
+            self.m.event("search_datum", after=why, **datum)
 
     def _record(
         self,

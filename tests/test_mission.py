@@ -19,6 +19,8 @@ from flightapp.errors import CommandFailed
 from flightapp.flightlog import FlightLog, read_jsonl
 from flightapp.mission import Mission, MissionResult, Outcome
 from flightapp.mission_io import MonotonicClock
+from flightapp.mission_loop import WATCH_MIN_HEIGHT_M
+from flightapp.policy.track import TargetTracker
 from flightapp.safety.supervisor import Supervisor
 from flightapp.safety.types import SafetyAction, VelocitySetpoint
 from flightapp.telemetry import PositionNed, Stamped, TelemetryCache
@@ -357,8 +359,10 @@ def test_the_controller_is_reset_when_each_landing_attempt_begins(tmp_path: Path
     spy = _Counting(built)
     result, _, _, logdir = fly(tmp_path, controller=spy)
     assert result.outcome == Outcome.LANDED, result.reason
-    attempts = [e for e in read_jsonl(logdir / "events.jsonl") if e.get("kind") == "attempt"]
+    events = read_jsonl(logdir / "events.jsonl")
+    attempts = [e for e in events if e.get("kind") == "attempt"]
     assert attempts and spy.resets == len(attempts) == result.attempts
+    assert not {"takeoff_watch", "search_datum"} & {e["kind"] for e in events}, "no estimator"
 
 
 @pytest.mark.parametrize("speed_m_s", [0.0, 0.5, 1.0])
@@ -388,6 +392,37 @@ def test_the_tracker_lands_on_the_deck_of_a_static_and_a_moving_boat(
     if speed_m_s > 0:
         fast = [t for t in moving if math.hypot(t["setpoint"][0], t["setpoint"][1]) > 0.4]
         assert fast, "the vehicle rode along with the boat (feed-forward)"
+
+
+def test_a_boat_seen_in_the_climb_is_searched_for_where_it_sailed(tmp_path: Path) -> None:
+    """A boat at 2 m/s sails ~11 m during the 5.6 s take-off, out of the view. With ``track``
+    the estimator follows it in the climb (only from 3 m up: lower, the take-off pad looks like
+    a deck), the search starts around where it went, drifting with it, and the vehicle lands
+    on it. Before (no take-off watch, the search around home) this flight gave up (2026-12-23).
+    The pixel controllers have no estimator: nothing is watched (the resets test below)."""
+    heights: list[float] = []
+    feed = TargetTracker.on_detection
+
+    def spy(self: TargetTracker, det: Any, t: float, h: float | None = None) -> Any:
+        heights.append(math.nan if h is None else h)
+        return feed(self, det, t, h)
+
+    moving = {"safety.fence_radius_m": 120.0, "safety.max_horizontal_speed_m_s": 5.0}
+    scenario = {"boat.motion": "straight", "boat.speed_m_s": 2.0, "boat.heading_deg": 270.0}
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(TargetTracker, "on_detection", spy)
+        result, world, _, logdir = fly(
+            tmp_path / "track", scenario=scenario, config={"controller.kind": "track", **moving}
+        )
+    assert result.outcome == Outcome.LANDED, result.reason
+    assert classify(world) == "touchdown_deck"
+    events = read_jsonl(logdir / "events.jsonl")
+    (watch,) = [e for e in events if e["kind"] == "takeoff_watch"]
+    assert watch["detections_used"] >= 10
+    assert min(heights[: watch["detections_used"]]) >= WATCH_MIN_HEIGHT_M
+    datum = next(e for e in events if e["kind"] == "search_datum")
+    assert datum["after"] == "take-off"
+    assert datum["v_ne"][1] < -0.3, "the datum drifts west with the boat"
 
 
 class _Feeds(_Counting):
