@@ -13,6 +13,7 @@ from flightapp.safety.geofence import (
     predict_ned_m,
     stopping_distance_m,
 )
+from flightapp.safety.target import TargetState
 from flightapp.safety.testing import Harness, centred_detection
 from flightapp.safety.types import Phase, Rule, SafetyAction, VelocitySetpoint
 
@@ -120,7 +121,12 @@ def test_the_floor_stops_a_descent_over_the_water_but_not_onto_the_deck() -> Non
 
 
 def test_a_breach_in_the_final_descent_lands_on_the_deck_instead_of_leaving_it() -> None:
-    h = Harness(proposed=VelocitySetpoint(0.5, 0.0, 0.3), detection=centred_detection())
+    """Without the final-descent allowance (the next test)."""
+    h = Harness(
+        SafetyConfig(fence_final_allowance_m=0.0),
+        proposed=VelocitySetpoint(0.5, 0.0, 0.3),
+        detection=centred_detection(),
+    )
     h.vehicle(position_ned_m=(29.5, 0.0, -0.5), velocity_ned_m_s=(0.5, 0.0, 0.3), height_m=0.5)
     d = h.tick()
     assert d.action == SafetyAction.CONTINUE, "following the deck in the final descent"
@@ -129,3 +135,39 @@ def test_a_breach_in_the_final_descent_lands_on_the_deck_instead_of_leaving_it()
     d = h.tick()
     assert d.action == SafetyAction.LAND and d.rule == Rule.GEOFENCE
     assert "landing instead" in d.reason
+
+
+def test_over_a_moving_deck_the_landing_finishes_past_the_fence_within_the_allowance() -> None:
+    """The final descent over the deck, riding a 2 m/s boat across the fence: the landing goes
+    on (a LAND handover is vertical and the deck sails on); beyond the allowance the fence
+    hands over again (over the deck: LAND); with no allowance at once."""
+    cfg = SafetyConfig()
+    h = Harness(cfg, detection=centred_detection(), proposed=VelocitySetpoint(2.0, 0.0, 0.7))
+    n = cfg.fence_radius_m - 2.0
+    h.vehicle(position_ned_m=(n, 0.0, -0.5), height_m=0.5, velocity_ned_m_s=(2.0, 0.0, 0.0))
+    assert h.tick(DT).action == SafetyAction.CONTINUE
+    assert h.supervisor.status().target == TargetState.FINAL
+    while n < cfg.fence_radius_m + cfg.fence_final_allowance_m - 0.1:
+        n += 2.0 * DT
+        h.vehicle(position_ned_m=(n, 0.0, -0.5), velocity_ned_m_s=(2.0, 0.0, 0.0))
+        d = h.tick(DT)
+        assert d.action == SafetyAction.CONTINUE, f"{n:.1f} m: {d.reason}"
+        assert d.setpoint is not None and d.setpoint.down_m_s > 0.0, "still going down"
+    h.vehicle(position_ned_m=(cfg.fence_radius_m + cfg.fence_final_allowance_m + 0.5, 0.0, -0.5))
+    d = h.tick(DT)
+    assert d.action == SafetyAction.LAND and d.rule == Rule.GEOFENCE
+
+    strict = Harness(
+        SafetyConfig(fence_final_allowance_m=0.0),
+        detection=centred_detection(),
+        proposed=VelocitySetpoint(2.0, 0.0, 0.7),
+    )
+    strict.vehicle(
+        position_ned_m=(cfg.fence_radius_m - 2.0, 0.0, -0.5),
+        height_m=0.5,
+        velocity_ned_m_s=(2.0, 0.0, 0.0),
+    )
+    strict.tick(DT)
+    strict.vehicle(position_ned_m=(cfg.fence_radius_m - 0.5, 0.0, -0.5))
+    d = strict.tick(DT)
+    assert d.action == SafetyAction.LAND and "would stop" in d.reason

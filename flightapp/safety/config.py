@@ -55,6 +55,11 @@ class SafetyConfig:
     """Setpoint to motion: PX4 reports ~150 ms, plus up to one 20 Hz tick."""
     fence_action: SafetyAction = field(default=SafetyAction.RETURN, metadata=_HANDOVER)
     """Predicted breach: RETURN (home is inside the fence) or HOLD."""
+    fence_final_allowance_m: float = field(default=10.0, metadata=_NON_NEGATIVE)
+    """In the final descent over the deck the landing is finished rather than handed over for
+    the fence, until this far outside it: the handover there is a LAND, vertical, while a moving
+    deck sails on (one came down on the hull's edge, docs/SAFETY.md); the final 1.5 m take about
+    2 s, 4 m at 2 m/s. 0: the fence as everywhere else."""
     # ── setpoint limits ────────────────────────────────────────────────────────────────────
     max_horizontal_speed_m_s: float = field(default=2.0, metadata=_POSITIVE)
     """Cap on any horizontal command: 8x the paper's ±0.25 m/s; stopping distance 1 m at 2 m/s²."""

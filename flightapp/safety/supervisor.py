@@ -268,11 +268,23 @@ class Supervisor:
             self._guard.verdict() if offboard else None,
             self._estimator.verdict(inp.now) if airborne else None,
             self._battery.verdict(over_deck) if airborne else None,
-            fence if airborne else None,
+            self._fence_over_deck(fence, inp) if airborne else None,
             self._camera.verdict(inp.now) if escalating and not over_deck else None,
             self._target.verdict(inp.now) if escalating else None,
             self._guard.missing_verdict() if offboard and not over_deck else None,
         ]
+
+    def _fence_over_deck(self, fence: Verdict | None, inp: TickInputs) -> Verdict | None:
+        """The geofence's verdict, but none in the final descent over the deck while within
+        ``fence_final_allowance_m`` outside it: finishing the landing beats a vertical LAND
+        beside a deck that moves on (the battery rule's LOW likewise lets it finish)."""
+        c = self.config
+        if fence is None or not self._target.over_deck or inp.position is None:
+            return fence
+        if c.fence_final_allowance_m <= 0.0:
+            return fence
+        r = math.hypot(inp.position[0], inp.position[1])
+        return None if r <= c.fence_radius_m + c.fence_final_allowance_m else fence
 
     def _arbitrate(
         self, inp: TickInputs, phase: Phase, verdicts: list[Verdict | None]
