@@ -43,8 +43,10 @@ RANGEFINDER_MAX_AGE_S = 0.5
 
 WATCH_MIN_HEIGHT_M = 3.0
 """The take-off watch uses detections from this height above home up: lower, the deck (if any)
-overflows the view and the take-off pad looks like one (in the stub the pad under the vehicle
-was detected up to 2.07 m, measured 2026-12-23)."""
+overflows the view and the take-off pad looks like one. In the stub the pad under the vehicle
+was detected up to 2.07 m in one climb and up to 4.25 m in another (2026-12-23): this floor
+removes the lowest sightings, not all of them; a datum on the pad gives a search around home,
+as without the watch."""
 
 
 class ControlLoop:

@@ -6,7 +6,8 @@ estimator last put the deck, drifting with its estimated velocity (``flightapp/s
 datum is taken when the control loop begins (from what the take-off watch saw) and when an
 attempt ends with the boat lost; each time the estimator then starts a new track, seeded with
 the datum's velocity. The pixel controllers have no estimate: their search is the expanding
-square from where it began, and a lost boat gets the supervisor's climb in place.
+square from where it began, and while the boat is lost they propose nothing (the supervisor's
+climb in place) except on an unconfirmed sighting, which they steer toward.
 """
 
 from __future__ import annotations
@@ -17,6 +18,7 @@ from typing import Any
 
 from flightapp.config import AppConfig
 from flightapp.estimation.pose_buffer import PoseSample
+from flightapp.estimation.target_filter import TargetEstimate
 from flightapp.frame_intake import FrameIntake
 from flightapp.mission_io import TickInputs, propose, search_setpoint
 from flightapp.policy.interface import Controller
@@ -94,10 +96,12 @@ class Steering:
             origin, m.search_leg_m, m.search_speed_m_s, drift, start_ne_m=here, t0_s=now
         )
 
-    def _datum(self, now: float) -> Datum | None:
+    def _datum(self, now: float, est: TargetEstimate | None = None) -> Datum | None:
         """Where the deck is thought to be now and how it moves (the snapshot's frame), from
-        the estimator's estimate however uncertain; None without one."""
-        est = None if self.tracker is None else self.tracker.estimate(now)
+        the estimator's estimate at ``now`` (``est`` if given) however uncertain; None
+        without one."""
+        if est is None and self.tracker is not None:
+            est = self.tracker.estimate(now)
         if est is None:
             return None
         home = self._home_ned()
@@ -128,7 +132,7 @@ class Steering:
         est = self.tracker.estimate(now)
         if keep_a_good_track and est is not None and not est.lost:
             return None
-        datum = self._datum(now)
+        datum = self._datum(now, est)
         here = (snap.position_ned_m[0], snap.position_ned_m[1])
         self._search = None
         self.tracker.reset()

@@ -9,6 +9,7 @@ import pytest
 
 from flightapp.app import build_parts
 from flightapp.config import load_config
+from flightapp.estimation.measurement import DeckMeasurement
 from flightapp.estimation.target_filter import TargetEstimate
 from flightapp.frame_intake import FrameIntake
 from flightapp.mission_io import TickInputs
@@ -44,6 +45,14 @@ def steering(est: TargetEstimate | None) -> tuple[Steering, TargetTracker, Any]:
     return Steering(cfg, safety, tracker, lambda: HOME), tracker, (cfg, safety)
 
 
+def fix_and_estimate(tracker: TargetTracker) -> TargetEstimate:
+    """The new track's first fix, straight into the filter; its estimate then."""
+    tracker.filter.update(DeckMeasurement(6.0, 30.0, 2.0, ((0.04, 0.0), (0.0, 0.04)), 0, 0, 9))
+    est = tracker.filter.predict(6.0)
+    assert est is not None
+    return est
+
+
 def propose(s: Steering, parts: Any, searching: bool) -> Any:
     cfg, safety = parts
     snap = healthy_snapshot(5.0, position_ned_m=(0.0, 0.0, -10.0))
@@ -58,7 +67,9 @@ def test_a_lost_boat_is_searched_for_around_where_it_went_drifting_with_it() -> 
     sp = propose(s, parts, searching=False)  # after a loss: the mission is no longer searching
     assert sp is not None
     assert (sp.north_m_s, sp.east_m_s) == pytest.approx((1.0, 2.0)), "to the datum, plus drift"
-    assert tracker.filter._velocity_prior == (0.0, 2.0, 0.5), "the new track starts moving"
+    first = fix_and_estimate(tracker)
+    assert (first.vn_m_s, first.ve_m_s) == (0.0, 2.0), "the new track starts moving"
+    assert first.velocity_sigma_m_s == pytest.approx(0.5)
 
 
 def test_an_uncertain_velocity_does_not_move_the_datum() -> None:
@@ -67,7 +78,8 @@ def test_an_uncertain_velocity_does_not_move_the_datum() -> None:
     assert datum == {"ne": [10.0, 0.0], "v_ne": [0.0, 0.0]}
     sp = propose(s, parts, searching=False)
     assert sp is not None and (sp.north_m_s, sp.east_m_s) == pytest.approx((1.0, 0.0))
-    assert tracker.filter._velocity_prior is None
+    first = fix_and_estimate(tracker)
+    assert (first.vn_m_s, first.ve_m_s) == (0.0, 0.0), "the new track starts at rest"
 
 
 def test_without_an_estimate_a_loss_proposes_nothing_and_a_search_starts_where_it_is() -> None:
