@@ -89,6 +89,8 @@ OFFBOARD_PRESTREAM_S = 0.3
 """Setpoints stream this long before the switch: PX4 refuses OFFBOARD without a recent one."""
 MODE_CONFIRM_S = 3.0
 """MAVSDK's own watchdog stops the setpoint stream if the mode is not seen within 3 s."""
+TAKEOFF_SEEN_S = 2.0
+"""A refused take-off: how long telemetry may take to show the climb all the same."""
 
 FAILSAFE_PARAMS = {
     "px4": {
@@ -411,7 +413,30 @@ class MavsdkVehicle:
         await self._command(
             "set takeoff altitude", lambda: self.action.set_takeoff_altitude(altitude_m)
         )
-        await self._command("takeoff", self.action.takeoff)
+        try:
+            await self._command("takeoff", self.action.takeoff)
+        except CommandFailed as e:
+            if not await self._leaving_the_ground():
+                raise
+            log.warning("%s, but the vehicle is leaving the ground: a resend refused", e)
+
+    async def _leaving_the_ground(self) -> bool:
+        """After a refused take-off: does telemetry show the vehicle taking off all the same?
+
+        MAVSDK resends a command whose ACK was lost, and ArduCopter refuses a NAV_TAKEOFF once
+        off the ground (docs/SIMULATION.md), so a lossy link can turn an accepted take-off
+        into FAILED. Arming happened on the ground (the preflight refuses an armed vehicle):
+        a landed state other than ON_GROUND after the command is this take-off's climb."""
+
+        def off_ground(c: TelemetryCache) -> bool:
+            state = c.landed_state
+            return state is not None and state.value in ("TAKING_OFF", "IN_AIR")
+
+        try:
+            await self.wait_until("take-off seen", off_ground, TAKEOFF_SEEN_S)
+        except WaitTimeout:
+            return False
+        return True
 
     async def hold(self) -> None:
         await self._command("hold", self.action.hold)

@@ -237,6 +237,10 @@ class Autopilot:
             return self._refuse("Takeoff denied: disarmed")
         if not self.position_ok():
             return self._refuse("Takeoff denied: no valid position")
+        if self.mode == FlightMode.AUTO_TAKEOFF:
+            # PX4 Commander accepts NAV_TAKEOFF while already taking off and keeps the climb
+            # (docs/SIMULATION.md): MAVSDK resends a command whose ACK was lost.
+            return ACCEPTED
         if not self.landed():
             return self._refuse("Takeoff denied: already flying")
         alt_above_home = float(self.params.get("MIS_TAKEOFF_ALT"))

@@ -328,6 +328,21 @@ def test_takeoff_below_the_vehicle_or_in_the_air_is_refused(alt_amsl_offset_m: f
     assert ground.mode != FlightMode.AUTO_TAKEOFF
 
 
+def test_a_resent_takeoff_during_the_climb_is_accepted_and_keeps_the_climb() -> None:
+    """MAVSDK resends NAV_TAKEOFF when its ACK is lost; PX4 answers ACCEPTED while taking off."""
+    ap = make_autopilot(MIS_TAKEOFF_ALT=4.0)
+    run(ap, WARMUP_S + 0.01)
+    assert ap.request_arm().ok and ap.request_takeoff().ok
+    run(ap, 1.0)
+    assert ap.mode == FlightMode.AUTO_TAKEOFF and not ap.landed()
+    assert ap.request_takeoff().ok
+    assert not any(e.kind == "refused" for e in ap.events)
+    run(ap, 6.0)
+    assert ap.mode == FlightMode.AUTO_LOITER
+    assert abs(ap.height_above_home_m() - 4.0) < 0.3
+    assert not ap.request_takeoff().ok  # taken off and holding: a new take-off is refused
+
+
 def test_a_mode_request_during_a_failsafe_becomes_the_users_intention() -> None:
     """The app asks for RTL while a failsafe already returns: once landed and disarmed the
     vehicle stays out of OFFBOARD (the user no longer wants it)."""

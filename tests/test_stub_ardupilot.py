@@ -584,7 +584,10 @@ async def test_mavsdk_flies_the_ardupilot_flavour_and_meets_the_brake_arming_tra
         assert math.isfinite((await tel.position()).latitude_deg)
         await action.set_takeoff_altitude(4.0)
         await action.arm()
-        await action.takeoff()
+        try:
+            await action.takeoff()
+        except ActionError as e:  # the ACK lost, the resend refused once off the ground
+            assert faults == LOSSY and e.result == ActionResult.FAILED, e
 
         async def mode_is(mode: FlightMode) -> bool:
             return bool(await tel.flight_mode() == mode)

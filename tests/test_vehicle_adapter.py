@@ -8,6 +8,7 @@ from dataclasses import replace
 
 import pytest
 from conftest import StubFactory
+from mavsdk.asyncio.plugins.action import ActionError, ActionResult
 from mavsdk.asyncio.plugins.param import ParamError, ParamResult
 from stubproc import free_udp_port
 
@@ -15,7 +16,7 @@ from flightapp.errors import CommandFailed, ConnectTimeout, PreflightError, Vehi
 from flightapp.mission_io import MonotonicClock
 from flightapp.mission_preflight import arm as mission_arm
 from flightapp.safety.types import VelocitySetpoint
-from flightapp.telemetry import TelemetryCache
+from flightapp.telemetry import Stamped, TelemetryCache
 from flightapp.vehicle import MavsdkVehicle, VehicleSettings
 
 pytestmark = [pytest.mark.flight, pytest.mark.timeout(120)]
@@ -240,3 +241,35 @@ async def test_arducopters_renamed_parameters_are_read_by_their_other_name() -> 
     got = await v.read_failsafe_params()
     assert got == {**new, "PLND_EST_TYPE": 0}
     assert "SYSID_MYGCS" not in fake.asked, "the new name answered"
+
+
+class _TakeoffAction:
+    """MAVSDK's Action with a take-off answered FAILED (the resend of a lost ACK refused, as
+    ArduCopter does once off the ground); ``climbs`` says whether the vehicle took off anyway."""
+
+    def __init__(self, cache: TelemetryCache, climbs: bool) -> None:
+        self.cache, self.climbs = cache, climbs
+
+    async def set_takeoff_altitude(self, altitude_m: float) -> None:
+        pass
+
+    async def takeoff(self) -> None:
+        self.cache.landed_state = Stamped("ON_GROUND", 0.0)
+        if self.climbs:
+            asyncio.get_running_loop().call_later(
+                0.3, lambda: setattr(self.cache, "landed_state", Stamped("TAKING_OFF", 0.3))
+            )
+        raise ActionError(ActionResult.FAILED, "takeoff()")
+
+
+@pytest.mark.parametrize("climbs", [True, False], ids=["climbing-anyway", "still-on-the-ground"])
+async def test_a_refused_takeoff_counts_only_when_telemetry_shows_no_climb(climbs: bool) -> None:
+    vehicle = MavsdkVehicle(settings(free_udp_port()))
+    vehicle.action = _TakeoffAction(vehicle.cache, climbs)  # type: ignore[assignment]
+    if climbs:
+        await vehicle.takeoff(4.0)
+        assert vehicle.cache.landed_state is not None
+        assert vehicle.cache.landed_state.value == "TAKING_OFF"
+    else:
+        with pytest.raises(CommandFailed, match="takeoff: FAILED"):
+            await vehicle.takeoff(4.0)
