@@ -9,8 +9,10 @@ from __future__ import annotations
 import importlib.util
 import math
 import sys
+from dataclasses import replace
 from pathlib import Path
 from types import ModuleType
+from typing import Any
 
 import numpy as np
 import pytest
@@ -18,6 +20,10 @@ import pytest
 from flightapp.vision.detector import BadFrame, BoatDetector, ClassicDetector, DetectorParams
 from flightapp.vision.overlay import annotate, panels
 from flightapp.vision.water_detector import HybridDetector
+from sitl_stub.camera_model import camera_pose
+from sitl_stub.render import Renderer, RenderParams, frame_inputs, ground_truth
+from sitl_stub.scenario import build_world, load_scenario
+from sitl_stub.world import World
 
 
 def _dataset() -> ModuleType:
@@ -104,6 +110,45 @@ def test_the_default_detector_is_the_hybrid_and_centres_the_deck_like_the_classi
         sample = ds.render_scene(scene)
         detector.reset()
         assert all(detector.detect(f) is None for f in sample.frames[-1:]), scene
+
+
+def _stub_frame(
+    world: World,
+    renderer: Renderer,
+    pos: tuple[float, float, float],
+    tilt_deg: tuple[float, float],
+    yaw_deg: float,
+    t_s: float,
+) -> tuple[Any, Any]:
+    base = frame_inputs(world)
+    roll, pitch, yaw = (math.radians(a) for a in (*tilt_deg, yaw_deg))
+    inputs = replace(base, t_s=t_s, camera_pose=camera_pose(np.array(pos), roll, pitch, yaw))
+    truth = ground_truth(world.params.camera, world.params.boat, inputs)
+    return renderer.render(inputs), truth
+
+
+@pytest.mark.parametrize(
+    ("north", "east", "down", "yaw"),
+    [(1.0, 0.8, -7.5, 0), (0.5, 0.5, -6.0, 60), (1.5, 1.2, -7.3, 45), (4.5, 3.0, -7.0, 90)],
+)
+def test_the_painted_deck_is_centred_when_only_part_of_the_hull_stands_out(
+    north: float, east: float, down: float, yaw: float
+) -> None:
+    """The in-process stub's boat from a camera moving beside it (the flights' approach): the
+    change between two frames leaves only the aft deck as the candidate, and its box grown by
+    15 % cut the painted deck; its centroid fell 33-59 px toward the stern (0.8 m at 7 m, the
+    estimate wandered 1 m on a still deck). The paint is now searched beyond a cutting window.
+    Not fixed: from (2, 1.6, -7) heading 30° the grown box holds no paint at all, and the grey
+    deck's centre is 33 px off."""
+    world = build_world(load_scenario(None, {"boat.north_m": 3.0, "boat.east_m": 2.0}))
+    renderer = Renderer(world.params.camera, world.params.boat, RenderParams(), 3)
+    before, _ = _stub_frame(world, renderer, (north - 0.07, east - 0.06, down), (-2, 3), yaw, 10.0)
+    image, truth = _stub_frame(world, renderer, (north, east, down), (1, -1), yaw, 10.067)
+    detector = ClassicDetector()
+    detector.detect(before)
+    det = detector.detect(image)
+    assert det is not None and detector.last_trace.paint is not None
+    assert math.hypot(det.dx_px - truth.dx_px, det.dy_px - truth.dy_px) <= 5.0
 
 
 def test_open_water_gives_no_boat() -> None:

@@ -169,12 +169,100 @@ def colour_deck(
     exposure scale all channels alike, so hue and saturation hold in shadow and glare; water,
     glints, the grey hull and the blue cabin are far from amber. The marking on the deck is
     closed over (kernel ``close_frac`` of the hull's width); the largest piece with at least
-    ``min_area_frac`` of the hull's area is the deck, and its centroid the deck centre."""
+    ``min_area_frac`` of the hull's area is the deck, and its centroid the deck centre.
+
+    The search window is the hull's box grown by ``grow_frac``. Where the candidate is only part
+    of the boat (the grey aft deck brighter than the water, the painted deck not), the paint runs
+    out of the window and its centroid is pulled toward the candidate (measured in-process: 37 px
+    median, 0.8 m at 7 m, toward the stern); a piece cut by the window's edge (not the image's)
+    is searched again in a window grown by the piece's own size, at most
+    ``PAINT_REGROW_PASSES`` times, unless it covers most of the window (``MAX_WINDOW_SHARE``:
+    the water's own colour); the piece around the cut one's centre is taken if it is at most
+    ``MAX_REGROWN_HULLS`` candidates large."""
     x, y, w, h = cv2.boundingRect(hull.contour)
     grow = grow_frac * max(w, h)
-    x0, y0 = max(0, int((x - grow) * scale)), max(0, int((y - grow) * scale))
-    x1 = min(image.shape[1], int(np.ceil((x + w + grow) * scale)))
-    y1 = min(image.shape[0], int(np.ceil((y + h + grow) * scale)))
+    box = (
+        max(0, int((x - grow) * scale)),
+        max(0, int((y - grow) * scale)),
+        min(image.shape[1], int(np.ceil((x + w + grow) * scale))),
+        min(image.shape[0], int(np.ceil((y + h + grow) * scale))),
+    )
+    (_, _), (rw, rh), _ = cv2.minAreaRect(hull.contour)
+    close_px = close_frac * min(rw, rh) * scale
+    found = _paint_in(image, box, hue_deg, min_saturation, close_px)
+    hull_px = hull.area_px * scale * scale
+    for _ in range(PAINT_REGROW_PASSES):
+        if found is None or not _cut_by_window(found[0], box, image.shape):
+            break
+        window_px = (box[2] - box[0]) * (box[3] - box[1])
+        if found[2] > MAX_WINDOW_SHARE * window_px:  # the water's own colour, not a deck
+            break
+        bx, by, bw, bh = cv2.boundingRect(found[0])
+        g = float(max(bw, bh))  # the cut piece may be a third of the deck: look that far on
+        wider = (
+            max(0, min(box[0], int(bx - g))),
+            max(0, min(box[1], int(by - g))),
+            min(image.shape[1], max(box[2], int(np.ceil(bx + bw + g)))),
+            min(image.shape[0], max(box[3], int(np.ceil(by + bh + g)))),
+        )
+        if wider == box:
+            break
+        # The same paint, continued: the piece around the cut one's centre (another amber
+        # thing in the wider window, a buoy or a second boat's deck, is not taken).
+        again = _paint_in(image, wider, hue_deg, min_saturation, close_px, seed=found[1])
+        if again is None or again[2] > MAX_REGROWN_HULLS * hull_px:
+            break
+        box, found = wider, again
+    if found is None:
+        return None
+    outline, centre, area = found
+    if area < min_area_frac * hull.area_px * scale * scale:
+        return None
+    return ColourDeck(outline, centre, area)
+
+
+PAINT_REGROW_PASSES = 2
+"""How often a deck cut by the search window is searched again in a wider one."""
+MAX_WINDOW_SHARE = 0.5
+"""Paint over more of the window than this is the background's colour: not searched on."""
+MAX_REGROWN_HULLS = 6.0
+"""A deck found in a wider window may be this many times the candidate's area (the candidate
+may be a part of the hull, the deck about a third of a whole one); more is the water's own
+colour (a brown sea in the amber window), and the first answer stands."""
+WINDOW_EDGE_PX = 3
+"""Paint this close to the window's side is cut by it (the coarse search's outline sits up to
+a step's half inside)."""
+
+
+def _cut_by_window(
+    outline: NDArray[np.int32], box: tuple[int, int, int, int], shape: tuple[int, ...]
+) -> bool:
+    """Does the paint reach a side of the window (within ``WINDOW_EDGE_PX``, a coarse step)
+    that is not the image's border?"""
+    x0, y0, x1, y1 = box
+    bx, by, bw, bh = cv2.boundingRect(outline)
+    h, w = shape[:2]
+    e = WINDOW_EDGE_PX
+    return (
+        (bx <= x0 + e and x0 > 0)
+        or (by <= y0 + e and y0 > 0)
+        or (bx + bw >= x1 - e and x1 < w)
+        or (by + bh >= y1 - e and y1 < h)
+    )
+
+
+def _paint_in(
+    image: U8,
+    box: tuple[int, int, int, int],
+    hue_deg: tuple[float, float],
+    min_saturation: float,
+    close_px: float,
+    seed: tuple[float, float] | None = None,
+) -> tuple[NDArray[np.int32], tuple[float, float], float] | None:
+    """The largest closed piece of paint in a window of the full frame (with ``seed``, a
+    full-frame point: the piece containing it): its outline and centroid (full-frame pixels)
+    and area, or None."""
+    x0, y0, x1, y1 = box
     if x1 - x0 < 4 or y1 - y0 < 4:
         return None
     roi = image[y0:y1, x0:x1]
@@ -188,17 +276,21 @@ def colour_deck(
     lo = (hue_deg[0] / 2, min_saturation * 255, 16)
     hi = (hue_deg[1] / 2, 255, 255)
     paint = cast(U8, cv2.inRange(hsv, lo, hi))
-    (_, _), (rw, rh), _ = cv2.minAreaRect(hull.contour)
-    paint = dilate_erode(paint, max(3, round(close_frac * min(rw, rh) * scale / step) | 1))
+    paint = dilate_erode(paint, max(3, round(close_px / step) | 1))
     found, _ = cv2.findContours(paint, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
     if not found:
         return None
-    best = np.asarray(max(found, key=cv2.contourArea), np.int32)
+    if seed is None:
+        best = np.asarray(max(found, key=cv2.contourArea), np.int32)
+    else:
+        at = ((seed[0] - x0 + 0.5) / step - 0.5, (seed[1] - y0 + 0.5) / step - 0.5)
+        around = [c for c in found if cv2.pointPolygonTest(c, at, False) >= 0]
+        if not around:
+            return None
+        best = np.asarray(max(around, key=cv2.contourArea), np.int32)
     area = float(cv2.contourArea(best)) * step * step
-    if area < min_area_frac * hull.area_px * scale * scale:
-        return None
     cx, cy = moments_centre(best)
     # Coarse pixel j covers full pixels [j*step, (j+1)*step): its centre index is (j+0.5)*step-0.5.
     cx, cy = (cx + 0.5) * step - 0.5, (cy + 0.5) * step - 0.5
     outline = (np.round((best + 0.5) * step - 0.5) + np.array([x0, y0])).astype(np.int32)
-    return ColourDeck(outline, (cx + x0, cy + y0), area)
+    return outline, (cx + x0, cy + y0), area
