@@ -10,6 +10,8 @@ launch pad), drawn from ``--seed``; every controller flies the same placements. 
     .venv/bin/python benchmarks/mission_inprocess.py --controller p --controller track \\
         --tests 10 --seed 11 [--speed 0.5] [--set safety.fence_radius_m=120]
 
+``--controller landing_target`` flies the PX4 flavour's precision landing (the stub's).
+
 It prints one line per flight (outcome, attempts, the stub's verdict, touchdown error) and a
 summary per controller: landed on the deck, first attempts, touchdown error median and max.
 """
@@ -57,7 +59,12 @@ def parse_sets(pairs: list[str]) -> dict[str, Any]:
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--controller", action="append", default=[], choices=("p", "track", "actor"))
+    ap.add_argument(
+        "--controller",
+        action="append",
+        default=[],
+        choices=("p", "track", "actor", "landing_target"),
+    )
     ap.add_argument("--tests", type=int, default=10)
     ap.add_argument("--seed", type=int, default=11)
     ap.add_argument("--speed", type=float, default=0.0, help="boat speed, m/s (straight)")

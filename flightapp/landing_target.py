@@ -6,9 +6,10 @@ supervisor lets the descent go on (CONTINUE), the mission switches the autopilot
 precision-landing mode (PX4 AUTO.PRECLAND, ArduCopter LAND with ``PLND_ENABLED``) and stops
 sending setpoints; every control tick (≥ 20 Hz) it streams a LANDING_TARGET from the estimate::
 
-    TRACK (our setpoints) ──tracking, CONTINUE──► ENGAGED (the autopilot flies, we stream)
+    TRACK (our setpoints) ──tracking, CONTINUE, still deck──► ENGAGED (the autopilot flies)
        ▲                                              │ any other offboard decision (STOP,
-       └──────── offboard again, the decision sent ───┘ CLIMB_SEARCH): the supervisor takes over
+       │                                              │ CLIMB_SEARCH), the descent gate closed
+       └──────── offboard again, the decision sent ───┘ for GATE_CLOSED_S, or the deck moving
     ENGAGED ──HOLD / RETURN / LAND (link, fence, timeout, camera, ...)──► the handover, as ever
 
 After ``MAX_ENGAGEMENTS`` hand-backs the descent stays ours (``track``), so a flickering target
@@ -21,6 +22,7 @@ distance, so it needs no rangefinder of its own.
 from __future__ import annotations
 
 import math
+from collections import deque
 from dataclasses import dataclass
 from typing import Any
 
@@ -37,6 +39,24 @@ MODE_DWELL_S = FLIP_WINDOW_S + 0.5
 """No mode change of ours within this of the last one: a mode that returns to the one before
 within ``FLIP_WINDOW_S`` reads as a second vehicle (measured: OFFBOARD → UNKNOWN → OFFBOARD in
 0.35 s was a telemetry conflict, and the supervisor held)."""
+MAX_DECK_SPEED_M_S = 0.2
+"""Hand the descent over only while the estimated deck speed is at most this; take it back above
+``TAKE_BACK_DECK_SPEED_M_S``. PX4's precision landing flies a position setpoint at the target
+(no velocity fed forward), moves on to the descent only within ``PLD_HACC_RAD`` (0.2 m) for 2 s,
+and after 10 s of approach falls back to a normal landing where it is (precland.cpp,
+docs/FACTS.md §10): in-process, 4 of 6 landings on a 0.5 m/s boat came down in the water 6-7 m
+astern (docs/EVALUATION.md). A moving deck is ``track``'s to land."""
+TAKE_BACK_DECK_SPEED_M_S = 0.4
+"""Above this the deck is moving, not a still deck's estimate wandering."""
+SPEED_WINDOW_S = 3.0
+"""The deck speed is the estimate's displacement over this window, not the filter's velocity:
+on a still deck in-process the filter's velocity read 0.22 m/s at the first hand-over and
+0.40 m/s six seconds later (the approach's tilt and the close-range fixes move it)."""
+SPEED_MIN_SPAN_S = 2.0
+"""A window shorter than this (a track just begun) gives no speed: nothing is handed over."""
+GATE_CLOSED_S = 0.5
+"""The supervisor's descent gate (boat centred, detection fresh) closed this long while the
+autopilot flies: take the vehicle back. The autopilot descends whatever our gate says."""
 NOT_A_TAKEOVER = frozenset({"setpoint"})
 """Rules whose STOP does not take the vehicle back: "nothing proposed this tick" only says our
 own tracker paused, and the autopilot flies on the last targets (it has its own timeouts)."""
@@ -122,6 +142,32 @@ def landing_target_fields(autopilot: str, fix: DeckFix, time_usec: int) -> dict[
     return px4_landing_target(fix, time_usec)
 
 
+class DeckMotion:
+    """The deck's speed over ground from the estimate's positions over ``SPEED_WINDOW_S``."""
+
+    def __init__(self) -> None:
+        self._track: deque[tuple[float, float, float]] = deque()
+
+    def observe(self, now: float, deck_ne_m: tuple[float, float] | None) -> None:
+        """Every tick: the tracked deck's estimated position (None: not tracked, which ends the
+        window)."""
+        if deck_ne_m is None:
+            self._track.clear()
+            return
+        self._track.append((now, *deck_ne_m))
+        while self._track and now - self._track[0][0] > SPEED_WINDOW_S:
+            self._track.popleft()
+
+    def speed_m_s(self) -> float | None:
+        if len(self._track) < 2:
+            return None
+        (t0, n0, e0), (t1, n1, e1) = self._track[0], self._track[-1]
+        span = t1 - t0
+        if span < SPEED_MIN_SPAN_S:
+            return None
+        return math.hypot(n1 - n0, e1 - e0) / span
+
+
 @dataclass
 class Engagement:
     """Whether the autopilot's precision landing flies now, and how often it has."""
@@ -131,17 +177,27 @@ class Engagement:
     switched_t: float = -math.inf
     """When we last changed the mode (engaged or took back)."""
     tracking_since: float | None = None
+    gate_closed_since: float | None = None
+    """Since when the supervisor's descent gate is closed (None: open)."""
 
-    def observe(self, tracking: bool, now: float) -> None:
-        """Every tick: is the estimator tracking the deck (and since when)?"""
+    def observe(self, tracking: bool, now: float, descent_allowed: bool) -> None:
+        """Every tick: is the estimator tracking the deck (and since when)? Is the supervisor's
+        descent gate open?"""
         if not tracking:
             self.tracking_since = None
         elif self.tracking_since is None:
             self.tracking_since = now
+        if descent_allowed:
+            self.gate_closed_since = None
+        elif self.gate_closed_since is None:
+            self.gate_closed_since = now
 
-    def should_engage(self, d: SafetyDecision, descending: bool, now: float) -> bool:
-        """Hand the descent over: tracking for ``TRACKED_FOR_S``, the supervisor content, in
-        the descent phase, not too soon after our last mode change."""
+    def should_engage(
+        self, d: SafetyDecision, descending: bool, now: float, deck_speed_m_s: float | None
+    ) -> bool:
+        """Hand the descent over: tracking for ``TRACKED_FOR_S``, the supervisor content and its
+        descent gate open, in the descent phase, a deck known to be (nearly) still, not too
+        soon after our last mode change."""
         since = self.tracking_since
         return (
             not self.engaged
@@ -149,20 +205,35 @@ class Engagement:
             and now - since >= TRACKED_FOR_S
             and descending
             and d.action == SafetyAction.CONTINUE
+            and self.gate_closed_since is None
+            and deck_speed_m_s is not None
+            and deck_speed_m_s <= MAX_DECK_SPEED_M_S
             and self.engagements < MAX_ENGAGEMENTS
             and now - self.switched_t >= MODE_DWELL_S
         )
 
-    def should_take_back(self, d: SafetyDecision, now: float) -> bool:
-        """The supervisor wants an offboard action other than "go on" (STOP, CLIMB_SEARCH) for
-        a reason of its own, and the last mode change is old enough not to read as a flip."""
-        return (
-            self.engaged
-            and d.action.commands_offboard
+    def take_back_reason(
+        self, d: SafetyDecision, now: float, deck_speed_m_s: float | None
+    ) -> str | None:
+        """Why to take the vehicle back into offboard now, or None: the supervisor wants an
+        offboard action other than "go on" (STOP, CLIMB_SEARCH) for a reason of its own; or
+        its descent gate has been closed for ``GATE_CLOSED_S`` (the autopilot would descend
+        beside the boat); or the deck moves faster than ``TAKE_BACK_DECK_SPEED_M_S``. Never
+        within ``MODE_DWELL_S`` of the last mode change (it would read as a flip)."""
+        if not self.engaged or now - self.switched_t < MODE_DWELL_S:
+            return None
+        if (
+            d.action.commands_offboard
             and d.action != SafetyAction.CONTINUE
             and d.rule not in NOT_A_TAKEOVER
-            and now - self.switched_t >= MODE_DWELL_S
-        )
+        ):
+            return d.reason
+        closed = self.gate_closed_since
+        if closed is not None and now - closed >= GATE_CLOSED_S:
+            return f"descent gate closed for {now - closed:.1f} s while the autopilot flies"
+        if deck_speed_m_s is not None and deck_speed_m_s > TAKE_BACK_DECK_SPEED_M_S:
+            return f"deck moving at {deck_speed_m_s:.2f} m/s: the descent is ours"
+        return None
 
 
 PRECLAND_PARAMS: dict[str, dict[str, type]] = {

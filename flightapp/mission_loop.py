@@ -16,6 +16,7 @@ from flightapp.deck_check import DeckAltitude, is_centred
 from flightapp.errors import CameraError, FlightappError, WaitTimeout
 from flightapp.frame_intake import FrameIntake, Offload
 from flightapp.mission_io import TickInputs, snapshot_of
+from flightapp.mission_precland import DescentGate
 from flightapp.mission_preflight import disarmed, leave_offboard_after_landing
 from flightapp.mission_types import SAFETY_PHASE, Outcome, Phase
 from flightapp.safety.supervisor import HANDOVER_MODES
@@ -272,8 +273,12 @@ class ControlLoop:
             assert d.setpoint is not None
             if self.precland is not None:
                 track = self.m.phase == Phase.TRACK
-                tracking = self.steering.tracking
-                skip, mode = await self.precland.before_send(d, tracking, track, now)
+                gate = DescentGate(
+                    self.steering.tracking,
+                    self.supervisor.descent_allowed,
+                    self.steering.deck_ne_m(now),
+                )
+                skip, mode = await self.precland.before_send(d, gate, track, now)
                 self._expected_mode = mode or self._expected_mode
                 if skip:
                     return False

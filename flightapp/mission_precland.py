@@ -4,21 +4,38 @@ Every control tick the mission asks ``stream`` to send the estimator's deck as L
 and asks ``before_send`` what to do with the supervisor's offboard decision: engage the
 autopilot's precision landing (the setpoint is then not sent), leave it flying (CONTINUE: not
 sent), or take the vehicle back into offboard because the supervisor wants something else (STOP,
-CLIMB_SEARCH: sent). A handover (HOLD, RETURN, LAND) changes the mode by itself: ``handed_over``.
+CLIMB_SEARCH: sent), because its descent gate stays closed (the boat off-centre or unseen while
+the autopilot flies on), or because the deck turns out to move. A moving deck is never handed
+over: ``track`` lands it (``landing_target.MAX_DECK_SPEED_M_S``). A handover (HOLD, RETURN, LAND)
+changes the mode by itself: ``handed_over``.
 """
 
 from __future__ import annotations
 
 import logging
 from collections.abc import Callable
+from dataclasses import dataclass
 
 from flightapp.errors import CommandFailed
-from flightapp.landing_target import Engagement, deck_fix
+from flightapp.landing_target import MAX_DECK_SPEED_M_S, DeckMotion, Engagement, deck_fix
 from flightapp.mission_io import VehicleLike
 from flightapp.policy.track import TargetTracker
 from flightapp.safety.types import SafetyDecision
 
 log = logging.getLogger("flightapp.mission")
+
+
+@dataclass(frozen=True)
+class DescentGate:
+    """What the hand-over needs from the tick besides the supervisor's decision."""
+
+    tracking: bool
+    """The target estimator tracks the deck."""
+    descent_allowed: bool
+    """The supervisor's descent gate: the boat centred, the detection fresh (or the final
+    descent)."""
+    deck_ne_m: tuple[float, float] | None
+    """The tracked deck's estimated position now; None when not tracked."""
 
 
 class PrecisionLanding:
@@ -28,6 +45,8 @@ class PrecisionLanding:
         self.sent = 0
         """LANDING_TARGET messages sent this flight."""
         self._send_failed = False
+        self._declined = False
+        self.motion = DeckMotion()
 
     @property
     def engaged(self) -> bool:
@@ -56,19 +75,24 @@ class PrecisionLanding:
                 self._event("warning", text=f"landing target not sent: {e}")
 
     async def before_send(
-        self, d: SafetyDecision, tracking: bool, descending: bool, now: float
+        self, d: SafetyDecision, gate: DescentGate, descending: bool, now: float
     ) -> tuple[bool, str | None]:
         """(skip this setpoint, the flight mode to expect from now on or None)."""
         e = self.engagement
-        e.observe(tracking, now)
-        if e.should_take_back(d, now):
+        e.observe(gate.tracking, now, gate.descent_allowed)
+        self.motion.observe(now, gate.deck_ne_m if gate.tracking else None)
+        speed = self.motion.speed_m_s()
+        why = e.take_back_reason(d, now, speed)
+        if why is not None:
             e.engaged, e.switched_t = False, now
-            self._event("precland", state="taken back", reason=d.reason)
+            self._event("precland", state="taken back", reason=why)
             await self.vehicle.start_offboard()  # fails: the mission's safe state (an error)
             return False, "OFFBOARD"
         if e.engaged:
             return True, None  # CONTINUE: the autopilot flies the descent
-        if not e.should_engage(d, descending, now):
+        if not e.should_engage(d, descending, now, speed):
+            if speed is not None and e.should_engage(d, descending, now, 0.0):
+                self._decline(speed)
             return False, None
         e.engagements, e.switched_t = e.engagements + 1, now
         try:
@@ -80,6 +104,18 @@ class PrecisionLanding:
         e.engaged = True
         self._event("precland", state="engaged", reason=d.reason, number=e.engagements)
         return True, self.vehicle.precision_land_mode
+
+    def _decline(self, speed_m_s: float) -> None:
+        """Everything else would hand the descent over, but the deck moves: ``track`` flies it
+        (logged once per flight)."""
+        if not self._declined:
+            self._declined = True
+            self._event(
+                "precland",
+                state="declined",
+                reason=f"deck moving at {speed_m_s:.2f} m/s (> {MAX_DECK_SPEED_M_S:g}): the "
+                "autopilot's precision landing is for a still deck; the descent stays ours",
+            )
 
     def handed_over(self) -> None:
         """The supervisor handed the vehicle to HOLD, RETURN or LAND: no longer ours to fly."""

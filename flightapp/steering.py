@@ -59,6 +59,13 @@ class Steering:
         self.tracking = False
         """The tracker's last command was on an estimate of the deck."""
 
+    def deck_ne_m(self, now: float) -> tuple[float, float] | None:
+        """The estimated deck position at ``now``; None without a tracked estimate."""
+        est = None if self.tracker is None else self.tracker.estimate(now)
+        if est is None or est.lost:
+            return None
+        return (est.north_m, est.east_m)
+
     def propose(
         self,
         inputs: TickInputs,

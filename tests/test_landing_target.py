@@ -13,8 +13,11 @@ import pytest
 from flightapp.config import ControllerKind, load_config
 from flightapp.errors import ConfigError
 from flightapp.landing_target import (
+    GATE_CLOSED_S,
+    MAX_DECK_SPEED_M_S,
     MAX_ENGAGEMENTS,
     MODE_DWELL_S,
+    TAKE_BACK_DECK_SPEED_M_S,
     TRACKED_FOR_S,
     DeckFix,
     Engagement,
@@ -79,48 +82,79 @@ def decision(action: SafetyAction, rule: str = "nominal") -> SafetyDecision:
 
 
 GO, STOP = decision(SafetyAction.CONTINUE), decision(SafetyAction.STOP, "target")
+STILL = 0.05
+"""A still deck's estimated speed, m/s."""
 
 
 def tracked(e: Engagement, since: float = 0.0) -> Engagement:
-    e.observe(True, since)
+    e.observe(True, since, True)
     return e
 
 
 def test_the_descent_is_handed_over_after_a_second_of_tracking_in_the_descent_on_continue() -> None:
-    assert not Engagement().should_engage(GO, True, 10.0)  # never tracked
+    assert not Engagement().should_engage(GO, True, 10.0, STILL)  # never tracked
     e = tracked(Engagement())
-    assert not e.should_engage(GO, True, TRACKED_FOR_S - 0.1)  # a first fix flickers
-    assert e.should_engage(GO, True, TRACKED_FOR_S)
-    assert not e.should_engage(GO, False, 5.0)  # still searching
-    assert not e.should_engage(STOP, True, 5.0)
-    e.observe(False, 5.0)
-    assert not e.should_engage(GO, True, 5.0)  # a break in tracking starts the count again
-    assert not Engagement(engaged=True, tracking_since=0.0).should_engage(GO, True, 5.0)
+    assert not e.should_engage(GO, True, TRACKED_FOR_S - 0.1, STILL)  # a first fix flickers
+    assert e.should_engage(GO, True, TRACKED_FOR_S, STILL)
+    assert not e.should_engage(GO, False, 5.0, STILL)  # still searching
+    assert not e.should_engage(STOP, True, 5.0, STILL)
+    e.observe(False, 5.0, True)
+    assert not e.should_engage(GO, True, 5.0, STILL)  # a break in tracking starts the count again
+    assert not Engagement(engaged=True, tracking_since=0.0).should_engage(GO, True, 5.0, STILL)
 
 
 def test_no_mode_change_of_ours_comes_within_the_flip_window_of_the_last() -> None:
     e = tracked(Engagement(switched_t=4.0))
-    assert not e.should_engage(GO, True, 4.0 + MODE_DWELL_S - 0.1)
-    assert e.should_engage(GO, True, 4.0 + MODE_DWELL_S)
+    assert not e.should_engage(GO, True, 4.0 + MODE_DWELL_S - 0.1, STILL)
+    assert e.should_engage(GO, True, 4.0 + MODE_DWELL_S, STILL)
     assert MODE_DWELL_S > FLIP_WINDOW_S
     e = Engagement(engaged=True, switched_t=4.0)
-    assert not e.should_take_back(STOP, 4.0 + MODE_DWELL_S - 0.1)
-    assert e.should_take_back(STOP, 4.0 + MODE_DWELL_S)
+    assert e.take_back_reason(STOP, 4.0 + MODE_DWELL_S - 0.1, STILL) is None
+    assert e.take_back_reason(STOP, 4.0 + MODE_DWELL_S, STILL) is not None
 
 
 def test_the_supervisor_takes_it_back_on_its_own_stop_or_climb_but_not_on_continue() -> None:
     e = Engagement(engaged=True)
-    assert not e.should_take_back(GO, 10.0)
-    assert e.should_take_back(STOP, 10.0)
-    assert e.should_take_back(decision(SafetyAction.CLIMB_SEARCH, "camera"), 10.0)
-    assert not e.should_take_back(decision(SafetyAction.HOLD, "link"), 10.0)  # a handover
-    assert not e.should_take_back(decision(SafetyAction.STOP, "setpoint"), 10.0)  # our pause
-    assert not Engagement(engaged=False).should_take_back(STOP, 10.0)
+    assert e.take_back_reason(GO, 10.0, STILL) is None
+    assert e.take_back_reason(STOP, 10.0, STILL) is not None
+    assert e.take_back_reason(decision(SafetyAction.CLIMB_SEARCH, "camera"), 10.0, STILL)
+    handover, our_pause = (
+        decision(SafetyAction.HOLD, "link"),
+        decision(SafetyAction.STOP, "setpoint"),
+    )
+    assert e.take_back_reason(handover, 10.0, STILL) is None
+    assert e.take_back_reason(our_pause, 10.0, STILL) is None  # the autopilot flies on
+    assert Engagement(engaged=False).take_back_reason(STOP, 10.0, STILL) is None
+
+
+def test_a_moving_or_unknown_deck_or_a_closed_descent_gate_is_never_handed_over() -> None:
+    e = tracked(Engagement())
+    assert e.should_engage(GO, True, 5.0, MAX_DECK_SPEED_M_S)
+    assert not e.should_engage(GO, True, 5.0, MAX_DECK_SPEED_M_S + 0.01)  # track lands it
+    assert not e.should_engage(GO, True, 5.0, None)  # no estimate of the deck's motion
+    e.observe(True, 5.0, False)  # the boat off-centre: the supervisor pauses the descent
+    assert not e.should_engage(GO, True, 5.0, STILL)
+    e.observe(True, 5.1, True)
+    assert e.should_engage(GO, True, 5.1, STILL)
+
+
+def test_it_is_taken_back_when_the_descent_gate_stays_closed_or_the_deck_moves() -> None:
+    e = Engagement(engaged=True)
+    e.observe(True, 10.0, False)
+    assert e.take_back_reason(GO, 10.0 + GATE_CLOSED_S - 0.05, STILL) is None  # a flicker
+    why = e.take_back_reason(GO, 10.0 + GATE_CLOSED_S, STILL)
+    assert why is not None and "descent gate closed" in why
+    e.observe(True, 11.0, True)
+    assert e.take_back_reason(GO, 11.0, STILL) is None
+    assert e.take_back_reason(GO, 11.0, TAKE_BACK_DECK_SPEED_M_S) is None
+    why = e.take_back_reason(GO, 11.0, TAKE_BACK_DECK_SPEED_M_S + 0.01)
+    assert why is not None and "deck moving" in why
+    assert e.take_back_reason(GO, 11.0, None) is None  # the estimate lost: the camera rules act
 
 
 def test_after_max_engagements_the_descent_stays_the_apps() -> None:
     e = tracked(Engagement(engagements=MAX_ENGAGEMENTS))
-    assert not e.should_engage(GO, True, 10.0)
+    assert not e.should_engage(GO, True, 10.0, STILL)
 
 
 @pytest.mark.parametrize(

@@ -59,6 +59,24 @@ def test_the_autopilot_lands_on_the_deck_on_our_targets_and_no_setpoint_goes_out
     assert not flown_after, flown_after[:3]
 
 
+MOVING = {"boat.motion": "straight", "boat.speed_m_s": 0.5, "boat.heading_deg": 0.0}
+WIDE = {"safety.fence_radius_m": 120.0, "safety.max_horizontal_speed_m_s": 5.0}
+
+
+def test_a_moving_deck_is_not_handed_to_the_autopilot_and_the_app_lands_it(
+    tmp_path: Path,
+) -> None:
+    """PX4's precision landing lags a moving target and, after 10 s of approach, lands where it
+    is: in-process, 4 of 6 landings on a 0.5 m/s boat came down in the water 6-8 m astern
+    (docs/EVALUATION.md). A deck seen moving keeps the descent the app's (``track``)."""
+    result, world, _, logdir = fly(tmp_path, scenario=MOVING, config={**LT, **WIDE})
+    assert result.outcome == Outcome.LANDED, result.reason
+    assert classify(world) == "touchdown_deck"
+    precland = [e for e in read_jsonl(logdir / "events.jsonl") if e["kind"] == "precland"]
+    assert [e["state"] for e in precland] == ["declined"], precland
+    assert "deck moving" in precland[0]["reason"]
+
+
 def test_a_camera_blackout_in_the_precision_landing_takes_the_vehicle_back(tmp_path: Path) -> None:
     """The camera goes dark for 4 s once the precision landing flies below 5 m."""
     dark: dict[str, float] = {}

@@ -208,6 +208,12 @@ class Supervisor:
         tel, hb = (a if math.isfinite(a) else math.inf for a in ages)
         return link_state(self.config, snapshot.link_ok, tel, hb)[0] == LinkState.LOST
 
+    @property
+    def descent_allowed(self) -> bool:
+        """The descent gate after the last tick: the boat centred and seen (or the final
+        descent). Read by a mission whose autopilot flies the descent itself."""
+        return self._target.descent_allowed
+
     def status(self) -> SupervisorStatus:
         return SupervisorStatus(
             target=self._target.state,
