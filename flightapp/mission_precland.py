@@ -35,7 +35,8 @@ class DescentGate:
     """The supervisor's descent gate: the boat centred, the detection fresh (or the final
     descent)."""
     deck_ne_m: tuple[float, float] | None
-    """The tracked deck's estimated position now; None when not tracked."""
+    """The deck's estimated position now; None without an estimate or with a lost one (used
+    only while ``tracking``)."""
 
 
 class PrecisionLanding:

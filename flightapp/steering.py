@@ -60,7 +60,7 @@ class Steering:
         """The tracker's last command was on an estimate of the deck."""
 
     def deck_ne_m(self, now: float) -> tuple[float, float] | None:
-        """The estimated deck position at ``now``; None without a tracked estimate."""
+        """The estimated deck position at ``now``; None without an estimate or with a lost one."""
         est = None if self.tracker is None else self.tracker.estimate(now)
         if est is None or est.lost:
             return None

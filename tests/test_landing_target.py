@@ -17,9 +17,11 @@ from flightapp.landing_target import (
     MAX_DECK_SPEED_M_S,
     MAX_ENGAGEMENTS,
     MODE_DWELL_S,
+    SPEED_MIN_SPAN_S,
     TAKE_BACK_DECK_SPEED_M_S,
     TRACKED_FOR_S,
     DeckFix,
+    DeckMotion,
     Engagement,
     deck_fix,
     landing_target_fields,
@@ -150,6 +152,20 @@ def test_it_is_taken_back_when_the_descent_gate_stays_closed_or_the_deck_moves()
     why = e.take_back_reason(GO, 11.0, TAKE_BACK_DECK_SPEED_M_S + 0.01)
     assert why is not None and "deck moving" in why
     assert e.take_back_reason(GO, 11.0, None) is None  # the estimate lost: the camera rules act
+
+
+def test_the_deck_speed_is_the_estimates_displacement_over_the_window() -> None:
+    m = DeckMotion()
+    for k in range(11):  # 0.5 m/s north for 2 s, at 5 Hz
+        m.observe(k * 0.2, (0.1 * k, 0.0))
+        if k * 0.2 < SPEED_MIN_SPAN_S - 1e-9:
+            assert m.speed_m_s() is None  # a young track gives no speed
+    assert m.speed_m_s() == pytest.approx(0.5)
+    for k in range(11, 31):  # then still for 4 s: the window forgets the motion
+        m.observe(k * 0.2, (1.0, 0.0))
+    assert m.speed_m_s() == pytest.approx(0.0)
+    m.observe(6.2, None)  # not tracked: the window ends
+    assert m.speed_m_s() is None
 
 
 def test_after_max_engagements_the_descent_stays_the_apps() -> None:

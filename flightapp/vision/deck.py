@@ -216,7 +216,7 @@ def colour_deck(
     if found is None:
         return None
     outline, centre, area = found
-    if area < min_area_frac * hull.area_px * scale * scale:
+    if area < min_area_frac * hull_px:
         return None
     return ColourDeck(outline, centre, area)
 
