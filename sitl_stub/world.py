@@ -148,7 +148,15 @@ class World:
             if cab[0, 0] <= x <= cab[1, 0] and abs(y) <= bp.cabin_width_m / 2:
                 h += bp.cabin_height_m
             return Contact.BOAT, h
-        return Contact.WATER, 0.0  # the mean water level; the waves' own height is ignored
+        return Contact.WATER, self.water_height_m(pose)
+
+    def water_height_m(self, pose: BoatPose | None = None) -> float:
+        """The water's height (m above mean water level): the boat's heave, since the boat floats
+        on it. One level for all the water, no wave shape; it keeps the deck ``deck_height_m``
+        above the water beside the hull in any sea state. With flat water the stub's deck sank
+        below the water in sea state 5 (heave amplitude 1 m against a 0.8 m freeboard), and a
+        rangefinder saw the deck fall smoothly into the water (flightapp/deck_check.py)."""
+        return float((pose or self.boat_pose()).heave_m)
 
     def height_above_surface_m(self) -> float:
         """What a downward rangefinder reads (ignoring tilt)."""
@@ -183,6 +191,9 @@ class World:
                     motors_on=motors_on,
                 )
                 self._resolve_contact()
+            elif self.contact == Contact.WATER:  # a ditched vehicle floats on the heaving water
+                h = self.water_height_m()
+                self.vehicle = hold_on_surface(self.vehicle, self._feet_at(h), np.zeros(3))
         tilt = float(np.arccos(np.cos(self.vehicle.roll_rad) * np.cos(self.vehicle.pitch_rad)))
         self.max_tilt_rad = max(self.max_tilt_rad, tilt)
         if self.t_s + 1e-9 >= self._next_track_s:
@@ -212,7 +223,7 @@ class World:
         self.contact = surface
         if surface == Contact.WATER:
             self.ditched = True
-            self.vehicle = hold_on_surface(self.vehicle, self._feet_at(0.0), np.zeros(3))
+            self.vehicle = hold_on_surface(self.vehicle, self._feet_at(h), np.zeros(3))
             return
         self.vehicle = hold_on_surface(self.vehicle, self._feet_at(h), surface_vel)
         self._contact_offset = np.array([x, y]) if surface == Contact.BOAT else None

@@ -274,7 +274,23 @@ def test_descending_onto_water_is_a_ditching_and_the_motors_stop() -> None:
     fly(w, 10.0, (0.0, 0.0, 1.0))
     assert w.ditched and w.contact == Contact.WATER
     fly(w, 2.0, (0.0, 0.0, -2.0))
-    assert w.altitude_m() == 0.0, "a ditched vehicle does not take off again"
+    assert w.altitude_m() == pytest.approx(w.water_height_m(), abs=1e-9), (
+        "a ditched vehicle floats and does not take off again"
+    )
+
+
+def test_the_water_beside_the_hull_stays_the_freeboard_below_the_deck_in_a_rough_sea() -> None:
+    """The boat floats on the water: with flat water a 1 m heave (sea state 5) took the deck
+    below the water beside it, and the rangefinder saw no edge leaving the deck."""
+    w = world_over_boat((0.0, 5.0), sea_state=5)  # hovering beside the hull at 6 m
+    heights = []
+    for _ in range(300):
+        fly(w, 0.1, (0.0, 0.0, 0.0))
+        assert w.surface_below()[0] == Contact.WATER
+        deck = boat_mod.deck_height_at(BoatParams(), w.boat_pose(), 0.0, 0.0)
+        heights.append((w.boat_pose().heave_m, deck - w.surface_below()[1]))
+    assert max(abs(h) for h, _ in heights) > BoatParams().deck_height_m  # the heave is large
+    assert all(f == pytest.approx(BoatParams().deck_height_m) for _, f in heights)
 
 
 def test_a_vehicle_on_a_moving_deck_rides_it_and_can_lift_off() -> None:
