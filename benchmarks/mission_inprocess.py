@@ -8,12 +8,15 @@ boat is placed 4.5–7 m from home in a random direction with a random heading (
 launch pad), drawn from ``--seed``; every controller flies the same placements. Run::
 
     .venv/bin/python benchmarks/mission_inprocess.py --controller p --controller track \\
-        --tests 10 --seed 11 [--speed 0.5] [--set safety.fence_radius_m=120]
+        --tests 10 --seed 11 [--speed 0.5] [--set safety.fence_radius_m=120] \\
+        [--scenario sea.state=4]
 
 ``--controller landing_target`` flies the PX4 flavour's precision landing (the stub's).
 
 It prints one line per flight (outcome, attempts, the stub's verdict, touchdown error) and a
-summary per controller: landed on the deck, first attempts, touchdown error median and max.
+summary per controller: landed on the deck, first attempts, touchdown error median and max, and
+the app's wrong claims: ``landed`` where the stub saw no touchdown on the deck, ``error`` where it
+saw one (``flightapp/deck_check.py`` doubting a good landing).
 """
 
 from __future__ import annotations
@@ -69,8 +72,16 @@ def main() -> int:
     ap.add_argument("--seed", type=int, default=11)
     ap.add_argument("--speed", type=float, default=0.0, help="boat speed, m/s (straight)")
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+    ap.add_argument(
+        "--scenario",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="a stub scenario key for every flight, e.g. sea.state=4",
+    )
     args = ap.parse_args()
     extra = parse_sets(args.set)
+    world_keys = parse_sets(args.scenario)
     for kind in args.controller or ["p", "track"]:
         rows = []
         for i, (north, east, heading) in enumerate(placements(args.tests, args.seed)):
@@ -82,6 +93,7 @@ def main() -> int:
             }
             if args.speed:
                 scenario.update({"boat.motion": "straight", "boat.speed_m_s": args.speed})
+            scenario.update(world_keys)
             with tempfile.TemporaryDirectory() as tmp:
                 result, world, _, _ = fly(
                     Path(tmp), scenario=scenario, config={"controller.kind": kind, **extra}
@@ -96,6 +108,9 @@ def main() -> int:
         summary = f"median {statistics.median(errs):.2f} m, max {max(errs):.2f} m" if errs else "-"
         first = sum(1 for r in deck if r[1] == 1)
         print(f"{kind}: on the deck {len(deck)}/{len(rows)}, first attempt {first}, {summary}")
+        wrong = sum(1 for r in rows if r[0] == "landed" and r[2] != "touchdown_deck")
+        doubted = sum(1 for r in rows if r[0] == "error" and r[2] == "touchdown_deck")
+        print(f"{kind}: claimed landed off the deck {wrong}, reported error on the deck {doubted}")
     return 0
 
 

@@ -249,7 +249,9 @@ class ControlLoop:
             centred = det_now is not None and is_centred(
                 det_now.dx_px, det_now.dy_px, det_now.image_w_px
             )
-            self._deck.observe(-snap.position_ned_m[2], rf.value if rf and ok else None, centred)
+            self._deck.observe(
+                now, -snap.position_ned_m[2], rf.value if rf and ok else None, centred
+            )
         tracker = self.steering.tracker
         estimate = None if tracker is None else tracker.estimate(now)
         detection = (intake.detection, intake.detection_t, intake.detection_seq)
@@ -263,8 +265,9 @@ class ControlLoop:
             self.video.observe(now, *v, decision, self.controller)
 
     def _off_deck(self) -> str | None:
-        snap = snapshot_of(self.vehicle.cache, self.clock.now(), self.m.home_ned)
-        return self._deck.off_deck_reason(-snap.position_ned_m[2])
+        now = self.clock.now()
+        snap = snapshot_of(self.vehicle.cache, now, self.m.home_ned)
+        return self._deck.off_deck_reason(-snap.position_ned_m[2], now)
 
     async def _apply(self, d: SafetyDecision, now: float) -> bool:
         """Carry out the supervisor's decision; True when the mission is over."""
