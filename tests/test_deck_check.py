@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -23,7 +24,12 @@ from flightapp.policy.interface import HorizontalVelocity
 from sitl_stub.outcome import classify
 
 
-def _surface_under(deck: DeckAltitude, times: Any, surface: Any, centred: Any) -> None:
+def _surface_under(
+    deck: DeckAltitude,
+    times: Sequence[float],
+    surface: Callable[[float], float],
+    centred: Callable[[float], bool],
+) -> None:
     """Readings at 20 Hz of a vehicle 1.2 m above a surface given as a function of time."""
     for t in times:
         deck.observe(t, surface(t) + 1.2, 1.2, centred(t))
