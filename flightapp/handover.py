@@ -6,6 +6,9 @@ error. The supervisor decides; this carries it out and remembers what was handed
   was not refused but undelivered, and a HOLD sent into the same link would arrive, if ever,
   after the autopilot's own link-loss failsafe has acted, and override its RETURN with a hover
   (seen against the stub: RTL → HOLD, then the app exited).
+- A handover lost in a link fault, replaced by a weaker one of the autopilot's own failsafe
+  (our LAND, its HOLD), is sent again once the link is back, every ``RESEND_S`` while the
+  vehicle still shows the failsafe's mode (``Supervisor.handover_undelivered``).
 - The shutdown's safe state runs shielded, under a timeout, and waits until the mode shows in
   telemetry: the process must not end (taking MAVSDK with it) while the command is on its way.
 - While the app still commands, a stalled control loop is replaced by a stop on a timer of its
@@ -23,13 +26,16 @@ from collections.abc import AsyncIterator, Callable
 from flightapp.errors import FlightappError, WaitTimeout
 from flightapp.mission_io import Clock, VehicleLike
 from flightapp.mission_preflight import EventLog, disarmed
-from flightapp.safety.supervisor import HANDOVER_MODES, Supervisor
-from flightapp.safety.types import SafetyAction, SafetyDecision, VelocitySetpoint
+from flightapp.safety.supervisor import Supervisor
+from flightapp.safety.types import HANDOVER_MODES, SafetyAction, SafetyDecision, VelocitySetpoint
 
 log = logging.getLogger("flightapp.mission")
 
 SAFE_STATE_TIMEOUT_S = 10.0
 """Ctrl-C/SIGTERM: how long the shielded hand-over to the autopilot may take."""
+RESEND_S = 2.0
+"""How often an undelivered handover is sent again (a command's ACK takes well under this on a
+working link)."""
 HANDOVER_CONFIRM_S = 5.0
 """Shutdown: how long to wait for the handover's mode to show in telemetry (within
 ``SAFE_STATE_TIMEOUT_S``)."""
@@ -50,6 +56,7 @@ class Handover:
         self.reason = ""
         self.since_t = math.inf
         """When the first handover happened (mission clock)."""
+        self._sent_t = -math.inf
 
     async def give(self, action: SafetyAction, reason: str, now: float) -> None:
         """A first handover, or an escalation (HOLD → RETURN → LAND); the same again is a no-op."""
@@ -58,8 +65,17 @@ class Handover:
         if self.action is None:
             self.since_t = now
         self.event("handover", action=action.value, reason=reason)
-        self.action, self.reason = action, reason
+        self.action, self.reason, self._sent_t = action, reason, now
         await self._command(action)
+
+    async def resend(self, mode: str | None, now: float) -> None:
+        """The handover again: the vehicle shows ``mode``, a weaker one its own failsafe picked
+        while ours was lost in a link fault. At most every ``RESEND_S``."""
+        if self.action is None or now - self._sent_t < RESEND_S:
+            return
+        self._sent_t = now
+        self.event("handover_resent", action=self.action.value, mode=mode)
+        await self._command(self.action)
 
     async def _command(self, action: SafetyAction) -> None:
         v = self.vehicle

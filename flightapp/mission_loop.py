@@ -19,8 +19,8 @@ from flightapp.mission_io import TickInputs, snapshot_of
 from flightapp.mission_precland import DescentGate
 from flightapp.mission_preflight import disarmed, leave_offboard_after_landing
 from flightapp.mission_types import SAFETY_PHASE, Outcome, Phase
-from flightapp.safety.supervisor import HANDOVER_MODES
 from flightapp.safety.types import (
+    HANDOVER_MODES,
     SafetyAction,
     SafetyDecision,
     VehicleSnapshot,
@@ -320,6 +320,9 @@ class ControlLoop:
             if self.precland is not None:
                 self.precland.handed_over()
             await h.give(a, d.reason, now)
+        elif self.supervisor.handover_undelivered is not None:
+            shown = self.vehicle.cache.flight_mode
+            await h.resend(None if shown is None else shown.value, now)
         return False
 
     async def _send(self, sp: VelocitySetpoint, now: float) -> None:

@@ -568,6 +568,31 @@ def test_link_loss_mid_descent_ends_safe(tmp_path: Path, stub_factory: StubFacto
     print(f"link loss: exit {code}, {snap['outcome']}, modes after the cut {after}")
 
 
+@pytest.mark.timeout(180)
+def test_a_link_cut_in_the_final_descent_lands_on_the_deck_without_the_pilot(
+    tmp_path: Path, stub_factory: StubFactory
+) -> None:
+    """Fault campaign flight 176 (``--seed 2027 --only 176``): a 5 s cut at 1.3 m. The app's
+    LAND is lost in the cut; PX4's offboard-loss failsafe holds (``COM_OBL_RC_ACT`` 5). When
+    the link is back, that HOLD is the autopilot's, not a pilot's (safety/pilot.py): the app
+    sends its LAND again and the vehicle lands on the deck. It used to release, taking the
+    failsafe's HOLD for the pilot, and leave the vehicle hovering over the deck."""
+    stub = stub_factory(camera=True, sets=STUB_SETS)
+    with fly(tmp_path, stub) as app:
+        app.wait_tick("the final descent", descending_below(1.3), 90)
+        stub.post_fault({"kind": "link_cut", "duration_s": 5.0})
+        code = app.wait_exit(90)
+        snap = wait_stub(stub, "disarmed", disarmed, 60)
+    events = app.events()
+    assert code == 3, app.output()[-3000:]
+    assert_safe_end(snap)
+    assert snap["outcome"] == "touchdown_deck", mode_events(snap)
+    assert not any("pilot override" in str(e.get("reason", "")) for e in events), events[-5:]
+    assert any(e["kind"] == "handover_resent" and e["action"] == "land" for e in events)
+    modes = [e["mode"] for e in mode_events(snap)]
+    assert "AUTO_LOITER" in modes and modes.index("AUTO_LAND") > modes.index("AUTO_LOITER")
+
+
 # -- check, and a bad config -------------------------------------------------------------------
 @pytest.mark.timeout(60)
 def test_check_passes_against_a_healthy_stub(tmp_path: Path, stub_factory: StubFactory) -> None:

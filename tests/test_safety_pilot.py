@@ -3,7 +3,7 @@ at once, and never again in this flight."""
 
 from __future__ import annotations
 
-from flightapp.safety.testing import Harness
+from flightapp.safety.testing import Harness, centred_detection
 from flightapp.safety.touchdown import DISARM_CONFIRM_S
 from flightapp.safety.types import Phase, Rule, SafetyAction
 
@@ -102,3 +102,94 @@ def test_the_mode_of_our_own_handover_is_ours_even_if_the_mission_still_expects_
     assert h.run(1.5).action == A.HOLD  # (after give_up_hold_s of link the HOLD escalates)
     h.vehicle(flight_mode="POSCTL")  # and then the pilot takes it
     assert h.tick().action == A.RELEASE
+
+
+# ── the autopilot's own link-loss failsafe (fault campaign flight 176) ───────────────────────
+
+
+def test_a_hold_of_the_failsafe_after_a_link_cut_over_the_deck_is_not_a_pilot() -> None:
+    """Our LAND was lost in the cut; PX4's offboard-loss failsafe held instead. The LAND is
+    still ours to deliver: no release, and the supervisor says it is undelivered."""
+    h = Harness(detection=centred_detection())
+    h.vehicle(position_ned_m=(0.0, 0.0, -0.5), height_m=0.5)
+    h.tick()
+    h.vehicle(telemetry_age_s=3.0, heartbeat_age_s=3.0)  # the cut
+    assert h.tick().action == A.LAND
+    assert h.supervisor.handover_undelivered is None, "not while the link is down"
+    h.vehicle(telemetry_age_s=0.05, heartbeat_age_s=0.1, flight_mode="HOLD")  # link back
+    d = h.run(1.0)
+    assert d.action == A.LAND and d.rule == Rule.LINK
+    assert h.supervisor.handover_undelivered == A.LAND
+    h.run(10.0)
+    assert all(d.action != A.RELEASE for d in h.decisions)
+    h.vehicle(flight_mode="LAND")  # the resent LAND arrived
+    assert h.tick().action == A.LAND
+    assert h.supervisor.handover_undelivered is None
+
+
+def test_a_hold_of_the_failsafe_after_a_short_gap_is_a_handover_that_returns() -> None:
+    """A gap too short for our link-loss rule (telemetry 1.2 s old: degraded, a STOP) is long
+    enough for PX4's ``COM_OF_LOSS_T`` (1 s): the HOLD is its failsafe, latched like ours,
+    and the abandoned landing returns once the link has been back ``give_up_hold_s``."""
+    h = Harness()
+    h.tick()
+    h.vehicle(telemetry_age_s=1.2)
+    assert h.tick().action == A.STOP
+    h.vehicle(telemetry_age_s=0.05, flight_mode="HOLD")
+    d = h.tick()
+    assert d.action == A.HOLD and d.rule == Rule.LINK
+    assert "failsafe switched to HOLD" in d.reason
+    d = h.run_until(lambda d: d.action != A.HOLD, timeout_s=h.config.give_up_hold_s + 0.2)
+    assert d.action == A.RETURN and "link has been back" in d.reason
+    h.vehicle(flight_mode="RETURN_TO_LAUNCH")
+    assert h.run(5.0).action == A.RETURN
+
+
+def test_a_failsafe_mode_long_after_the_link_was_last_bad_is_a_pilot() -> None:
+    h = Harness()
+    h.tick()
+    h.vehicle(telemetry_age_s=1.2)
+    h.tick()
+    h.vehicle(telemetry_age_s=0.05)
+    h.run(h.config.mode_change_grace_s + 0.1)
+    h.vehicle(flight_mode="HOLD")
+    d = h.tick()
+    assert d.action == A.RELEASE and "HOLD is not ours" in d.reason
+
+
+def test_a_mode_no_failsafe_picks_after_a_link_cut_is_a_pilot() -> None:
+    h = Harness()
+    h.tick()
+    h.vehicle(telemetry_age_s=3.0, heartbeat_age_s=3.0)
+    assert h.tick().action == A.HOLD
+    h.vehicle(telemetry_age_s=0.05, heartbeat_age_s=0.1, flight_mode="POSCTL")
+    assert h.tick().action == A.RELEASE
+
+
+def test_the_failsafe_mode_is_accepted_only_while_the_vehicle_stays_in_it() -> None:
+    """HOLD of the failsafe, then the pilot's POSCTL: released. (Our own LAND latched over
+    the deck, so the failsafe's HOLD never becomes an expected mode of ours.)"""
+    h = Harness(detection=centred_detection())
+    h.vehicle(position_ned_m=(0.0, 0.0, -0.5), height_m=0.5)
+    h.tick()
+    h.vehicle(telemetry_age_s=3.0, heartbeat_age_s=3.0)
+    h.tick()
+    h.vehicle(telemetry_age_s=0.05, heartbeat_age_s=0.1, flight_mode="HOLD")
+    h.run(h.config.mode_change_grace_s + 1.0)
+    assert h.last.action == A.LAND
+    h.vehicle(flight_mode="POSCTL")
+    assert h.tick().action == A.RELEASE
+    h.vehicle(flight_mode="HOLD")
+    assert h.tick().action == A.RELEASE, "latched"
+
+
+def test_a_stronger_failsafe_mode_than_our_handover_is_taken_up() -> None:
+    """Our HOLD on a lost link; the autopilot's data-link failsafe returns (NAV_DLL_ACT 2)."""
+    h = Harness()
+    h.tick()
+    h.vehicle(telemetry_age_s=3.0, heartbeat_age_s=3.0)
+    assert h.tick().action == A.HOLD
+    h.vehicle(telemetry_age_s=0.05, heartbeat_age_s=0.1, flight_mode="RETURN_TO_LAUNCH")
+    d = h.tick()
+    assert d.action == A.RETURN and "failsafe switched to RETURN_TO_LAUNCH" in d.reason
+    assert h.supervisor.handover_undelivered is None

@@ -9,16 +9,27 @@ the old mode for up to a heartbeat period (1 Hz), so the previous expectation is
     WATCHING ──armed, mode ∉ expected (∪ previous expected within the grace)──► OVERRIDDEN
     OVERRIDDEN: RELEASE, latched (terminal)
 
+One exception: the autopilot's link-loss failsafe. A link fault cuts our setpoints as well as
+its telemetry, and PX4 leaves OFFBOARD ``COM_OF_LOSS_T`` (1 s) after the last setpoint for the
+mode of ``COM_OBL_RC_ACT``. So a HOLD, RETURN_TO_LAUNCH or LAND that shows while the link is
+not OK, or within ``mode_change_grace_s`` of it being OK again, is taken for that failsafe and
+not for a pilot (``failsafe_mode``): the supervisor treats it as a handover the autopilot made,
+which it may still escalate (fault campaign flight 176: a LAND of ours was lost in a 5 s link
+cut at 1.4 m, PX4's failsafe held, and the app released a vehicle hovering over the deck). It
+is accepted while the vehicle stays in that mode. A pilot who picks one of these three modes
+during a link fault is taken for the failsafe too: nothing in the telemetry tells them apart.
+
 Checked only while armed: before arming, modes change as part of arming (MAVSDK switches some
 modes itself) and nothing is commanded.
 """
 
 from __future__ import annotations
 
+import math
 from enum import StrEnum
 
 from flightapp.safety.config import SafetyConfig
-from flightapp.safety.types import Rule, SafetyAction, Verdict
+from flightapp.safety.types import MODE_ACTIONS, Rule, SafetyAction, Verdict
 
 
 class PilotState(StrEnum):
@@ -34,23 +45,45 @@ class PilotOverride:
         self._previous: frozenset[str] = frozenset()
         self._changed_t = 0.0
         self._why = ""
+        self.failsafe_mode: str | None = None
+        """The mode the autopilot's link-loss failsafe switched to, while the vehicle shows it."""
 
-    def update(self, now: float, observed: str, expected: frozenset[str], check: bool) -> None:
-        """``expected``: upper-case mode names; ``check``: armed and past the ground phase."""
+    def update(
+        self,
+        now: float,
+        observed: str,
+        expected: frozenset[str],
+        check: bool,
+        link_fault_t: float = -math.inf,
+    ) -> None:
+        """``expected``: upper-case mode names; ``check``: armed and past the ground phase;
+        ``link_fault_t``: the last time the link was not OK (now while it is not)."""
         if expected != self._expected:
             self._previous, self._expected, self._changed_t = self._expected, expected, now
         if self.state == PilotState.OVERRIDDEN or not check:
             return
         mode = observed.strip().upper()
+        if mode != self.failsafe_mode:
+            self.failsafe_mode = None
         if mode in self._expected:
             self._previous = frozenset()  # the change we asked for has shown: grace over
             return
-        in_grace = now - self._changed_t <= self.config.mode_change_grace_s
-        if in_grace and mode in self._previous:
+        grace = self.config.mode_change_grace_s
+        if now - self._changed_t <= grace and mode in self._previous:
+            return
+        if mode == self.failsafe_mode:
+            return
+        if mode in MODE_ACTIONS and now - link_fault_t <= grace:
+            self.failsafe_mode = mode
             return
         wanted = "/".join(sorted(self._expected)) or "nothing"
         self.state = PilotState.OVERRIDDEN
         self._why = f"flight mode {mode or '?'} is not ours (expected {wanted})"
+
+    @property
+    def failsafe_action(self) -> SafetyAction | None:
+        """The handover the autopilot's failsafe made (None: none, or the vehicle left it)."""
+        return None if self.failsafe_mode is None else MODE_ACTIONS[self.failsafe_mode]
 
     def verdict(self) -> Verdict | None:
         if self.state != PilotState.OVERRIDDEN:

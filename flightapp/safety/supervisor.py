@@ -8,7 +8,8 @@ then the first rule with an opinion decides::
      - conflict    HOLD                     telemetry two vehicles with one id would send
      2 touchdown   DISARM / RELEASE / HOLD  on the deck; disarmed by someone else; landed elsewhere
      - timeout     RETURN                   the flight timer ran out (never over RELEASE/DISARM)
-     3 link        HOLD / STOP / RETURN     lost / telemetry stale / back after a loss
+     3 link        HOLD / STOP / RETURN     lost / telemetry stale / back after a loss;
+                   HOLD|RETURN|LAND         the autopilot's own link-loss failsafe (pilot.py)
      4 nan_guard   STOP / HOLD              NaN/inf in the proposal this tick / repeatedly
      5 estimator   HOLD|RETURN / STOP       unhealthy for the grace period / within it
      6 battery     RETURN / LAND            low or critical; critical over the deck lands
@@ -50,6 +51,7 @@ from flightapp.safety.pilot import PilotOverride, PilotState
 from flightapp.safety.target import TargetState, TargetTracker
 from flightapp.safety.touchdown import TouchdownMonitor, TouchdownState
 from flightapp.safety.types import (
+    HANDOVER_MODES,
     Clock,
     Phase,
     Rule,
@@ -78,10 +80,6 @@ CLIMB_GAIN_PER_S = 1.0
 the search altitude."""
 
 A = SafetyAction
-
-HANDOVER_MODES = {A.HOLD: "HOLD", A.RETURN: "RETURN_TO_LAUNCH", A.LAND: "LAND"}
-"""MAVSDK FlightMode names our own handovers show as (ArduPilot BRAKE and LOITER are "HOLD"):
-accepted by the pilot rule from the moment we hand over, whatever the mission still expects."""
 
 
 @dataclass(frozen=True)
@@ -129,6 +127,10 @@ class Supervisor:
         """The last proposal flown in the final descent: what a blind final descent keeps."""
         self._deadline = math.inf
         self._timeout_s = math.inf
+        self._link_fault_t = -math.inf
+        """The last tick on which the link was not OK."""
+        self._failsafe: SafetyAction | None = None
+        """The strongest handover the autopilot's own link-loss failsafe has made (pilot.py)."""
 
     def start_flight_timer(self, timeout_s: float) -> None:
         """The whole flight must end within ``timeout_s`` from now; then RETURN (a rule like
@@ -247,11 +249,17 @@ class Supervisor:
     ) -> Verdict | None:
         now = inp.now
         expected |= self._handover_modes
-        self._pilot.update(now, snap.flight_mode, expected, snap.armed and self._airborne(phase))
+        self._link.update(now, snap.link_ok, inp.telemetry_age_s, inp.heartbeat_age_s)
+        if self._link.state != LinkState.OK:
+            self._link_fault_t = now
+        check = snap.armed and self._airborne(phase)
+        self._pilot.update(now, snap.flight_mode, expected, check, self._link_fault_t)
+        found, known = self._pilot.failsafe_action, self._failsafe
+        if found is not None and (known is None or found.severity > known.severity):
+            self._failsafe = found
         in_cone = inp.offset_frac is None or inp.offset_frac <= self.config.descent_cone_frac
         self._target.update(now, phase, inp.fresh, in_cone, inp.height_m, inp.altitude_m)
         self._touchdown.update(now, snap.armed, snap.landed, self._target.over_deck, phase.offboard)
-        self._link.update(now, snap.link_ok, inp.telemetry_age_s, inp.heartbeat_age_s)
         self._guard.update(now, inp.proposed, self._commanding(phase))
         self._estimator.update(now, snap.position_ok, snap.home_ok, inp.pose_finite)
         self._battery.update(now, inp.battery_frac, inp.battery_v)
@@ -270,6 +278,7 @@ class Supervisor:
             self._conflict_verdict() if airborne else None,
             self._touchdown.verdict(),
             self._timeout_verdict(inp.now) if airborne else None,
+            self._failsafe_verdict(inp.now) if airborne else None,
             self._link.verdict(inp.now) if airborne else None,
             self._guard.verdict() if offboard else None,
             self._estimator.verdict(inp.now) if airborne else None,
@@ -324,6 +333,38 @@ class Supervisor:
             f"conflicting telemetry ({snap.telemetry_conflict}): a second vehicle with the same "
             "system id? holding; nothing it reports can be trusted",
         )
+
+    def _failsafe_verdict(self, now: float) -> Verdict | None:
+        """The autopilot's link-loss failsafe has the vehicle: its mode is a handover like one
+        of ours (latched, escalated as ours are). A HOLD of its own becomes RETURN once the
+        link has been back ``give_up_hold_s``, as after a link loss of ours: the landing was
+        abandoned, and nothing else would end the hover but the pilot or the battery."""
+        action = self._failsafe
+        if action is None:
+            return None
+        back_s = now - self._link_fault_t
+        if action == A.HOLD and back_s >= self.config.give_up_hold_s:
+            return Verdict(
+                Rule.LINK,
+                A.RETURN,
+                f"the autopilot's link-loss failsafe holds and the link has been back "
+                f"{back_s:.1f} s: the landing was abandoned; returning while commands arrive",
+            )
+        return Verdict(
+            Rule.LINK,
+            action,
+            f"the autopilot's link-loss failsafe switched to {HANDOVER_MODES[action]} (a link "
+            "fault, not a pilot): its handover",
+        )
+
+    @property
+    def handover_undelivered(self) -> SafetyAction | None:
+        """Our handover, while the vehicle shows a weaker one the autopilot's link-loss failsafe
+        made instead (ours was lost in the link fault) and the link is OK: send it again."""
+        found, latched = self._pilot.failsafe_action, self._latched
+        if found is None or latched is None or self._link.state != LinkState.OK:
+            return None
+        return latched.action if found.severity < latched.action.severity else None
 
     def _timeout_verdict(self, now: float) -> Verdict | None:
         if now <= self._deadline:

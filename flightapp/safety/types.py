@@ -71,6 +71,18 @@ class SafetyAction(StrEnum):
 _OFFBOARD_ACTIONS = frozenset({SafetyAction.CONTINUE, SafetyAction.STOP, SafetyAction.CLIMB_SEARCH})
 _HANDOVER_SEVERITY = {SafetyAction.HOLD: 1, SafetyAction.RETURN: 2, SafetyAction.LAND: 3}
 
+HANDOVER_MODES = {
+    SafetyAction.HOLD: "HOLD",
+    SafetyAction.RETURN: "RETURN_TO_LAUNCH",
+    SafetyAction.LAND: "LAND",
+}
+"""MAVSDK FlightMode names our own handovers show as (ArduPilot BRAKE and LOITER are "HOLD"):
+accepted by the pilot rule from the moment we hand over, whatever the mission still expects.
+They are also the modes PX4's offboard-loss and data-link-loss failsafes switch to under our
+preflight (``COM_OBL_RC_ACT`` 3, 4, 5; ``NAV_DLL_ACT`` 1, 2, 3), and ArduCopter's GCS failsafe's
+RTL and LAND."""
+MODE_ACTIONS = {mode: action for action, mode in HANDOVER_MODES.items()}
+
 
 class Phase(StrEnum):
     """Where the mission is; tells the supervisor which rules apply."""
