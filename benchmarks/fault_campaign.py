@@ -6,10 +6,12 @@ and ``python -m flightapp land --config configs/boat.yaml`` against it with the 
 ``--set`` overrides, waits until the app's own flight log shows it descending onto the boat below
 the plan's trigger height, injects the plan's fault (``POST /fault`` to the stub, or an action
 of the runner's own: a signal to the app, a second vehicle with the same system id, a frozen
-camera), then watches until the app has exited and the vehicle is disarmed. A vehicle left
-hovering (HOLD after a handover, the pilot's POSCTL, the autopilot's offboard-loss Hold after
-the app died) is "safe, needs the pilot": the runner plays the pilot (a ``pilot_mode`` RTL fault,
-as the flight tests do) and waits for the disarm, so no process ends with the vehicle armed.
+camera, malformed MAVLink at both ends, or SIGUSR2 to an app run under ``fault_app.py`` that
+breaks its detector or its steering), then watches until the app has exited and the vehicle
+is disarmed. A vehicle left hovering (HOLD after a handover, the pilot's POSCTL, the
+autopilot's offboard-loss Hold after the app died) is "safe, needs the pilot": the runner plays
+the pilot (a ``pilot_mode`` RTL fault, as the flight tests do) and waits for the disarm, so no
+process ends with the vehicle armed.
 
 Every flight is judged on the stub's outcome record (``judge``), never on what the app believes:
 
@@ -68,6 +70,7 @@ REPO = Path(__file__).resolve().parents[1]
 if str(REPO) not in sys.path:  # run as a script from anywhere
     sys.path.insert(0, str(REPO))
 
+from sitl_stub.fuzz import malformed_mavlink  # noqa: E402
 from sitl_stub.process import StubError, StubProcess, start_stub  # noqa: E402
 
 CONFIG = Path("configs") / "boat.yaml"
@@ -161,7 +164,25 @@ KINDS: dict[str, str] = {
     "app_sigkill": "SIGKILL to the app",
     "app_sigterm": "SIGTERM to the app",
     "app_double_sigterm": "SIGTERM to the app, and again 0.05-3 s later",
+    "detector_exception": "the detector raises on the next frame only, or on every frame from "
+    "then on (half the flights each; benchmarks/fault_app.py, armed by SIGUSR2)",
+    "nan_model": "every proposal of the steering NaN from then on, as a broken model's "
+    "(benchmarks/fault_app.py, armed by SIGUSR2)",
+    "mavlink_fuzz": "2,000 cut or mutated MAVLink frames in the vehicle's name over 2-10 s, "
+    "each sent to both ends: the app's port and the stub's (sitl_stub/fuzz.py)",
 }
+KIND_SETS: dict[str, tuple[str, ...]] = {
+    "v1": tuple(KINDS)[: list(KINDS).index("app_double_sigterm") + 1],
+}
+"""Named kind lists for ``--kinds``: a flight's kind depends on the list it was drawn from, so
+re-flying a flight of an older campaign needs that campaign's list (saved in its JSON as
+``kinds``). ``v1``: the 18 kinds of the campaigns of 2026-12-23 (``--seed 2027``, ``2028``);
+the three app and fuzz kinds came on 2026-12-24."""
+APP_FAULTS = frozenset({"detector_exception", "nan_model"})
+"""Faults inside the app: it runs under ``benchmarks/fault_app.py``, which arms them on SIGUSR2."""
+FAULT_APP = REPO / "benchmarks" / "fault_app.py"
+FUZZ_BATCH_S = 0.1
+"""``mavlink_fuzz`` sends its frames in batches this far apart."""
 NOT_INJECTED: dict[str, str] = {
     "sudden boat turn": "the stub has no fault that changes the boat's course mid-flight: "
     "FaultKind has no boat kind and the boat's motion (static, straight, circle, random) is "
@@ -249,7 +270,11 @@ def draw_params(kind: str, rng: random.Random) -> dict[str, Any]:
         return {"duration_s": round(u(5.0, 30.0), 1)}
     if kind == "app_double_sigterm":
         return {"gap_s": round(u(0.05, 3.0), 3)}
-    if kind in ("none", "app_sigkill", "app_sigterm"):
+    if kind == "detector_exception":
+        return {"once": rng.random() < 0.5}
+    if kind == "mavlink_fuzz":
+        return {"count": 2000, "duration_s": round(u(2.0, 10.0), 1), "seed": rng.randrange(2**31)}
+    if kind in ("none", "app_sigkill", "app_sigterm", "nan_model"):
         return {}
     raise ValueError(f"unknown fault kind {kind!r} (known: {', '.join(KINDS)})")
 
@@ -584,10 +609,17 @@ class App:
 
 
 def start_app(
-    workdir: Path, stub: StubProcess, camera_url: str, registry: Registry, tree: Path = REPO
+    workdir: Path,
+    stub: StubProcess,
+    camera_url: str,
+    registry: Registry,
+    tree: Path = REPO,
+    plan: Plan | None = None,
 ) -> App:
     """``python -m flightapp land`` from ``tree`` (its ``flightapp`` package is the one
-    imported: ``-m`` puts the working directory first on the path)."""
+    imported: ``-m`` puts the working directory first on the path). For a fault inside the app
+    (``APP_FAULTS``) the same command line runs under ``benchmarks/fault_app.py``, with ``tree``
+    first on ``PYTHONPATH``."""
     workdir.mkdir(parents=True, exist_ok=True)
     overrides = {
         **APP_SETS,
@@ -596,6 +628,12 @@ def start_app(
         "camera.source": camera_url,
     }
     cmd = [sys.executable, "-m", "flightapp", "land", "--config", str(tree / CONFIG)]
+    env = None
+    if plan is not None and plan.kind in APP_FAULTS:
+        cmd[1:3] = [str(FAULT_APP)]
+        env = {**os.environ, "PYTHONPATH": str(tree), "FLIGHTAPP_FAULT": plan.kind}
+        if plan.params.get("once"):
+            env["FLIGHTAPP_FAULT_ONCE"] = "1"
     for key, value in overrides.items():
         cmd += ["--set", f"{key}={value}"]
     with (workdir / "output.txt").open("wb") as out:
@@ -605,6 +643,7 @@ def start_app(
             stderr=subprocess.STDOUT,
             stdin=subprocess.DEVNULL,
             cwd=tree,
+            env=env,
             start_new_session=True,  # a Ctrl-C at the terminal reaches the campaign only
         )
     registry.add(proc)
@@ -857,7 +896,9 @@ class Flight:
         if p.kind == "camera_freeze":
             self.relay = FreezeRelay(camera)
             camera = self.relay.url
-        self.app = start_app(self.workdir / "app", self.stub, camera, self.registry, self.tree)
+        self.app = start_app(
+            self.workdir / "app", self.stub, camera, self.registry, self.tree, self.plan
+        )
         self.rec["app_started"] = True
         self._wait_trigger()
         if self._trigger_tick is not None:
@@ -950,9 +991,38 @@ class Flight:
             self.schedule.append(
                 Scheduled(now + prm["gap_s"], "second SIGTERM", lambda: app.signal(signal.SIGTERM))
             )
+        elif k in APP_FAULTS:
+            app.signal(signal.SIGUSR2)
+        elif k == "mavlink_fuzz":
+            self._schedule_fuzz(now)
         else:
             raise ValueError(f"unknown kind {k}")
         self.run_due()
+
+    def _schedule_fuzz(self, now: float) -> None:
+        """The frames in batches every ``FUZZ_BATCH_S`` over the plan's duration, each frame
+        to the app's port and to the stub's own socket."""
+        assert self.stub is not None
+        prm, stub = self.plan.params, self.stub
+        frames = malformed_mavlink(stub.sysid, prm["count"], prm["seed"])
+        ends = [("127.0.0.1", stub.port), ("127.0.0.1", stub.local_port)]
+        batches = max(1, round(prm["duration_s"] / FUZZ_BATCH_S))
+        size = -(-len(frames) // batches)
+
+        def send(chunk: list[bytes]) -> Callable[[], None]:
+            def act() -> None:
+                with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock:
+                    for datagram in chunk:
+                        for end in ends:
+                            sock.sendto(datagram, end)
+
+            return act
+
+        for i in range(batches):
+            chunk = frames[i * size : (i + 1) * size]
+            if chunk:
+                self.schedule.append(Scheduled(now + i * FUZZ_BATCH_S, "fuzz", send(chunk)))
+        self.note(f"{len(frames)} malformed frames to ports {stub.port} and {stub.local_port}")
 
     def _post(self, fault: dict[str, Any]) -> None:
         assert self.stub is not None
@@ -1444,7 +1514,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument(
         "--kinds",
         default=",".join(KINDS),
-        help="comma-separated fault kinds to draw from [all: %(default)s]",
+        help="comma-separated fault kinds to draw from, or a named list (v1: those of the "
+        "campaigns before 2026-12-24) [all: %(default)s]",
     )
     ap.add_argument("--only", type=parse_indices, help="fly only these indices: 3,7,10-12")
     ap.add_argument(
@@ -1469,7 +1540,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         help="print the RELIABILITY.md table of a results file and exit",
     )
     args = ap.parse_args(argv)
-    kinds = [k.strip() for k in args.kinds.split(",") if k.strip()]
+    named = KIND_SETS.get(args.kinds.strip())
+    kinds = list(named) if named else [k.strip() for k in args.kinds.split(",") if k.strip()]
     unknown = [k for k in kinds if k not in KINDS]
     if unknown or not kinds:
         ap.error(f"unknown fault kinds {unknown}; known: {', '.join(KINDS)}")

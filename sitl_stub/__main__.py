@@ -3,10 +3,12 @@
 ``--autopilot px4`` (the default) or ``--autopilot ardupilot`` (docs/SIMULATION.md). Prints one
 line to stdout when it is ready (tests wait for it)::
 
-    sitl_stub ready mavlink=udpout:127.0.0.1:14540 sysid=1 autopilot=px4 \
+    sitl_stub ready mavlink=udpout:127.0.0.1:14540 sysid=1 autopilot=px4 local=40123 \
         camera=http://127.0.0.1:8554/stream
 
-(one line; broken here).
+(one line; broken here). ``local`` is the UDP port the stub's own MAVLink socket is bound to
+(with ``udpout`` an ephemeral one: where the app's replies, and the fault campaign's malformed
+frames, arrive).
 
 Exit codes: 0 after a clean stop (SIGINT, SIGTERM, the time limit), 2 for a bad option or
 scenario (the message names the key and the value).

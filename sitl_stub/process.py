@@ -73,9 +73,14 @@ class StubProcess:
 
     @property
     def ready_fields(self) -> dict[str, str]:
-        """``mavlink=...``, ``sysid=...``, ``camera=...`` from the ready line."""
+        """``mavlink=...``, ``sysid=...``, ``local=...``, ``camera=...`` from the ready line."""
         words = self.ready_line.split()[2:]
         return dict(w.split("=", 1) for w in words if "=" in w)
+
+    @property
+    def local_port(self) -> int:
+        """The UDP port of the stub's own MAVLink socket (where the app's messages arrive)."""
+        return int(self.ready_fields["local"])
 
     @property
     def camera_url(self) -> str | None:

@@ -125,7 +125,7 @@ class Runner:
         # camera= stays last: the benchmarks take everything after it as the URL
         return (
             f"sitl_stub ready mavlink={self.link.url} sysid={self.options.sysid}"
-            f" autopilot={self.scenario.autopilot} camera={cam}"
+            f" autopilot={self.scenario.autopilot} local={self.link.local_port} camera={cam}"
         )
 
     def install_signal_handlers(self) -> None:

@@ -6,7 +6,9 @@ from __future__ import annotations
 import copy
 import importlib.util
 import json
+import os
 import socket
+import subprocess
 import sys
 import threading
 import time
@@ -78,6 +80,12 @@ def test_parameters_are_in_the_ranges_the_docs_give() -> None:
             assert prm["duration_s"] == 5.0
         elif p.kind == "frame_delay":
             assert prm["value"] == 0.3
+        elif p.kind == "mavlink_fuzz":
+            assert prm["count"] == 2000 and 2.0 <= prm["duration_s"] <= 10.0
+        elif p.kind == "detector_exception":
+            assert isinstance(prm["once"], bool)
+    once = [p.params["once"] for p in fc.make_plans(11, 400, kinds=["detector_exception"])]
+    assert 150 < sum(once) < 250, "about half the detector faults are a single frame"
     with pytest.raises(ValueError, match="unknown fault kind"):
         fc.draw_params("boat_turn", fc.random.Random(0))
 
@@ -90,6 +98,60 @@ def test_the_command_line_refuses_unknown_kinds(capsys: pytest.CaptureFixture[st
     listed = [json.loads(line) for line in capsys.readouterr().out.splitlines()]
     assert [p["index"] for p in listed] == [0, 1, 2]
     assert fc.parse_indices("3,7,10-12") == [3, 7, 10, 11, 12]
+
+
+def test_a_named_kind_list_re_flies_the_flights_of_older_campaigns() -> None:
+    """Kinds added later reshuffle every block: ``--kinds v1`` draws from the 18 kinds of the
+    2026-12-23 campaigns, so their documented flights re-fly as they were (docs/RELIABILITY.md:
+    flight 176 of ``--seed 2027``, a 5 s link cut at 1.4 m)."""
+    v1 = fc.KIND_SETS["v1"]
+    assert len(v1) == 18 and set(v1) < set(fc.KINDS)
+    assert not set(v1) & {"detector_exception", "nan_model", "mavlink_fuzz"}
+    old = fc.make_plan(2027, 176, v1)
+    assert (old.kind, old.trigger_height_m, old.stub_seed) == ("link_cut_5s", 1.4, 718267)
+    assert fc.make_plan(2027, 176) != old, "the full list draws another flight"
+
+
+def test_the_command_line_takes_a_named_kind_list(capsys: pytest.CaptureFixture[str]) -> None:
+    assert fc.main(["--flights", "216", "--seed", "2027", "--kinds", "v1", "--only", "176",
+                    "--list"]) == 0  # fmt: skip
+    (plan,) = [json.loads(line) for line in capsys.readouterr().out.splitlines()]
+    assert plan["kind"] == "link_cut_5s"
+
+
+def test_the_fault_app_refuses_an_unknown_fault() -> None:
+    env = {**os.environ, "FLIGHTAPP_FAULT": "boat_turn"}
+    done = subprocess.run(
+        [sys.executable, str(fc.FAULT_APP), "--help"],
+        env=env, capture_output=True, text=True, timeout=60, check=False,
+    )  # fmt: skip
+    assert done.returncode == 2 and "FLIGHTAPP_FAULT='boat_turn'" in done.stderr
+
+
+def test_the_fault_apps_detector_raises_only_once_armed() -> None:
+    spec = importlib.util.spec_from_file_location("fault_app", fc.FAULT_APP)
+    assert spec is not None and spec.loader is not None
+    fa = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(fa)
+
+    class Inner:
+        name = "inner"
+
+        def detect(self, image: object) -> str:
+            return "seen"
+
+    for once, raised in ((True, 1), (False, 3)):
+        fa._Armed.on, fa._Armed.fired = False, 0
+        det = fa._FaultyDetector(Inner(), once)
+        assert det.detect(None) == "seen" and det.name == "inner"
+        fa._arm()
+        outcomes = []
+        for _ in range(3):
+            try:
+                outcomes.append(det.detect(None))
+            except RuntimeError as e:
+                outcomes.append(str(e))
+        assert sum("injected detector fault" in o for o in outcomes) == raised, outcomes
 
 
 # -- logs -----------------------------------------------------------------------------------------

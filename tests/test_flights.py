@@ -21,7 +21,6 @@ from __future__ import annotations
 import contextlib
 import json
 import math
-import random
 import signal
 import socket
 import subprocess
@@ -34,6 +33,8 @@ from typing import Any
 import pytest
 from conftest import StubFactory
 from stubproc import StubProcess, free_udp_port
+
+from sitl_stub.fuzz import malformed_mavlink
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIG = ROOT / "configs" / "boat.yaml"
@@ -462,29 +463,6 @@ def test_a_second_vehicle_with_the_same_id_is_never_taken_for_a_landing(
     assert_safe_end(snap)
 
 
-def _malformed_mavlink(sysid: int, count: int, seed: int) -> list[bytes]:
-    """Frames in the vehicle's name, cut short or with bytes overwritten (length byte too)."""
-    from pymavlink.dialects.v20 import common as mavlink2
-
-    mav = mavlink2.MAVLink(None, srcSystem=sysid, srcComponent=1)
-    frames = [
-        mavlink2.MAVLink_heartbeat_message(2, 12, 129, 6 << 16, 4, 3).pack(mav),
-        mavlink2.MAVLink_attitude_message(0, 0.1, 0.1, 0.1, 0, 0, 0).pack(mav),
-        mavlink2.MAVLink_local_position_ned_message(0, 1, 2, -3, 0, 0, 0).pack(mav),
-    ]
-    rng = random.Random(seed)
-    out = []
-    for i in range(count):
-        f = bytearray(rng.choice(frames))
-        if i % 2:
-            f = f[: rng.randrange(1, len(f))]
-        else:
-            for _ in range(rng.randint(1, 4)):
-                f[rng.randrange(len(f))] = rng.randrange(256)
-        out.append(bytes(f))
-    return out
-
-
 @pytest.mark.timeout(150)
 def test_malformed_mavlink_at_the_apps_port_is_not_a_lost_link(
     tmp_path: Path, stub_factory: StubFactory
@@ -497,7 +475,7 @@ def test_malformed_mavlink_at_the_apps_port_is_not_a_lost_link(
     with fly(tmp_path, stub) as app:
         app.wait_tick("a descent below 5 m", descending_below(5.0), 90)
         with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as fuzzer:
-            for datagram in _malformed_mavlink(stub.sysid, 2000, seed=1):
+            for datagram in malformed_mavlink(stub.sysid, 2000, seed=1):
                 fuzzer.sendto(datagram, ("127.0.0.1", stub.port))
                 time.sleep(0.002)
         code = app.wait_exit(90)
