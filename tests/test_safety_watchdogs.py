@@ -219,6 +219,21 @@ def test_repeated_nan_from_the_model_holds() -> None:
     assert d.action == A.HOLD and "5 NaN/inf proposals within 1 s" in d.reason
 
 
+def test_a_broken_policy_held_for_the_give_up_time_returns() -> None:
+    """Fault campaign ``nan_model`` (2026-12-24): the HOLD hovered until the runner's pilot in
+    3 of 4 flights. The mission stops proposing after the handover; the guard stays FAILED."""
+    h = Harness(proposed=NAN_SETPOINT)
+    d = h.run_until(lambda d: d.action == A.HOLD, timeout_s=1.0)
+    held_t = h.clock()
+    h.proposed = None  # handed over: the mission proposes nothing more
+    h.phase = Phase.GROUND  # what the mission reports once aborted (mission_types.py)
+    d = h.run_until(lambda d: d.action != A.HOLD, timeout_s=h.config.give_up_hold_s + 0.2)
+    assert d.action == A.RETURN and d.rule == Rule.NAN_GUARD, d
+    assert h.clock() - held_t >= h.config.give_up_hold_s
+    assert "the policy is broken" in d.reason and "needs no policy" in d.reason
+    assert h.run(3.0).action == A.RETURN
+
+
 def test_nan_spread_wider_than_the_window_does_not_hold() -> None:
     h = Harness()
     for _ in range(8):

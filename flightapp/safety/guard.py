@@ -5,6 +5,8 @@ NaN guard (a model that emits NaN/inf once is glitching; often, it is broken)::
 
     OK ──NaN/inf proposal──► TRIPPED (STOP this tick, counted) ──finite proposal──► OK
     OK / TRIPPED ──nan_max_in_window bad proposals within nan_window_s──► FAILED (HOLD) terminal
+    FAILED for give_up_hold_s ──► RETURN (the autopilot's RTL needs no policy; a HOLD would hover
+    until the pilot or the battery: fault campaign, 3 of 4 ``nan_model`` flights, 2026-12-24)
 
 A missing proposal in an offboard phase is a STOP too (rule ``setpoint``, ranked just above
 CONTINUE): sending nothing would let MAVSDK resend the previous one.
@@ -40,6 +42,12 @@ class SetpointGuard:
         self.missing = False
         self.total_bad = 0
         self._bad_times: deque[float] = deque()
+        self._failed_t = math.inf
+
+    @property
+    def failed(self) -> bool:
+        """Broken for good: judged after the handover too (its HOLD escalates)."""
+        return self.state == GuardState.FAILED
 
     @property
     def bad_in_window(self) -> int:
@@ -62,12 +70,20 @@ class SetpointGuard:
         self.total_bad += 1
         self._bad_times.append(now)
         if len(self._bad_times) >= c.nan_max_in_window:
-            self.state = GuardState.FAILED
+            self.state, self._failed_t = GuardState.FAILED, now
         else:
             self.state = GuardState.TRIPPED
 
-    def verdict(self) -> Verdict | None:
+    def verdict(self, now: float) -> Verdict | None:
         c = self.config
+        held_s = now - self._failed_t
+        if self.state == GuardState.FAILED and held_s >= c.give_up_hold_s:
+            return Verdict(
+                Rule.NAN_GUARD,
+                SafetyAction.RETURN,
+                f"the policy is broken ({self.total_bad} NaN/inf proposals) and the vehicle has "
+                f"held {held_s:.1f} s: returning (the autopilot's RTL needs no policy)",
+            )
         if self.state == GuardState.FAILED:
             return Verdict(
                 Rule.NAN_GUARD,

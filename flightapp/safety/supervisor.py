@@ -10,7 +10,7 @@ then the first rule with an opinion decides::
      - timeout     RETURN                   the flight timer ran out (never over RELEASE/DISARM)
      3 link        HOLD / STOP / RETURN     lost / telemetry stale / back after a loss;
                    HOLD|RETURN|LAND         the autopilot's own link-loss failsafe (pilot.py)
-     4 nan_guard   STOP / HOLD              NaN/inf in the proposal this tick / repeatedly
+     4 nan_guard   STOP / HOLD → RETURN     NaN/inf in the proposal this tick / repeatedly
      5 estimator   HOLD|RETURN / STOP       unhealthy for the grace period / within it
      6 battery     RETURN / LAND            low or critical; critical over the deck lands
      7 geofence    RETURN|HOLD              the measured motion would stop outside the fence
@@ -280,7 +280,7 @@ class Supervisor:
             self._timeout_verdict(inp.now) if airborne else None,
             self._failsafe_verdict(inp.now) if airborne else None,
             self._link.verdict(inp.now) if airborne else None,
-            self._guard.verdict() if offboard else None,
+            self._guard.verdict(inp.now) if offboard or self._guard.failed else None,
             self._estimator.verdict(inp.now) if airborne else None,
             self._battery.verdict(over_deck) if airborne else None,
             self._fence_over_deck(fence, inp) if airborne else None,
