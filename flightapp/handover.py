@@ -8,7 +8,8 @@ error. The supervisor decides; this carries it out and remembers what was handed
   (seen against the stub: RTL → HOLD, then the app exited).
 - A handover lost in a link fault, replaced by a weaker one of the autopilot's own failsafe
   (our LAND, its HOLD), is sent again once the link is back, every ``RESEND_S`` while the
-  vehicle still shows the failsafe's mode (``Supervisor.handover_undelivered``).
+  vehicle still shows the failsafe's mode (``Supervisor.handover_undelivered``), at most
+  ``RESEND_MAX`` times.
 - The shutdown's safe state runs shielded, under a timeout, and waits until the mode shows in
   telemetry: the process must not end (taking MAVSDK with it) while the command is on its way.
 - While the app still commands, a stalled control loop is replaced by a stop on a timer of its
@@ -36,6 +37,8 @@ SAFE_STATE_TIMEOUT_S = 10.0
 RESEND_S = 2.0
 """How often an undelivered handover is sent again (a command's ACK takes well under this on a
 working link)."""
+RESEND_MAX = 5
+"""Then the autopilot's own mode stands (a command it keeps refusing is not news)."""
 HANDOVER_CONFIRM_S = 5.0
 """Shutdown: how long to wait for the handover's mode to show in telemetry (within
 ``SAFE_STATE_TIMEOUT_S``)."""
@@ -57,6 +60,7 @@ class Handover:
         self.since_t = math.inf
         """When the first handover happened (mission clock)."""
         self._sent_t = -math.inf
+        self._resent = 0
 
     async def give(self, action: SafetyAction, reason: str, now: float) -> None:
         """A first handover, or an escalation (HOLD → RETURN → LAND); the same again is a no-op."""
@@ -70,10 +74,13 @@ class Handover:
 
     async def resend(self, mode: str | None, now: float) -> None:
         """The handover again: the vehicle shows ``mode``, a weaker one its own failsafe picked
-        while ours was lost in a link fault. At most every ``RESEND_S``."""
-        if self.action is None or now - self._sent_t < RESEND_S:
+        while ours was lost in a link fault. At most every ``RESEND_S``, ``RESEND_MAX`` times."""
+        if self.action is None or now - self._sent_t < RESEND_S or self._resent > RESEND_MAX:
             return
-        self._sent_t = now
+        self._sent_t, self._resent = now, self._resent + 1
+        if self._resent > RESEND_MAX:
+            self.event("handover_resend_gave_up", action=self.action.value, mode=mode)
+            return
         self.event("handover_resent", action=self.action.value, mode=mode)
         await self._command(self.action)
 

@@ -17,6 +17,7 @@ from flightapp.app import build_parts
 from flightapp.config import AppConfig, load_config
 from flightapp.errors import CommandFailed
 from flightapp.flightlog import FlightLog, read_jsonl
+from flightapp.handover import RESEND_MAX
 from flightapp.mission import Mission, MissionResult, Outcome
 from flightapp.mission_io import MonotonicClock
 from flightapp.mission_loop import WATCH_MIN_HEIGHT_M
@@ -156,6 +157,45 @@ def test_a_return_that_cannot_be_delivered_does_not_fall_back_to_hold(
         mission = Mission(cfg, vehicle, camera, detector, controller, supervisor, flog, clock)
         asyncio.run(mission.handover.give(SafetyAction.RETURN, "test", clock.now()))
     assert vehicle.calls == calls
+
+
+class _Refusing(_LinkDown):
+    """A working link to an autopilot that refuses LAND (ACK DENIED)."""
+
+    async def land(self) -> None:
+        self.calls.append("land")
+        raise CommandFailed("land: COMMAND_DENIED")
+
+
+def test_an_undelivered_handover_is_resent_every_few_seconds_and_then_left(
+    tmp_path: Path,
+) -> None:
+    """The autopilot's failsafe held while our LAND was lost (safety/pilot.py): the mission
+    sends it again every ``RESEND_S``, and after ``RESEND_MAX`` tries leaves the autopilot's
+    own mode standing (each refused LAND falls back to a HOLD the vehicle is already in)."""
+    cfg = load_config(None)
+    controller, detector, safety = build_parts(cfg)
+    clock = MonotonicClock()
+    vehicle = _Refusing(True, clock.now())
+    with FlightLog(tmp_path / "flight") as flog:
+        supervisor = Supervisor(safety, clock.now)
+        camera: Any = None
+        mission = Mission(cfg, vehicle, camera, detector, controller, supervisor, flog, clock)
+        h = mission.handover
+
+        async def go() -> None:
+            t0 = clock.now()
+            await h.give(SafetyAction.LAND, "test", t0)
+            for i in range(1, 40):  # 20 s of ticks, every 0.5 s
+                await h.resend("HOLD", t0 + 0.5 * i)
+
+        asyncio.run(go())
+    lands = vehicle.calls.count("land")
+    assert lands == 1 + RESEND_MAX, vehicle.calls
+    events = read_jsonl(tmp_path / "flight" / "events.jsonl")
+    resent = [e for e in events if e["kind"] == "handover_resent"]
+    assert len(resent) == RESEND_MAX and all(e["mode"] == "HOLD" for e in resent)
+    assert [e["kind"] for e in events].count("handover_resend_gave_up") == 1
 
 
 # -- preflight on a vehicle as real PX4 leaves it (docs/FACTS.md §7) ---------------------------

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 from flightapp.safety.testing import Harness, centred_detection
 from flightapp.safety.touchdown import DISARM_CONFIRM_S
-from flightapp.safety.types import Phase, Rule, SafetyAction
+from flightapp.safety.types import Phase, Rule, SafetyAction, SafetyDecision
 
 A = SafetyAction
 
@@ -145,6 +145,18 @@ def test_a_hold_of_the_failsafe_after_a_short_gap_is_a_handover_that_returns() -
     assert h.run(5.0).action == A.RETURN
 
 
+def test_a_hold_after_a_gap_too_short_for_the_failsafe_is_a_pilot() -> None:
+    """0.8 s without telemetry: our rule stops (degraded), but PX4's offboard-loss failsafe
+    needs ``COM_OF_LOSS_T`` (1 s) without a setpoint: the HOLD is someone else's."""
+    h = Harness()
+    h.tick()
+    h.vehicle(telemetry_age_s=0.8)
+    assert h.tick().action == A.STOP
+    h.vehicle(telemetry_age_s=0.05, flight_mode="HOLD")
+    d = h.tick()
+    assert d.action == A.RELEASE and "HOLD is not ours" in d.reason
+
+
 def test_a_failsafe_mode_long_after_the_link_was_last_bad_is_a_pilot() -> None:
     h = Harness()
     h.tick()
@@ -157,12 +169,19 @@ def test_a_failsafe_mode_long_after_the_link_was_last_bad_is_a_pilot() -> None:
     assert d.action == A.RELEASE and "HOLD is not ours" in d.reason
 
 
-def test_a_mode_no_failsafe_picks_after_a_link_cut_is_a_pilot() -> None:
-    h = Harness()
+def _cut_then_back(h: Harness, mode: str) -> SafetyDecision:
+    """Nothing arrives for 3 s (our link-loss rule hands over); then the link is back and the
+    vehicle shows ``mode``. Returns the decision on the cut's tick."""
     h.tick()
     h.vehicle(telemetry_age_s=3.0, heartbeat_age_s=3.0)
-    assert h.tick().action == A.HOLD
-    h.vehicle(telemetry_age_s=0.05, heartbeat_age_s=0.1, flight_mode="POSCTL")
+    during = h.tick()
+    h.vehicle(telemetry_age_s=0.05, heartbeat_age_s=0.1, flight_mode=mode)
+    return during
+
+
+def test_a_mode_no_failsafe_picks_after_a_link_cut_is_a_pilot() -> None:
+    h = Harness()
+    assert _cut_then_back(h, "POSCTL").action == A.HOLD
     assert h.tick().action == A.RELEASE
 
 
@@ -171,10 +190,7 @@ def test_the_failsafe_mode_is_accepted_only_while_the_vehicle_stays_in_it() -> N
     the deck, so the failsafe's HOLD never becomes an expected mode of ours.)"""
     h = Harness(detection=centred_detection())
     h.vehicle(position_ned_m=(0.0, 0.0, -0.5), height_m=0.5)
-    h.tick()
-    h.vehicle(telemetry_age_s=3.0, heartbeat_age_s=3.0)
-    h.tick()
-    h.vehicle(telemetry_age_s=0.05, heartbeat_age_s=0.1, flight_mode="HOLD")
+    _cut_then_back(h, "HOLD")
     h.run(h.config.mode_change_grace_s + 1.0)
     assert h.last.action == A.LAND
     h.vehicle(flight_mode="POSCTL")
@@ -186,10 +202,7 @@ def test_the_failsafe_mode_is_accepted_only_while_the_vehicle_stays_in_it() -> N
 def test_a_stronger_failsafe_mode_than_our_handover_is_taken_up() -> None:
     """Our HOLD on a lost link; the autopilot's data-link failsafe returns (NAV_DLL_ACT 2)."""
     h = Harness()
-    h.tick()
-    h.vehicle(telemetry_age_s=3.0, heartbeat_age_s=3.0)
-    assert h.tick().action == A.HOLD
-    h.vehicle(telemetry_age_s=0.05, heartbeat_age_s=0.1, flight_mode="RETURN_TO_LAUNCH")
+    assert _cut_then_back(h, "RETURN_TO_LAUNCH").action == A.HOLD
     d = h.tick()
     assert d.action == A.RETURN and "failsafe switched to RETURN_TO_LAUNCH" in d.reason
     assert h.supervisor.handover_undelivered is None

@@ -11,13 +11,16 @@ the old mode for up to a heartbeat period (1 Hz), so the previous expectation is
 
 One exception: the autopilot's link-loss failsafe. A link fault cuts our setpoints as well as
 its telemetry, and PX4 leaves OFFBOARD ``COM_OF_LOSS_T`` (1 s) after the last setpoint for the
-mode of ``COM_OBL_RC_ACT``. So a HOLD, RETURN_TO_LAUNCH or LAND that shows while the link is
-not OK, or within ``mode_change_grace_s`` of it being OK again, is taken for that failsafe and
-not for a pilot (``failsafe_mode``): the supervisor treats it as a handover the autopilot made,
-which it may still escalate (fault campaign flight 176: a LAND of ours was lost in a 5 s link
-cut at 1.4 m, PX4's failsafe held, and the app released a vehicle hovering over the deck). It
-is accepted while the vehicle stays in that mode. A pilot who picks one of these three modes
+mode of ``COM_OBL_RC_ACT``. So a HOLD, RETURN_TO_LAUNCH or LAND that shows during a link fault
+(telemetry at least ``FAILSAFE_GAP_S`` old, or the link lost), or within ``mode_change_grace_s``
+of its end, is taken for that failsafe and not for a pilot (``failsafe_mode``): the supervisor
+treats it as a handover the autopilot made, which it may still escalate (fault campaign flight
+176: a LAND of ours was lost in a 5 s link cut at 1.4 m, PX4's failsafe held, and the app
+released a vehicle hovering over the deck). It is accepted while the vehicle stays in that
+mode. A pilot who picks one of these three modes
 during a link fault is taken for the failsafe too: nothing in the telemetry tells them apart.
+A fault of the uplink alone (our setpoints lost, telemetry fine) shows no gap: the failsafe's
+HOLD is then taken for a pilot, and released.
 
 Checked only while armed: before arming, modes change as part of arming (MAVSDK switches some
 modes itself) and nothing is commanded.
@@ -30,6 +33,11 @@ from enum import StrEnum
 
 from flightapp.safety.config import SafetyConfig
 from flightapp.safety.types import MODE_ACTIONS, Rule, SafetyAction, Verdict
+
+FAILSAFE_GAP_S = 1.0
+"""A telemetry gap at least this long (or a lost link) may have let the autopilot's offboard-loss
+failsafe act: PX4's ``COM_OF_LOSS_T`` default, 1 s without a setpoint (docs/FACTS.md §7). A
+shorter gap cannot have, so a HOLD after it is a pilot's."""
 
 
 class PilotState(StrEnum):
@@ -57,7 +65,7 @@ class PilotOverride:
         link_fault_t: float = -math.inf,
     ) -> None:
         """``expected``: upper-case mode names; ``check``: armed and past the ground phase;
-        ``link_fault_t``: the last time the link was not OK (now while it is not)."""
+        ``link_fault_t``: the last tick of a link fault (``FAILSAFE_GAP_S``)."""
         if expected != self._expected:
             self._previous, self._expected, self._changed_t = self._expected, expected, now
         if self.state == PilotState.OVERRIDDEN or not check:

@@ -47,7 +47,7 @@ from flightapp.safety.config import SafetyConfig
 from flightapp.safety.geofence import FenceState, Geofence
 from flightapp.safety.guard import GuardState, SetpointGuard, SetpointWatchdog, WatchdogState
 from flightapp.safety.inputs import TickInputs, clean_inputs
-from flightapp.safety.pilot import PilotOverride, PilotState
+from flightapp.safety.pilot import FAILSAFE_GAP_S, PilotOverride, PilotState
 from flightapp.safety.target import TargetState, TargetTracker
 from flightapp.safety.touchdown import TouchdownMonitor, TouchdownState
 from flightapp.safety.types import (
@@ -128,7 +128,7 @@ class Supervisor:
         self._deadline = math.inf
         self._timeout_s = math.inf
         self._link_fault_t = -math.inf
-        """The last tick on which the link was not OK."""
+        """The last tick of a link fault the autopilot's failsafe may have seen (pilot.py)."""
         self._failsafe: SafetyAction | None = None
         """The strongest handover the autopilot's own link-loss failsafe has made (pilot.py)."""
 
@@ -250,7 +250,7 @@ class Supervisor:
         now = inp.now
         expected |= self._handover_modes
         self._link.update(now, snap.link_ok, inp.telemetry_age_s, inp.heartbeat_age_s)
-        if self._link.state != LinkState.OK:
+        if self._link.state == LinkState.LOST or inp.telemetry_age_s >= FAILSAFE_GAP_S:
             self._link_fault_t = now
         check = snap.armed and self._airborne(phase)
         self._pilot.update(now, snap.flight_mode, expected, check, self._link_fault_t)
