@@ -17,10 +17,10 @@ of its end, is taken for that failsafe and not for a pilot (``failsafe_mode``): 
 treats it as a handover the autopilot made, which it may still escalate (fault campaign flight
 176: a LAND of ours was lost in a 5 s link cut at 1.4 m, PX4's failsafe held, and the app
 released a vehicle hovering over the deck). It is accepted while the vehicle stays in that
-mode. A pilot who picks one of these three modes
-during a link fault is taken for the failsafe too: nothing in the telemetry tells them apart.
-A fault of the uplink alone (our setpoints lost, telemetry fine) shows no gap: the failsafe's
-HOLD is then taken for a pilot, and released.
+mode. A pilot who picks one of these three modes during a link fault is taken for the failsafe
+too: nothing in the telemetry tells them apart. A fault of the uplink alone (our setpoints
+lost, telemetry fine) shows no gap: the failsafe's HOLD is then taken for a pilot, and
+released.
 
 Checked only while armed: before arming, modes change as part of arming (MAVSDK switches some
 modes itself) and nothing is commanded.
