@@ -22,6 +22,7 @@ from flightapp.mission import Mission, MissionResult, Outcome
 from flightapp.mission_io import MonotonicClock
 from flightapp.mission_loop import WATCH_MIN_HEIGHT_M
 from flightapp.policy.track import TargetTracker
+from flightapp.safety.config import SafetyConfig
 from flightapp.safety.supervisor import Supervisor
 from flightapp.safety.types import SafetyAction, VelocitySetpoint
 from flightapp.telemetry import PositionNed, Stamped, TelemetryCache
@@ -373,8 +374,12 @@ def test_a_nan_from_the_model_reaches_the_nan_guard(tmp_path: Path) -> None:
     guarded = [t for t in ticks if t["rule"] == "nan_guard"]
     assert guarded and guarded[0]["action"] == "stop", "a NaN this tick: stop"
     assert any(t["action"] == "hold" for t in guarded), "repeated NaNs: hold"
-    # HOLD hovers until someone acts; the flight timer then escalates it to a return.
-    assert any(t["rule"] == "timeout" and t["action"] == "return" for t in ticks)
+    # The HOLD of a broken policy returns after give_up_hold_s (safety/guard.py), long before
+    # the flight timer would (it used to hover until that timer: fault campaign nan_model).
+    hold_t = next(t["t"] for t in guarded if t["action"] == "hold")
+    back = next(t for t in guarded if t["action"] == "return")
+    assert back["t"] - hold_t >= SafetyConfig().give_up_hold_s
+    assert not any(t["rule"] == "timeout" for t in ticks)
     assert result.outcome == Outcome.ABORTED, result.reason
     assert classify(world) == "touchdown_pad"
 
