@@ -127,16 +127,22 @@ def test_a_hold_of_the_failsafe_after_a_link_cut_over_the_deck_is_not_a_pilot() 
     assert h.supervisor.handover_undelivered is None
 
 
+def _gap_then(h: Harness, gap_s: float, mode: str) -> SafetyDecision:
+    """Telemetry ``gap_s`` old for a tick (under our 2 s link-loss rule: degraded, a STOP),
+    then fresh again with the vehicle in ``mode``: the decision on that tick."""
+    h.tick()
+    h.vehicle(telemetry_age_s=gap_s)
+    assert h.tick().action == A.STOP
+    h.vehicle(telemetry_age_s=0.05, flight_mode=mode)
+    return h.tick()
+
+
 def test_a_hold_of_the_failsafe_after_a_short_gap_is_a_handover_that_returns() -> None:
     """A gap too short for our link-loss rule (telemetry 1.2 s old: degraded, a STOP) is long
     enough for PX4's ``COM_OF_LOSS_T`` (1 s): the HOLD is its failsafe, latched like ours,
     and the abandoned landing returns once the link has been back ``give_up_hold_s``."""
     h = Harness()
-    h.tick()
-    h.vehicle(telemetry_age_s=1.2)
-    assert h.tick().action == A.STOP
-    h.vehicle(telemetry_age_s=0.05, flight_mode="HOLD")
-    d = h.tick()
+    d = _gap_then(h, 1.2, "HOLD")
     assert d.action == A.HOLD and d.rule == Rule.LINK
     assert "failsafe switched to HOLD" in d.reason
     d = h.run_until(lambda d: d.action != A.HOLD, timeout_s=h.config.give_up_hold_s + 0.2)
@@ -148,12 +154,7 @@ def test_a_hold_of_the_failsafe_after_a_short_gap_is_a_handover_that_returns() -
 def test_a_hold_after_a_gap_too_short_for_the_failsafe_is_a_pilot() -> None:
     """0.8 s without telemetry: our rule stops (degraded), but PX4's offboard-loss failsafe
     needs ``COM_OF_LOSS_T`` (1 s) without a setpoint: the HOLD is someone else's."""
-    h = Harness()
-    h.tick()
-    h.vehicle(telemetry_age_s=0.8)
-    assert h.tick().action == A.STOP
-    h.vehicle(telemetry_age_s=0.05, flight_mode="HOLD")
-    d = h.tick()
+    d = _gap_then(Harness(), 0.8, "HOLD")
     assert d.action == A.RELEASE and "HOLD is not ours" in d.reason
 
 
