@@ -12,7 +12,7 @@ hull cut in two by a deck of the water's colour. Every candidate carries the mea
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import cast
 
 import cv2
@@ -79,6 +79,34 @@ class Planes:
     spread: float
     """The water's luma spread."""
     dep: Departures
+    inside: U8 = field(init=False, repr=False)
+    """H x W x 4: ``clipped``, ``dep.bright``, ``dep.dark``, ``dep.chroma``; and..."""
+    inside2: U8 = field(init=False, repr=False)
+    """...``dep.glint_field``, ``dep.raw``, ``luma_dev``, 0: one masked mean reads four planes."""
+    core: U8 = field(init=False, repr=False)
+    """H x W x 2: ``gradient``, ``luma`` (read on a region's eroded inside)."""
+
+    def __post_init__(self) -> None:
+        d = self.dep
+        stacked = (
+            ("inside", (self.clipped, d.bright, d.dark, d.chroma)),
+            ("inside2", (d.glint_field, d.raw, self.luma_dev, np.zeros_like(self.luma))),
+            ("core", (self.gradient, self.luma)),
+        )
+        for name, planes in stacked:
+            object.__setattr__(self, name, cv2.merge(planes))
+
+    @classmethod
+    def of(cls, luma: U8, water_luma: U8, spread: float, dep: Departures) -> Planes:
+        """The planes of a frame's luma, given the water model's luma and spread."""
+        return cls(
+            luma,
+            cast(U8, cv2.morphologyEx(luma, cv2.MORPH_GRADIENT, K3)),
+            cast(U8, cv2.absdiff(luma, water_luma)),
+            cast(U8, cv2.threshold(luma, 249, 255, cv2.THRESH_BINARY)[1]),
+            spread,
+            dep,
+        )
 
 
 def measure(c: NDArray[np.int32], pl: Planes, kind: str = "region") -> Region:
@@ -93,47 +121,45 @@ def measure(c: NDArray[np.int32], pl: Planes, kind: str = "region") -> Region:
     (rx, ry), (rw, rh), _ = cv2.minAreaRect(c)
     long_, short = max(rw, rh), min(rw, rh)
     aspect = long_ / max(short, 1.0)
-    pts = c.reshape(-1, 2)
-    on = (pts[:, 0] <= 0) | (pts[:, 1] <= 0) | (pts[:, 0] >= w - 1) | (pts[:, 1] >= h - 1)
+    sides = int(bx <= 0) + int(by <= 0) + int(bx + bw >= w) + int(by + bh >= h)
     along = 0.0
-    if on.any():
-        seg = np.roll(pts, -1, 0) - pts
-        along = float(np.hypot(seg[:, 0], seg[:, 1])[on & np.roll(on, -1)].sum())
+    if sides:  # a point on the border makes its bounding box touch it
+        pts = c.reshape(-1, 2)
+        on = (pts[:, 0] <= 0) | (pts[:, 1] <= 0) | (pts[:, 0] >= w - 1) | (pts[:, 1] >= h - 1)
+        if on.any():
+            seg = np.roll(pts, -1, 0) - pts
+            along = float(np.hypot(seg[:, 0], seg[:, 1])[on & np.roll(on, -1)].sum())
     perimeter = float(cv2.arcLength(c, True))
     core = cv2.erode(filled, K3, borderType=cv2.BORDER_CONSTANT, borderValue=0)
     if cv2.countNonZero(core) < 4:
         core = filled
     ring = cv2.bitwise_and(cv2.dilate(filled, K3), cv2.bitwise_not(core))
     sd = max(pl.spread, 1.0)
-    g = pl.gradient[sl]
-    g_in = cv2.mean(g, mask=core)[0]
-    g_edge = cv2.mean(g, mask=ring)[0] if cv2.countNonZero(ring) else 0.0
-    _, luma_sd = cv2.meanStdDev(pl.luma[sl], mask=core)
-    dep = pl.dep
-
-    def share(plane: U8) -> float:
-        return float(cv2.mean(plane[sl], mask=filled)[0]) / 255.0
-
-    sides = int(bx <= 0) + int(by <= 0) + int(bx + bw >= w) + int(by + bh >= h)
+    g_edge = cv2.mean(pl.gradient[sl], mask=ring)[0] if cv2.countNonZero(ring) else 0.0
+    mean_in, sd_in = cv2.meanStdDev(pl.core[sl], mask=core)
+    g_in, luma_sd = float(mean_in[0, 0]), float(sd_in[1, 0])
+    clipped, bright, dark, chroma = cv2.mean(pl.inside[sl], mask=filled)
+    glint_field, raw, luma_dev, _ = cv2.mean(pl.inside2[sl], mask=filled)
     border = along / (2.0 * (w + h))
+    log_aspect = float(np.log(aspect))
     f = {
         "log_area": float(np.log((area + 0.5 * perimeter) / (w * h))),
         "solidity": area / max(hull_area, 1e-6),
-        "log_aspect": float(np.log(aspect)),
+        "log_aspect": log_aspect,
         "rectangularity": area / max(rw * rh, 1e-6),
-        "clipped": share(pl.clipped),
-        "bright": share(dep.bright),
-        "dark": share(dep.dark),
-        "chroma": share(dep.chroma),
+        "clipped": clipped / 255.0,
+        "bright": bright / 255.0,
+        "dark": dark / 255.0,
+        "chroma": chroma / 255.0,
         "edge": g_edge / sd,
         "crisp": g_edge / (g_in + 1.0),
         "texture": g_in / sd,
-        "interior_sd": float(luma_sd[0, 0]) / sd,
-        "contrast": float(cv2.mean(pl.luma_dev[sl], mask=filled)[0]) / sd,
+        "interior_sd": luma_sd / sd,
+        "contrast": luma_dev / sd,
         "border": border,
-        "shore": border * (float(np.log(aspect)) + 1.0),
-        "glint_field": share(dep.glint_field),
-        "fill": share(dep.raw),
+        "shore": border * (log_aspect + 1.0),
+        "glint_field": glint_field / 255.0,
+        "fill": raw / 255.0,
         "borders": float(sides),
         "span": float(max(bw / w, bh / h)),
     }
@@ -165,11 +191,15 @@ def candidates(
 ) -> list[Region]:
     """The candidates of one frame (see the module docstring), with ``dominance`` and
     ``peers`` filled in."""
-    _, lbl_, st_, _ = cv2.connectedComponentsWithStats(pl.dep.cleaned, connectivity=8)
+    # Grana's algorithm labels as the default one does (raster order) in a third of the time
+    _, lbl_, st_, _ = cv2.connectedComponentsWithStatsWithAlgorithm(
+        pl.dep.cleaned, 8, cv2.CV_32S, cv2.CCL_GRANA
+    )
     lbl = cast(NDArray[np.int32], lbl_)
     st = cast(NDArray[np.int32], st_)
     areas = st[1:, cv2.CC_STAT_AREA]
-    order = [int(i) + 1 for i in np.argsort(-areas) if areas[i] >= min_area_px][:max_regions]
+    ranked = np.argsort(-areas)
+    order = [int(i) + 1 for i in ranked[areas[ranked] >= min_area_px][:max_regions]]
     out: list[Region] = []
     for rank, i in enumerate(order):
         x, y, w, h = (int(v) for v in st[i, :4])
@@ -198,10 +228,11 @@ def candidates(
             found = _outer(roi, (int(min(st[a, 0], st[b, 0])), int(min(st[a, 1], st[b, 1]))))
             if found and cv2.contourArea(found[0]) >= 0.9 * (st[a, 4] + st[b, 4]):
                 out.append(measure(found[0], pl, "joined"))
-    sizes = np.array([r.features["log_area"] for r in out])
+    sizes = [r.features["log_area"] for r in out]
     for r in out:
-        others = sizes[sizes != r.features["log_area"]]
-        top = float(others.max()) if len(others) else -12.0
-        r.features["dominance"] = float(np.clip(r.features["log_area"] - top, -3.0, 3.0))
-        r.features["peers"] = float(np.sum(others >= r.features["log_area"] - 0.7))
+        mine = r.features["log_area"]
+        others = [a for a in sizes if a != mine]
+        top = max(others, default=-12.0)
+        r.features["dominance"] = min(max(mine - top, -3.0), 3.0)
+        r.features["peers"] = float(sum(a >= mine - 0.7 for a in others))
     return out

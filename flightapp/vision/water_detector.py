@@ -37,7 +37,6 @@ from flightapp.vision.detector import ClassicDetector, DetectorParams, DetectorT
 from flightapp.vision.stages import U8, BadFrame, Candidate
 from flightapp.vision.water_candidates import Planes, Region, candidates
 from flightapp.vision.water_model import (
-    K3,
     Departures,
     WaterModel,
     WaterParams,
@@ -228,14 +227,7 @@ class WaterModelDetector:
         luma = np.ascontiguousarray(ycc[:, :, 0])
         tr.grey, tr.mask, tr.cleaned, tr.bright = luma, dep.raw, dep.cleaned, dep.bright
         t.append(clock())
-        planes = Planes(
-            luma,
-            cast(U8, cv2.morphologyEx(luma, cv2.MORPH_GRADIENT, K3)),
-            cast(U8, cv2.absdiff(luma, model.background[:, :, 0])),
-            cast(U8, cv2.threshold(luma, 249, 255, cv2.THRESH_BINARY)[1]),
-            float(model.spread[0]),
-            dep,
-        )
+        planes = Planes.of(luma, model.background[:, :, 0], float(model.spread[0]), dep)
         regions = candidates(planes, p.min_area_full_px / (s * s), p.max_regions)
         t.append(clock())
         for r in regions:

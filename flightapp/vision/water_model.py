@@ -128,11 +128,12 @@ def cell_stats(img: U8, cy: int, cx: int) -> tuple[NDArray[np.float64], NDArray[
     blk = img[: ch * cy : 2, : cw * cx : 2]
     hh, ww = blk.shape[0] // cy, blk.shape[1] // cx
     blk = blk[: hh * cy, : ww * cx].reshape(cy, hh, cx, ww, 3).transpose(0, 2, 4, 1, 3)
-    vals = np.ascontiguousarray(blk).reshape(cy * cx, 3, hh * ww).astype(np.int16)
+    vals = np.ascontiguousarray(blk).reshape(cy * cx, 3, hh * ww)
     mid = (hh * ww) // 2
-    med = np.partition(vals, mid, axis=2)[:, :, mid]
-    dev = np.abs(vals - med[:, :, None])
-    mad = np.partition(dev, mid, axis=2)[:, :, mid]
+    # numpy sorts 8-bit integers by radix with kind="stable": twice as fast as a partition here
+    med = np.sort(vals, axis=2, kind="stable")[:, :, mid]
+    dev = np.abs(vals.astype(np.int16) - med[:, :, None]).astype(np.uint8)
+    mad = np.sort(dev, axis=2, kind="stable")[:, :, mid]
     return med.astype(np.float64), 1.4826 * mad.astype(np.float64)
 
 
@@ -214,9 +215,10 @@ def water_model(img: U8, p: WaterParams) -> WaterModel:
 def _shadow(img: U8, model: WaterModel, dark: U8, tau: float) -> U8:
     """Dark pixels with the water's chromaticity (checked on the dark pixels only)."""
     out = np.zeros_like(dark)
-    ys, xs = np.nonzero(dark)
-    if len(ys) == 0 or tau <= 0:
+    found = cv2.findNonZero(dark)  # raster order, as np.nonzero, and ten times faster
+    if found is None or tau <= 0:
         return out
+    xs, ys = cast(NDArray[np.int32], found).reshape(-1, 2).T
     px = img[ys, xs].astype(np.float32)
     bg = model.background[ys, xs].astype(np.float32)
     y, by = px[:, 0] + 1.0, bg[:, 0] + 1.0
