@@ -96,6 +96,11 @@ APP_SETS = {
     "mission.descent_rate_m_s": "0.5",
     "log.plots": "false",
 }
+MOVING_STUB_SETS = {"boat.motion": "straight", "boat.speed_m_s": "0.5"}
+MOVING_APP_SETS = {"controller.kind": "track"}
+"""The moving-boat kinds (``MOVING_KINDS``): the boat under way at 0.5 m/s on a straight course,
+flown with ``track`` and the default fence and speed cap (as the flight test
+``test_moving_boat_lands_on_the_deck``)."""
 
 # -- judging ---------------------------------------------------------------------------------------
 CRASH_IMPACT_M_S = 2.0
@@ -170,23 +175,29 @@ KINDS: dict[str, str] = {
     "(benchmarks/fault_app.py, armed by SIGUSR2)",
     "mavlink_fuzz": "2,000 cut or mutated MAVLink frames in the vehicle's name over 2-10 s, "
     "each sent to both ends: the app's port and the stub's (sitl_stub/fuzz.py)",
+    "boat_moving": "control flight on a moving boat: under way at 0.5 m/s, flown with track, "
+    "no fault",
+    "boat_turn": "the moving boat's helmsman turns 45-150 deg at 15-30 deg/s, either way "
+    "(stub boat_turn)",
 }
+MOVING_KINDS = frozenset({"boat_moving", "boat_turn"})
+"""Flown on a moving boat with ``track`` (``MOVING_STUB_SETS``, ``MOVING_APP_SETS``); every
+other kind on the static boat with the flight default, the P-controller."""
 KIND_SETS: dict[str, tuple[str, ...]] = {
     "v1": tuple(KINDS)[: list(KINDS).index("app_double_sigterm") + 1],
+    "v2": tuple(KINDS)[: list(KINDS).index("mavlink_fuzz") + 1],
 }
 """Named kind lists for ``--kinds``: a flight's kind depends on the list it was drawn from, so
 re-flying a flight of an older campaign needs that campaign's list (saved in its JSON as
 ``kinds``). ``v1``: the 18 kinds of the campaigns of 2026-12-23 (``--seed 2027``, ``2028``);
-the three app and fuzz kinds came on 2026-12-24."""
+``v2``: the 21 of the 63-flight campaign of 2026-12-24 (``--seed 2031``), with the app and fuzz
+kinds; the two moving-boat kinds came after it."""
 APP_FAULTS = frozenset({"detector_exception", "nan_model"})
 """Faults inside the app: it runs under ``benchmarks/fault_app.py``, which arms them on SIGUSR2."""
 FAULT_APP = REPO / "benchmarks" / "fault_app.py"
 FUZZ_BATCH_S = 0.1
 """``mavlink_fuzz`` sends its frames in batches this far apart."""
 NOT_INJECTED: dict[str, str] = {
-    "sudden boat turn": "the stub has no fault that changes the boat's course mid-flight: "
-    "FaultKind has no boat kind and the boat's motion (static, straight, circle, random) is "
-    "fixed by the scenario at start; sitl_stub/faults.py is not the campaign's to change",
     "per-packet latency jitter": "the stub's link_latency is one value for every packet; the "
     "campaign's link_jitter redraws it every 0.25 s instead (coarser than real jitter)",
     "battery drain over time": "battery_drain takes a fraction at once; there is no faster "
@@ -274,7 +285,10 @@ def draw_params(kind: str, rng: random.Random) -> dict[str, Any]:
         return {"once": rng.random() < 0.5}
     if kind == "mavlink_fuzz":
         return {"count": 2000, "duration_s": round(u(2.0, 10.0), 1), "seed": rng.randrange(2**31)}
-    if kind in ("none", "app_sigkill", "app_sigterm", "nan_model"):
+    if kind == "boat_turn":
+        rate = round(u(15.0, 30.0), 1) * rng.choice((-1, 1))
+        return {"value": rate, "duration_s": round(u(45.0, 150.0) / abs(rate), 2)}
+    if kind in ("none", "app_sigkill", "app_sigterm", "nan_model", "boat_moving"):
         return {}
     raise ValueError(f"unknown fault kind {kind!r} (known: {', '.join(KINDS)})")
 
@@ -621,8 +635,10 @@ def start_app(
     (``APP_FAULTS``) the same command line runs under ``benchmarks/fault_app.py``, with ``tree``
     first on ``PYTHONPATH``."""
     workdir.mkdir(parents=True, exist_ok=True)
+    moving = plan is not None and plan.kind in MOVING_KINDS
     overrides = {
         **APP_SETS,
+        **(MOVING_APP_SETS if moving else {}),
         "vehicle.url": f"udpin://127.0.0.1:{stub.port}",
         "log.dir": str(workdir / "flights"),
         "camera.source": camera_url,
@@ -875,7 +891,7 @@ class Flight:
 
     def _fly(self) -> None:
         p = self.plan
-        sets = {**STUB_SETS}
+        sets = {**STUB_SETS, **(MOVING_STUB_SETS if p.kind in MOVING_KINDS else {})}
         self.stub = start_stub(
             self.workdir / "stub",
             "--seed",
@@ -936,7 +952,7 @@ class Flight:
         def post(fault: dict[str, Any]) -> Callable[[], None]:
             return lambda: self._post(fault)
 
-        if k == "none":
+        if k in ("none", "boat_moving"):
             return
         if k == "camera_blackout":
             self._post({"kind": "camera_blackout", "duration_s": prm["duration_s"]})
@@ -995,6 +1011,10 @@ class Flight:
             app.signal(signal.SIGUSR2)
         elif k == "mavlink_fuzz":
             self._schedule_fuzz(now)
+        elif k == "boat_turn":
+            self._post(
+                {"kind": "boat_turn", "value": prm["value"], "duration_s": prm["duration_s"]}
+            )
         else:
             raise ValueError(f"unknown kind {k}")
         self.run_due()

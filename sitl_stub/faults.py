@@ -1,8 +1,8 @@
 """Fault injection: scenario faults at their sim time, and faults requested while running.
 
 Each kind goes to the part it impairs: the MAVLink link (loss, latency, cut), the autopilot
-(pilot mode switch, position loss), the world (battery drain, wind gust) or the camera (blackout,
-frame delay). A duration of 0 for loss/latency means "for the rest of the run".
+(pilot mode switch, position loss), the world (battery drain, wind gust, the boat's turn) or the
+camera (blackout, frame delay). A duration of 0 for loss/latency means "for the rest of the run".
 """
 
 from __future__ import annotations
@@ -78,3 +78,5 @@ class FaultInjector:
         elif k == FaultKind.WIND_GUST:
             to_rad = math.radians(fault.from_deg + 180.0)  # blows *from* from_deg
             ap.world.inject_gust(fault.value * math.cos(to_rad), fault.value * math.sin(to_rad))
+        elif k == FaultKind.BOAT_TURN:
+            ap.world.turn_boat(math.radians(fault.value), fault.duration_s)

@@ -68,6 +68,10 @@ def check_pilot_mode(kind: AutopilotKind, name: str) -> None:
         FlightMode.from_name(name)
 
 
+MAX_TURN_DEG_S = 30.0
+"""The sharpest turn a boat's scenario or a ``boat_turn`` fault may ask for."""
+
+
 class FaultKind(enum.StrEnum):
     CAMERA_BLACKOUT = "camera_blackout"
     """No frames are served for ``duration_s``."""
@@ -87,6 +91,8 @@ class FaultKind(enum.StrEnum):
     """The estimator reports no valid position for ``duration_s``."""
     WIND_GUST = "wind_gust"
     """A gust of ``value`` m/s from ``from_deg`` hits the vehicle and decays."""
+    BOAT_TURN = "boat_turn"
+    """The boat's helmsman turns at ``value`` deg/s (clockwise positive) for ``duration_s``."""
 
 
 class Fault(_Strict):
@@ -105,6 +111,13 @@ class Fault(_Strict):
                 FlightMode.from_name(self.mode)
             except ValueError:
                 CopterMode.from_name(self.mode)  # raises ValueError naming the known modes
+        if self.kind == FaultKind.BOAT_TURN and not (
+            0.0 < abs(self.value) <= MAX_TURN_DEG_S and self.duration_s > 0
+        ):
+            raise ValueError(
+                f"value, duration_s: a turn rate of 0 < |value| <= {MAX_TURN_DEG_S:g} deg/s "
+                f"for duration_s > 0 (got {self.value!r} deg/s for {self.duration_s!r} s)"
+            )
         if self.kind == FaultKind.LINK_LOSS and not 0.0 <= self.value <= 1.0:
             raise ValueError(f"value: a loss probability in 0..1 (got {self.value!r})")
         if (
@@ -127,7 +140,9 @@ class BoatConfig(_Strict):
     heading_deg: Finite = 30.0
     motion: BoatMotion = BoatMotion.STATIC
     speed_m_s: Annotated[float, Field(ge=0.0, le=10.0, allow_inf_nan=False)] = 0.0
-    turn_rate_deg_s: Annotated[float, Field(ge=-30.0, le=30.0, allow_inf_nan=False)] = 0.0
+    turn_rate_deg_s: Annotated[
+        float, Field(ge=-MAX_TURN_DEG_S, le=MAX_TURN_DEG_S, allow_inf_nan=False)
+    ] = 0.0
     hull_length_m: Pos = 7.0
     hull_width_m: Pos = 2.4
     deck_length_m: Pos = 2.6

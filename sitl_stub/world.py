@@ -116,6 +116,8 @@ class World:
         self._track_period_s = track_period_s
         self._next_track_s = 0.0
         self._contact_offset: FloatArray | None = None
+        self._turn: tuple[float, float, float] | None = None
+        """A helmsman's turn (``turn_boat``): its rate, its end (world time), the rate before."""
         self._record_track()
 
     # -- queries ---------------------------------------------------------------------------
@@ -168,6 +170,11 @@ class World:
     ) -> None:
         """Advance the world by ``dt_s`` with the vehicle's controller following a velocity."""
         p = self.params
+        if self._turn is not None:
+            rate, until_s, before = self._turn
+            if self.t_s >= until_s - 1e-9:
+                rate, self._turn = before, None
+            self.boat = replace(self.boat, turn_rate_rad_s=rate)
         self.boat = boat_mod.step_boat(p.boat, self.boat, dt_s, self.rng, self.t_s)
         self.wind = wind_mod.step_wind(p.wind, self.wind, dt_s, self.rng)
         self.t_s += dt_s
@@ -260,3 +267,10 @@ class World:
 
     def inject_gust(self, north_m_s: float, east_m_s: float) -> None:
         self.wind = wind_mod.inject_gust(self.wind, north_m_s, east_m_s)
+
+    def turn_boat(self, rate_rad_s: float, duration_s: float) -> None:
+        """The helmsman turns at ``rate_rad_s`` (clockwise positive) for ``duration_s`` of world
+        time, at the boat's speed; then the boat's own turn rate comes back (straight on for a
+        straight course). A turn during a turn replaces it."""
+        before = self._turn[2] if self._turn is not None else self.boat.turn_rate_rad_s
+        self._turn = (float(rate_rad_s), self.t_s + float(duration_s), before)

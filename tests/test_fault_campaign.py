@@ -84,16 +84,21 @@ def test_parameters_are_in_the_ranges_the_docs_give() -> None:
             assert prm["count"] == 2000 and 2.0 <= prm["duration_s"] <= 10.0
         elif p.kind == "detector_exception":
             assert isinstance(prm["once"], bool)
+        elif p.kind == "boat_turn":
+            assert 15.0 <= abs(prm["value"]) <= 30.0
+            assert 45.0 - 0.5 <= abs(prm["value"]) * prm["duration_s"] <= 150.0 + 0.5
+    turns = [p.params["value"] for p in fc.make_plans(11, 200, kinds=["boat_turn"])]
+    assert 60 < sum(v > 0 for v in turns) < 140, "boats turn either way"
     once = [p.params["once"] for p in fc.make_plans(11, 400, kinds=["detector_exception"])]
     assert 150 < sum(once) < 250, "about half the detector faults are a single frame"
     with pytest.raises(ValueError, match="unknown fault kind"):
-        fc.draw_params("boat_turn", fc.random.Random(0))
+        fc.draw_params("meteor_strike", fc.random.Random(0))
 
 
 def test_the_command_line_refuses_unknown_kinds(capsys: pytest.CaptureFixture[str]) -> None:
     with pytest.raises(SystemExit):
-        fc.main(["--kinds", "none,boat_turn", "--list"])
-    assert "boat_turn" in capsys.readouterr().err
+        fc.main(["--kinds", "none,meteor_strike", "--list"])
+    assert "meteor_strike" in capsys.readouterr().err
     assert fc.main(["--flights", "3", "--seed", "2", "--list"]) == 0
     listed = [json.loads(line) for line in capsys.readouterr().out.splitlines()]
     assert [p["index"] for p in listed] == [0, 1, 2]
@@ -112,6 +117,12 @@ def test_a_named_kind_list_re_flies_the_flights_of_older_campaigns() -> None:
     assert fc.make_plan(2027, 176) != old, "the full list draws another flight"
 
 
+def test_the_v2_list_is_the_kinds_before_the_moving_boat_ones() -> None:
+    v2 = fc.KIND_SETS["v2"]
+    assert len(v2) == 21 and set(v2) | fc.MOVING_KINDS == set(fc.KINDS)
+    assert set(fc.KIND_SETS["v1"]) < set(v2)
+
+
 def test_the_command_line_takes_a_named_kind_list(capsys: pytest.CaptureFixture[str]) -> None:
     assert fc.main(["--flights", "216", "--seed", "2027", "--kinds", "v1", "--only", "176",
                     "--list"]) == 0  # fmt: skip
@@ -120,12 +131,12 @@ def test_the_command_line_takes_a_named_kind_list(capsys: pytest.CaptureFixture[
 
 
 def test_the_fault_app_refuses_an_unknown_fault() -> None:
-    env = {**os.environ, "FLIGHTAPP_FAULT": "boat_turn"}
+    env = {**os.environ, "FLIGHTAPP_FAULT": "meteor_strike"}
     done = subprocess.run(
         [sys.executable, str(fc.FAULT_APP), "--help"],
         env=env, capture_output=True, text=True, timeout=60, check=False,
     )  # fmt: skip
-    assert done.returncode == 2 and "FLIGHTAPP_FAULT='boat_turn'" in done.stderr
+    assert done.returncode == 2 and "FLIGHTAPP_FAULT='meteor_strike'" in done.stderr
 
 
 def test_the_fault_apps_detector_raises_only_once_armed() -> None:

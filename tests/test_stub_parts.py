@@ -15,7 +15,7 @@ from sitl_stub.link import Endpoint, EndpointKind, UdpLink, parse_endpoint
 from sitl_stub.modes import FlightMode
 from sitl_stub.params import ParamError, ParamTable, ParamType, from_wire, wire_value
 from sitl_stub.runner import Runner, RunOptions
-from sitl_stub.scenario import load_scenario
+from sitl_stub.scenario import ScenarioError, load_scenario
 from sitl_stub.streams import StreamSchedule
 
 
@@ -139,3 +139,35 @@ def test_runner_on_a_fake_clock_applies_faults_and_stops_at_the_time_limit(tmp_p
         json.loads(line)["kind"] for line in (tmp_path / "events.jsonl").read_text().splitlines()
     ]
     assert kinds.count("fault") == 2
+
+
+def test_a_boat_turn_fault_turns_the_boat_and_bad_ones_are_refused(tmp_path: Path) -> None:
+    boat = {"motion": "straight", "speed_m_s": 1.0, "heading_deg": 0.0}
+    turn = {"at_s": 1.0, "kind": "boat_turn", "value": 30.0, "duration_s": 3.0}
+    scenario = load_scenario(None, {"time_limit_s": 6.0, "boat": boat, "faults": [turn]})
+    fake_now = [0.0]
+
+    def clock() -> float:
+        fake_now[0] += 0.05
+        return fake_now[0]
+
+    options = RunOptions(
+        endpoint=parse_endpoint("udpin:127.0.0.1:0"),
+        camera=False,
+        outcome_path=tmp_path / "outcome.json",
+        warmup_s=0.0,
+    )
+    assert Runner(scenario, options, clock=clock).run() == 0
+    track = json.loads((tmp_path / "outcome.json").read_text())["track"]
+    heading = {round(p["t_s"], 1): p["boat_heading_deg"] for p in track}
+    assert heading[1.0] == pytest.approx(0.0, abs=0.5)
+    assert heading[2.5] == pytest.approx(45.0, abs=2.0)
+    assert heading[5.0] == pytest.approx(90.0, abs=0.5)
+    assert heading[5.9] == pytest.approx(90.0, abs=0.5)
+    for bad, named in (
+        ({"value": 0.0, "duration_s": 3.0}, "turn rate"),
+        ({"value": 45.0, "duration_s": 3.0}, "turn rate"),
+        ({"value": -10.0, "duration_s": 0.0}, "duration_s"),
+    ):
+        with pytest.raises(ScenarioError, match=named):
+            load_scenario(None, {"faults": [{"at_s": 1.0, "kind": "boat_turn", **bad}]})

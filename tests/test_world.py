@@ -368,3 +368,39 @@ def test_the_stubs_changing_speed_scenario_changes_the_boats_speed() -> None:
     assert speeds[1900] == pytest.approx(0.5)
     assert max(speeds) == pytest.approx(3.0) and speeds[-1] == pytest.approx(1.0)
     assert np.max(np.abs(np.diff(speeds))) <= 0.3 * DT + 1e-12
+
+
+def _boat_world(motion: BoatMotion, speed: float, turn_deg_s: float = 0.0) -> World:
+    bp = BoatParams(motion=motion, speed_m_s=speed, turn_rate_rad_s=math.radians(turn_deg_s))
+    params = WorldParams(boat=bp)
+    return World(params, initial_vehicle((0.0, 0.0, -10.0)), initial_boat(bp, 0.0, 0.0, 0.0))
+
+
+def test_a_boat_turn_changes_the_course_by_rate_times_duration_and_then_holds_it() -> None:
+    w = _boat_world(BoatMotion.STRAIGHT, 1.0)
+    fly(w, 1.0, (0.0, 0.0, 0.0))
+    assert w.boat.heading_rad == pytest.approx(0.0, abs=1e-9)
+    w.turn_boat(math.radians(30.0), 3.0)
+    fly(w, 3.0, (0.0, 0.0, 0.0))
+    assert math.degrees(w.boat.heading_rad) == pytest.approx(90.0, abs=0.5)
+    n, e = w.boat.north_m, w.boat.east_m
+    fly(w, 5.0, (0.0, 0.0, 0.0))
+    assert math.degrees(w.boat.heading_rad) == pytest.approx(90.0, abs=0.5), "straight on after"
+    assert w.boat.east_m - e == pytest.approx(5.0, abs=0.05)
+    assert w.boat.north_m - n == pytest.approx(0.0, abs=0.05)
+    # The turn itself: a quarter circle of radius v / rate = 1.91 m, from heading north.
+    r = 1.0 / math.radians(30.0)
+    assert n == pytest.approx(1.0 + r, abs=0.05)
+    assert e == pytest.approx(r, abs=0.05)
+
+
+def test_a_circling_boat_goes_back_to_its_own_rate_after_a_turn() -> None:
+    w = _boat_world(BoatMotion.CIRCLE, 1.0, turn_deg_s=5.0)
+    w.turn_boat(math.radians(-20.0), 2.0)
+    fly(w, 1.0, (0.0, 0.0, 0.0))
+    assert math.degrees(w.boat.turn_rate_rad_s) == pytest.approx(-20.0)
+    w.turn_boat(math.radians(-25.0), 1.0)  # a turn during a turn replaces it
+    fly(w, 2.0, (0.0, 0.0, 0.0))
+    assert math.degrees(w.boat.turn_rate_rad_s) == pytest.approx(5.0)
+    # 1 s at -20, 1 s at -25, then 1 s at +5 deg/s
+    assert math.degrees(w.boat.heading_rad) == pytest.approx(-40.0, abs=0.5)
