@@ -64,7 +64,7 @@ class FaultInjector:
         elif k == FaultKind.LINK_LOSS:
             link.set_loss(fault.value, _until(now, fault.duration_s))
         elif k == FaultKind.LINK_LATENCY:
-            link.set_latency(fault.value, _until(now, fault.duration_s))
+            link.set_latency(fault.value, _until(now, fault.duration_s), fault.jitter_s)
         elif k == FaultKind.LINK_CUT:
             link.cut(now + fault.duration_s)
         elif k == FaultKind.PILOT_MODE:

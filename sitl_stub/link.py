@@ -75,6 +75,8 @@ class LinkFaults:
     loss_prob: float = 0.0
     loss_until_s: float = 0.0
     latency_s: float = 0.0
+    latency_jitter_s: float = 0.0
+    """Each packet's latency is ``latency_s`` plus a uniform draw in [0, this): packets reorder."""
     latency_until_s: float = 0.0
     cut_until_s: float = 0.0
 
@@ -119,8 +121,10 @@ class UdpLink:
     def set_loss(self, prob: float, until_s: float) -> None:
         self.faults.loss_prob, self.faults.loss_until_s = min(max(prob, 0.0), 1.0), until_s
 
-    def set_latency(self, latency_s: float, until_s: float) -> None:
-        self.faults.latency_s, self.faults.latency_until_s = max(latency_s, 0.0), until_s
+    def set_latency(self, latency_s: float, until_s: float, jitter_s: float = 0.0) -> None:
+        f = self.faults
+        f.latency_s, f.latency_jitter_s = max(latency_s, 0.0), max(jitter_s, 0.0)
+        f.latency_until_s = until_s
 
     def cut(self, until_s: float) -> None:
         self.faults.cut_until_s = max(self.faults.cut_until_s, until_s)
@@ -133,7 +137,11 @@ class UdpLink:
 
     def _delay(self, now_s: float) -> float:
         f = self.faults
-        return f.latency_s if now_s < f.latency_until_s else 0.0
+        if now_s >= f.latency_until_s:
+            return 0.0
+        if not f.latency_jitter_s:  # no draw: the loss draws stay as they were without jitter
+            return f.latency_s
+        return f.latency_s + f.latency_jitter_s * self._rng.random()
 
     # -- I/O -------------------------------------------------------------------------------------
     def receive(self, now_s: float) -> list[bytes]:

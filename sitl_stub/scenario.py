@@ -80,7 +80,8 @@ class FaultKind(enum.StrEnum):
     LINK_LOSS = "link_loss"
     """Each MAVLink packet, either way, is dropped with probability ``value``."""
     LINK_LATENCY = "link_latency"
-    """Each MAVLink packet, either way, is delayed by ``value`` seconds."""
+    """Each MAVLink packet, either way, is delayed by ``value`` seconds, plus a uniform draw in
+    [0, ``jitter_s``) per packet (seeded; packets then reorder)."""
     LINK_CUT = "link_cut"
     """Nothing passes either way for ``duration_s``."""
     PILOT_MODE = "pilot_mode"
@@ -102,6 +103,7 @@ class Fault(_Strict):
     value: Finite = 0.0
     mode: str = ""
     from_deg: Finite = 0.0
+    jitter_s: NonNeg = 0.0
 
     @model_validator(mode="after")
     def _check_kind_specific(self) -> Fault:
@@ -111,6 +113,8 @@ class Fault(_Strict):
                 FlightMode.from_name(self.mode)
             except ValueError:
                 CopterMode.from_name(self.mode)  # raises ValueError naming the known modes
+        if self.jitter_s and self.kind != FaultKind.LINK_LATENCY:
+            raise ValueError(f"jitter_s: only for link_latency (got it for {self.kind.value})")
         if self.kind == FaultKind.BOAT_TURN and not (
             0.0 < abs(self.value) <= MAX_TURN_DEG_S and self.duration_s > 0
         ):

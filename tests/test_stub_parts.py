@@ -171,3 +171,30 @@ def test_a_boat_turn_fault_turns_the_boat_and_bad_ones_are_refused(tmp_path: Pat
     ):
         with pytest.raises(ScenarioError, match=named):
             load_scenario(None, {"faults": [{"at_s": 1.0, "kind": "boat_turn", **bad}]})
+
+
+def test_latency_jitter_delays_each_packet_by_its_own_draw_and_reorders_them() -> None:
+    link = UdpLink(parse_endpoint("udpin:127.0.0.1:0"), seed=3)
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as app:
+        app.settimeout(2.0)
+        app.sendto(b"hello", ("127.0.0.1", link.local_port))
+        select.select([link], [], [], 2.0)
+        assert link.receive(0.0) == [b"hello"]
+        link.set_latency(0.1, until_s=10.0, jitter_s=0.2)
+        sent = [f"{i:03d}".encode() for i in range(60)]
+        for i, data in enumerate(sent):
+            link.send(data, 1.0 + 0.001 * i)  # 1 ms apart: far less than the jitter
+        link.flush_delayed(1.0 + 0.099)  # nothing is due before 0.1 s after its sending
+        app.settimeout(0.05)
+        with pytest.raises(TimeoutError):
+            app.recvfrom(100)
+        link.flush_delayed(1.0 + 0.06 + 0.3)  # everything is due by 0.3 s
+        app.settimeout(2.0)
+        got = [app.recvfrom(100)[0] for _ in sent]
+    link.close()
+    assert sorted(got) == sent
+    assert got != sent, "packets 1 ms apart with 0-200 ms of jitter reorder"
+    with pytest.raises(ScenarioError, match="jitter_s"):
+        load_scenario(
+            None, {"faults": [{"at_s": 1, "kind": "link_loss", "value": 0.1, "jitter_s": 0.1}]}
+        )
