@@ -10,6 +10,9 @@ SIGUSR2 (the runner sends it at the trigger tick):
 - ``nan_model``: every proposal of the steering (the controller or the policy) is NaN from then
   on, as a broken model's output would be.
 
+The first time the fault fires, the wrapper writes the file ``FLIGHTAPP_FAULT_MARK`` names (if
+set): the campaign's evidence that an armed fault really reached the app's path.
+
 The product has no fault hooks: the wrapper patches two methods before the command line runs.
 """
 
@@ -33,6 +36,15 @@ def _arm(*_: Any) -> None:
     _Armed.on = True
 
 
+def _fire() -> None:
+    """Count one firing; the first writes the mark file."""
+    _Armed.fired += 1
+    mark = os.environ.get("FLIGHTAPP_FAULT_MARK")
+    if _Armed.fired == 1 and mark:
+        with open(mark, "w", encoding="utf-8") as f:
+            f.write(os.environ.get("FLIGHTAPP_FAULT", "") + "\n")
+
+
 class _FaultyDetector:
     """The app's detector, raising while the fault is armed (once, or on every frame)."""
 
@@ -41,7 +53,7 @@ class _FaultyDetector:
 
     def detect(self, image: Any) -> Any:
         if _Armed.on and not (self.once and _Armed.fired):
-            _Armed.fired += 1
+            _fire()
             raise RuntimeError("injected detector fault (fault campaign)")
         return self.inner.detect(image)
 
@@ -71,7 +83,7 @@ def _patch_steering() -> None:
         proposal = plain(self, *args, **kwargs)
         if not _Armed.on:
             return proposal
-        _Armed.fired += 1
+        _fire()
         nan = math.nan
         return VelocitySetpoint(nan, nan, nan, None if proposal is None else proposal.yaw_deg)
 

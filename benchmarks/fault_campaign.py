@@ -155,8 +155,8 @@ KINDS: dict[str, str] = {
     "(stub link_loss)",
     "link_latency": "200 ms MAVLink latency either way for the rest of the flight "
     "(stub link_latency)",
-    "link_jitter": "MAVLink latency redrawn in 100-300 ms every 0.25 s for 10-30 s (the runner "
-    "re-posting stub link_latency; packets reorder when it drops)",
+    "link_jitter": "MAVLink latency of 100-300 ms, drawn per packet, either way for 10-30 s "
+    "(stub link_latency with jitter_s; packets reorder)",
     "link_cut_5s": "nothing passes either way for 5 s (stub link_cut)",
     "link_cut_permanent": "nothing passes either way for the rest of the flight (stub link_cut)",
     "pilot_posctl": "the pilot switches to POSCTL (stub pilot_mode)",
@@ -195,11 +195,11 @@ kinds; the two moving-boat kinds came after it."""
 APP_FAULTS = frozenset({"detector_exception", "nan_model"})
 """Faults inside the app: it runs under ``benchmarks/fault_app.py``, which arms them on SIGUSR2."""
 FAULT_APP = REPO / "benchmarks" / "fault_app.py"
+FAULT_MARK = "fault_fired"
+"""Written in the app's work directory by ``fault_app.py`` when its fault first fires."""
 FUZZ_BATCH_S = 0.1
 """``mavlink_fuzz`` sends its frames in batches this far apart."""
 NOT_INJECTED: dict[str, str] = {
-    "per-packet latency jitter": "the stub's link_latency is one value for every packet; the "
-    "campaign's link_jitter redraws it every 0.25 s instead (coarser than real jitter)",
     "battery drain over time": "battery_drain takes a fraction at once; there is no faster "
     "drain rate (and the stub's own low-battery failsafe only warns)",
 }
@@ -248,9 +248,7 @@ def draw_params(kind: str, rng: random.Random) -> dict[str, Any]:
     if kind == "link_latency":
         return {"value": 0.2}
     if kind == "link_jitter":
-        duration = round(u(10.0, 30.0), 1)
-        n = int(duration / 0.25)
-        return {"duration_s": duration, "values": [round(u(0.1, 0.3), 3) for _ in range(n)]}
+        return {"duration_s": round(u(10.0, 30.0), 1), "value": 0.1, "jitter_s": 0.2}
     if kind == "link_cut_5s":
         return {"duration_s": 5.0}
     if kind == "link_cut_permanent":
@@ -647,7 +645,12 @@ def start_app(
     env = None
     if plan is not None and plan.kind in APP_FAULTS:
         cmd[1:3] = [str(FAULT_APP)]
-        env = {**os.environ, "PYTHONPATH": str(tree), "FLIGHTAPP_FAULT": plan.kind}
+        env = {
+            **os.environ,
+            "PYTHONPATH": str(tree),
+            "FLIGHTAPP_FAULT": plan.kind,
+            "FLIGHTAPP_FAULT_MARK": str(workdir / FAULT_MARK),
+        }
         if plan.params.get("once"):
             env["FLIGHTAPP_FAULT_ONCE"] = "1"
     for key, value in overrides.items():
@@ -967,9 +970,8 @@ class Flight:
         elif k == "link_latency":
             self._post({"kind": "link_latency", "value": prm["value"]})
         elif k == "link_jitter":
-            for i, v in enumerate(prm["values"]):
-                fault = {"kind": "link_latency", "value": v, "duration_s": 0.3}
-                self.schedule.append(Scheduled(now + 0.25 * i, "jitter", post(fault)))
+            keys = ("value", "jitter_s", "duration_s")
+            self._post({"kind": "link_latency", **{key: prm[key] for key in keys}})
         elif k in ("link_cut_5s", "link_cut_permanent"):
             self._post({"kind": "link_cut", "duration_s": prm["duration_s"]})
         elif k == "pilot_posctl":
@@ -1047,8 +1049,7 @@ class Flight:
     def _post(self, fault: dict[str, Any]) -> None:
         assert self.stub is not None
         self.stub.post_fault(fault)
-        if fault["kind"] != "link_latency" or self.plan.kind != "link_jitter":
-            self.note(f"POST /fault {json.dumps(fault)}")
+        self.note(f"POST /fault {json.dumps(fault)}")
 
     def _stop_intruder(self) -> None:
         if self.intruder is not None and not self._intruder_stopped:
@@ -1217,6 +1218,12 @@ class Flight:
                 with contextlib.suppress(json.JSONDecodeError):
                     self.rec["app_summary"] = json.loads(summary.read_text())
         self.rec["logs"] = logs
+        if self.plan.kind in APP_FAULTS and self.rec["injected"] and self.app is not None:
+            fired = (self.app.workdir / FAULT_MARK).exists()
+            self.rec["app_fault_fired"] = fired
+            if not fired:  # armed, but it never reached the app's path: not a test of it
+                self.rec["injected"] = False
+                self.rec["not_injected"] = "the app's fault was armed but never fired"
         if self.app is not None and (self.rec.get("not_injected") or self.rec["hung"]):
             self.rec["app_output_tail"] = self.app.output.strip().splitlines()[-3:]
         s = self.rec.get("app_summary") or {}

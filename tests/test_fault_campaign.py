@@ -67,8 +67,7 @@ def test_parameters_are_in_the_ranges_the_docs_give() -> None:
             assert 0.10 <= prm["value"] <= 0.30
         elif p.kind == "link_jitter":
             assert 10.0 <= prm["duration_s"] <= 30.0
-            assert all(0.1 <= v <= 0.3 for v in prm["values"])
-            assert len(prm["values"]) == int(prm["duration_s"] / 0.25)
+            assert (prm["value"], prm["jitter_s"]) == (0.1, 0.2)  # 100-300 ms a packet
         elif p.kind == "battery_low":
             assert 0.18 <= prm["to_frac"] <= 0.28
         elif p.kind == "battery_critical":
@@ -139,7 +138,11 @@ def test_the_fault_app_refuses_an_unknown_fault() -> None:
     assert done.returncode == 2 and "FLIGHTAPP_FAULT='meteor_strike'" in done.stderr
 
 
-def test_the_fault_apps_detector_raises_only_once_armed() -> None:
+def test_the_fault_apps_detector_raises_only_once_armed(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    mark = tmp_path / fc.FAULT_MARK
+    monkeypatch.setenv("FLIGHTAPP_FAULT_MARK", str(mark))
     spec = importlib.util.spec_from_file_location("fault_app", fc.FAULT_APP)
     assert spec is not None and spec.loader is not None
     fa = importlib.util.module_from_spec(spec)
@@ -155,7 +158,9 @@ def test_the_fault_apps_detector_raises_only_once_armed() -> None:
         fa._Armed.on, fa._Armed.fired = False, 0
         det = fa._FaultyDetector(Inner(), once)
         assert det.detect(None) == "seen" and det.name == "inner"
+        mark.unlink(missing_ok=True)
         fa._arm()
+        assert not mark.exists(), "armed is not fired"
         outcomes = []
         for _ in range(3):
             try:
@@ -163,6 +168,7 @@ def test_the_fault_apps_detector_raises_only_once_armed() -> None:
             except RuntimeError as e:
                 outcomes.append(str(e))
         assert sum("injected detector fault" in o for o in outcomes) == raised, outcomes
+        assert mark.exists(), "the first firing leaves the campaign its evidence"
 
 
 # -- logs -----------------------------------------------------------------------------------------
