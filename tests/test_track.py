@@ -181,6 +181,40 @@ def test_the_tracker_pairs_detections_with_the_pose_at_capture() -> None:
     assert no_height.on_detection(det, 0.0) is None and no_height.unpaired == 1
 
 
+@pytest.mark.parametrize(("height_m", "restarts"), [(1.5, False), (3.0, True)])
+def test_close_to_the_deck_outliers_never_restart_the_filter(
+    height_m: float, restarts: bool
+) -> None:
+    """A steady track of 10 s, then 1 s of detections 1 m off (the cabin, part of the hull):
+    above ``restart_above_m`` (2 m) the filter restarts on them after ``reinit_after`` in a
+    row; below, it never does and flies on its own prediction (the boat cannot jump)."""
+    tr = TargetTracker(GEOM, deck_down_m=-0.8)
+    down = -0.8 - height_m
+    px_per_m = CAM.width_px / 2 / (height_m * math.tan(math.radians(CAM.hfov_deg / 2)))
+    n_track, n_off = 200, 20
+    statuses = []
+    for i in range(n_track + n_off):
+        for t in (0.05 * i, 0.05 * i + 0.025):
+            tr.on_pose(PoseSample(t, 0.0, 0.0, down, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0))
+        dy = 0.0 if i < n_track else -1.0 * px_per_m
+        res = tr.on_detection(Detection(0.0, dy, 0.0, 1.0, 640, 480), 0.05 * i)
+        assert res is not None
+        statuses.append(res.status)
+    n = tr.filter.params.reinit_after
+    after = statuses[n_track:]
+    assert after[: n - 1] == [UpdateStatus.REJECTED] * (n - 1)
+    est = tr.estimate(0.05 * (n_track + n_off))
+    assert est is not None
+    if restarts:
+        assert after[n - 1] == UpdateStatus.REINITIALISED
+        assert est.north_m == pytest.approx(1.0, abs=0.1)
+    else:
+        assert UpdateStatus.REINITIALISED not in after
+        assert after[: 2 * n] == [UpdateStatus.REJECTED] * (2 * n)
+        # (the gate widens as the prediction ages, and a lasting offset is taken in at last,
+        # by the filter's own weighting, not as a new start at rest)
+
+
 # -- closed loop on the shared world ------------------------------------------------------------
 
 

@@ -20,7 +20,9 @@ latency needs no fixed rate. Times are injected (any clock in seconds, the calle
   chi-square quantile for 2 degrees of freedom, 13.82 = 99.9 %: one good measurement in 1000 is
   refused) is rejected and the state stays as predicted. After ``reinit_after`` rejections in a
   row the filter restarts from the newest measurement, so a wrong first fix (a false positive)
-  or a jump it cannot follow cannot lock it out for good.
+  or a jump it cannot follow cannot lock it out for good; unless the caller says the
+  measurement may not restart it (``update(m, restart=False)``: the tracker's final approach,
+  where the deck fills the view and what lies outside the gate is the detector's error).
 - Initialisation: from the first measurement, position covariance R, velocity 0 with variance
   ``init_velocity_sigma_m_s²`` per axis (large: the boat's speed is unknown), or the velocity
   given by ``velocity_prior`` (what an earlier track said; the mission's take-off watch) with
@@ -267,8 +269,10 @@ class TargetFilter:
         self.rejections = 0
         self.initialised = True
 
-    def update(self, m: DeckMeasurement) -> UpdateResult:
-        """Apply one measurement at its capture time ``m.t_s``; see the module docstring."""
+    def update(self, m: DeckMeasurement, restart: bool = True) -> UpdateResult:
+        """Apply one measurement at its capture time ``m.t_s``; see the module docstring.
+        ``restart=False``: a rejection never restarts the filter from ``m``, however many came
+        before it (they go on being counted)."""
         if not self.initialised:
             self._initialise(m)
             return UpdateResult(UpdateStatus.INITIALISED, None, None)
@@ -287,7 +291,7 @@ class TargetFilter:
         self.last_innovation, self.last_nis = innovation, nis
         if not nis <= self.params.gate_chi2:  # NaN is rejected too
             self.rejections += 1
-            if self.rejections >= self.params.reinit_after:
+            if restart and self.rejections >= self.params.reinit_after:
                 self._initialise(m)
                 return UpdateResult(UpdateStatus.REINITIALISED, nis, innovation)
             self.x, self.p, self.t_s = x, p, t

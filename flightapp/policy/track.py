@@ -113,6 +113,14 @@ class TrackGains:
     commit_below_m: float = 1.5
     """Below this height a lost estimate is still flown (the safety config's
     ``final_descent_height_m``); 0 never."""
+    restart_above_m: float = 2.0
+    """Below this height above the deck a detection outside the filter's gate never restarts
+    it (``TargetFilter.update(restart=False)``), however many come in a row: close to the deck
+    the detector sees part of the hull or the cabin (centre errors of 12–34 px below 2 m,
+    correlated from frame to frame, docs/DETECTOR.md), and a boat cannot jump. A restart there
+    replaced a track of many seconds by one such detection at rest, and the next ones gave the
+    deck 2–7 m/s: seen in the fault campaign's ``boat_turn`` flights (docs/RELIABILITY.md), the
+    vehicle then landed on the hull beside the deck. 0: restart at any height."""
     final_descent_m_s: float = 0.7
     """Descent rate below ``commit_below_m`` inside the cone (the final approach, which the
     detector sees badly or not at all), if faster than ``descent_m_s``; 0: ``descent_m_s``.
@@ -127,6 +135,7 @@ class TrackGains:
             "cone_min_m",
             "cone_slope",
             "commit_below_m",
+            "restart_above_m",
             "final_descent_m_s",
         ):
             v = getattr(self, name)
@@ -305,7 +314,8 @@ class TargetTracker:
             self.unpaired += 1
             return None
         self.last_measurement = m
-        self.last_update = self.filter.update(m)
+        restart = h is None or h >= self.controller.gains.restart_above_m
+        self.last_update = self.filter.update(m, restart=restart)
         return self.last_update
 
     def estimate(self, now_s: float) -> TargetEstimate | None:
