@@ -643,6 +643,7 @@ def start_app(
     }
     cmd = [sys.executable, "-m", "flightapp", "land", "--config", str(tree / CONFIG)]
     env = None
+    (workdir / FAULT_MARK).unlink(missing_ok=True)  # a re-flown flight's old evidence
     if plan is not None and plan.kind in APP_FAULTS:
         cmd[1:3] = [str(FAULT_APP)]
         env = {
@@ -1542,7 +1543,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         "--kinds",
         default=",".join(KINDS),
         help="comma-separated fault kinds to draw from, or a named list (v1: those of the "
-        "campaigns before 2026-12-24) [all: %(default)s]",
+        "campaigns before 2026-12-24; v2: the 21 of the 63-flight campaign of 2026-12-24) "
+        "[all: %(default)s]",
     )
     ap.add_argument("--only", type=parse_indices, help="fly only these indices: 3,7,10-12")
     ap.add_argument(

@@ -123,7 +123,8 @@ class UdpLink:
 
     def set_latency(self, latency_s: float, until_s: float, jitter_s: float = 0.0) -> None:
         f = self.faults
-        f.latency_s, f.latency_jitter_s = max(latency_s, 0.0), max(jitter_s, 0.0)
+        f.latency_s = max(latency_s, 0.0)
+        f.latency_jitter_s = jitter_s if jitter_s > 0 else 0.0  # NaN too: no jitter
         f.latency_until_s = until_s
 
     def cut(self, until_s: float) -> None:

@@ -170,12 +170,15 @@ class World:
     ) -> None:
         """Advance the world by ``dt_s`` with the vehicle's controller following a velocity."""
         p = self.params
+        boat_params = p.boat
         if self._turn is not None:
             rate, until_s, before = self._turn
             if self.t_s >= until_s - 1e-9:
                 rate, self._turn = before, None
+            else:  # the helmsman's rate, whatever the motion: no wander, no circle's own rate
+                boat_params = replace(p.boat, motion=boat_mod.BoatMotion.STRAIGHT)
             self.boat = replace(self.boat, turn_rate_rad_s=rate)
-        self.boat = boat_mod.step_boat(p.boat, self.boat, dt_s, self.rng, self.t_s)
+        self.boat = boat_mod.step_boat(boat_params, self.boat, dt_s, self.rng, self.t_s)
         self.wind = wind_mod.step_wind(p.wind, self.wind, dt_s, self.rng)
         self.t_s += dt_s
         cmd = np.asarray(vel_cmd_ned_m_s, dtype=np.float64)
@@ -270,7 +273,10 @@ class World:
 
     def turn_boat(self, rate_rad_s: float, duration_s: float) -> None:
         """The helmsman turns at ``rate_rad_s`` (clockwise positive) for ``duration_s`` of world
-        time, at the boat's speed; then the boat's own turn rate comes back (straight on for a
-        straight course). A turn during a turn replaces it."""
+        time, at the boat's speed (a speed profile goes on; a static boat turns where it lies),
+        whatever its motion; then the boat's own turn rate comes back: straight on for a
+        straight course, the circle's rate for a circling boat, and for a wandering one the
+        rate it had before the turn, from which it wanders on. A turn during a turn replaces
+        it."""
         before = self._turn[2] if self._turn is not None else self.boat.turn_rate_rad_s
         self._turn = (float(rate_rad_s), self.t_s + float(duration_s), before)

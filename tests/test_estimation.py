@@ -588,3 +588,30 @@ def test_the_estimator_imports_neither_the_simulator_nor_torch() -> None:
         "assert not bad, bad\n"
     )
     subprocess.run([sys.executable, "-c", code], check=True)
+
+
+@pytest.mark.parametrize("restart", [True, False])
+def test_a_lost_estimate_starts_a_new_track_and_keeps_its_velocity_only_without_restart(
+    restart: bool,
+) -> None:
+    """A deck at 1 m/s north tracked for 5 s, then 6 s without a fix: the estimate is lost and
+    the next fix starts a new track either way; ``restart=False`` (the tracker's final
+    approach) starts it at the old track's velocity, not at rest."""
+    f = TargetFilter()
+    cov = ((0.01, 0.0), (0.0, 0.01))
+    for i in range(101):
+        t = 0.05 * i
+        f.update(DeckMeasurement(t, 1.0 * t, 0.0, cov, 0.0, 0.0, 5.0))
+    est = f.predict(5.0)
+    assert est is not None and est.vn_m_s == pytest.approx(1.0, abs=0.05)
+    assert not f.lost(9.0) and f.lost(11.0)
+    res = f.update(DeckMeasurement(11.0, 11.0, 0.0, cov, 0.0, 0.0, 1.5), restart=restart)
+    assert res.status == UpdateStatus.INITIALISED
+    new = f.predict(11.0)
+    assert new is not None and (new.north_m, new.east_m) == (11.0, 0.0)
+    if restart:
+        assert (new.vn_m_s, new.ve_m_s) == (0.0, 0.0)
+        assert new.velocity_sigma_m_s == pytest.approx(f.params.init_velocity_sigma_m_s)
+    else:
+        assert new.vn_m_s == pytest.approx(1.0, abs=0.05)
+        assert new.velocity_sigma_m_s < 1.0

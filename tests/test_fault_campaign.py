@@ -399,6 +399,27 @@ def test_a_refused_flight_that_never_flew_is_safe() -> None:
     assert v.notes == ["no fault injected: the app exited (4) first"]
 
 
+@pytest.mark.parametrize("fired", [True, False])
+def test_an_app_fault_that_never_fired_is_not_injected(tmp_path: Path, fired: bool) -> None:
+    """``_collect`` reads ``fault_app.py``'s mark: without it an armed app fault was not a test
+    of that fault, and the flight is counted not injected."""
+    plan = fc.make_plan(5, 0, ["nan_model"])
+    flight = fc.Flight(plan, tmp_path, fc.Registry())
+    app_dir = tmp_path / "app"
+    app_dir.mkdir()
+    (app_dir / "output.txt").write_text("flightapp output\n")
+    flight.app = fc.App(None, app_dir)  # type: ignore[arg-type]  # only its files are read
+    flight.rec["injected"] = True
+    if fired:
+        (app_dir / fc.FAULT_MARK).write_text("nan_model\n")
+    flight._collect()
+    assert flight.rec["app_fault_fired"] is fired
+    assert flight.rec["injected"] is fired
+    assert ("not_injected" in flight.rec) is not fired
+    judged = {**flight.rec, "verdict": "safe", "final_state": "touchdown_deck"}
+    assert fc.summarise([judged])["totals"]["not_injected"] == int(not fired)
+
+
 # -- what the app and the vehicle did -------------------------------------------------------------
 def test_app_actions_and_vehicle_modes_after_the_fault() -> None:
     ticks = [

@@ -404,3 +404,22 @@ def test_a_circling_boat_goes_back_to_its_own_rate_after_a_turn() -> None:
     assert math.degrees(w.boat.turn_rate_rad_s) == pytest.approx(5.0)
     # 1 s at -20, 1 s at -25, then 1 s at +5 deg/s
     assert math.degrees(w.boat.heading_rad) == pytest.approx(-40.0, abs=0.5)
+
+
+def test_a_turn_overrides_a_speed_profiled_circle_and_a_wandering_boat() -> None:
+    profiled = BoatParams(
+        motion=BoatMotion.CIRCLE,
+        speed_m_s=1.0,
+        turn_rate_rad_s=math.radians(5.0),
+        speed_profile=((0.0, 2.0),),
+        accel_m_s2=0.5,
+    )
+    for bp in (profiled, BoatParams(motion=BoatMotion.RANDOM, speed_m_s=1.0)):
+        w = World(
+            WorldParams(boat=bp), initial_vehicle((0.0, 0.0, -10.0)), initial_boat(bp, 0, 0, 0)
+        )
+        w.turn_boat(math.radians(-20.0), 1.0)
+        fly(w, 0.5, (0.0, 0.0, 0.0))
+        assert math.degrees(w.boat.turn_rate_rad_s) == pytest.approx(-20.0), bp.motion
+        assert math.degrees(w.boat.heading_rad) == pytest.approx(-10.0, abs=0.3), bp.motion
+    assert w.boat.speed_m_s == pytest.approx(1.0)  # the wandering boat's speed is its own

@@ -22,7 +22,9 @@ latency needs no fixed rate. Times are injected (any clock in seconds, the calle
   row the filter restarts from the newest measurement, so a wrong first fix (a false positive)
   or a jump it cannot follow cannot lock it out for good; unless the caller says the
   measurement may not restart it (``update(m, restart=False)``: the tracker's final approach,
-  where the deck fills the view and what lies outside the gate is the detector's error).
+  where the deck fills the view and what lies outside the gate is the detector's error). A lost
+  estimate (below) starts a new track either way; with ``restart=False`` it keeps the lost
+  track's velocity.
 - Initialisation: from the first measurement, position covariance R, velocity 0 with variance
   ``init_velocity_sigma_m_s²`` per axis (large: the boat's speed is unknown), or the velocity
   given by ``velocity_prior`` (what an earlier track said; the mission's take-off watch) with
@@ -272,7 +274,9 @@ class TargetFilter:
     def update(self, m: DeckMeasurement, restart: bool = True) -> UpdateResult:
         """Apply one measurement at its capture time ``m.t_s``; see the module docstring.
         ``restart=False``: a rejection never restarts the filter from ``m``, however many came
-        before it (they go on being counted)."""
+        before it (they go on being counted); an estimate that has become lost still starts a
+        new track at ``m`` (its position is unknown by then), but at the lost track's predicted
+        velocity and velocity sigma, not at rest."""
         if not self.initialised:
             self._initialise(m)
             return UpdateResult(UpdateStatus.INITIALISED, None, None)
@@ -281,6 +285,9 @@ class TargetFilter:
         t = max(m.t_s, self.t_s)
         x, p = self._propagate(t)
         if self._lost(p):
+            if not restart and self._velocity_prior is None:  # the position is gone, but the
+                sigma_v = max(_sigma(p[2:, 2:]), 1e-3)  # track's velocity still holds
+                self._velocity_prior = (float(x[2]), float(x[3]), sigma_v)
             self._initialise(m)
             return UpdateResult(UpdateStatus.INITIALISED, None, None)
         r = m.covariance

@@ -120,7 +120,9 @@ class TrackGains:
     correlated from frame to frame, docs/DETECTOR.md), and a boat cannot jump. A restart there
     replaced a track of many seconds by one such detection at rest, and the next ones gave the
     deck 2–7 m/s: seen in the fault campaign's ``boat_turn`` flights (docs/RELIABILITY.md), the
-    vehicle then landed on the hull beside the deck. 0: restart at any height."""
+    vehicle then landed on the hull beside the deck. 0: restart at any height. An estimate
+    lost meanwhile (no detection accepted for seconds) still starts a new track, at its last
+    velocity (``TargetFilter.update``)."""
     final_descent_m_s: float = 0.7
     """Descent rate below ``commit_below_m`` inside the cone (the final approach, which the
     detector sees badly or not at all), if faster than ``descent_m_s``; 0: ``descent_m_s``.
@@ -314,7 +316,8 @@ class TargetTracker:
             self.unpaired += 1
             return None
         self.last_measurement = m
-        restart = h is None or h >= self.controller.gains.restart_above_m
+        below = self.controller.gains.restart_above_m
+        restart = not (h is not None and h < below)  # an unknown (NaN) height: as before
         self.last_update = self.filter.update(m, restart=restart)
         return self.last_update
 
