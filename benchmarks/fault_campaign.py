@@ -194,7 +194,9 @@ re-flying a flight of an older campaign needs that campaign's list (saved in its
 kinds; the two moving-boat kinds came after it."""
 APP_FAULTS = frozenset({"detector_exception", "nan_model"})
 """Faults inside the app: it runs under ``benchmarks/fault_app.py``, which arms them on SIGUSR2."""
-FAULT_APP = REPO / "benchmarks" / "fault_app.py"
+FAULT_APP_PATH = "benchmarks/fault_app.py"
+FAULT_APP = REPO / FAULT_APP_PATH
+"""This repository's wrapper; a flown revision's own comes first (``fault_app_for``)."""
 FAULT_MARK = "fault_fired"
 """Written in the app's work directory by ``fault_app.py`` when its fault first fires."""
 FUZZ_BATCH_S = 0.1
@@ -645,7 +647,7 @@ def start_app(
     env = None
     (workdir / FAULT_MARK).unlink(missing_ok=True)  # a re-flown flight's old evidence
     if plan is not None and plan.kind in APP_FAULTS:
-        cmd[1:3] = [str(FAULT_APP)]
+        cmd[1:3] = [str(fault_app_for(tree))]
         env = {
             **os.environ,
             "PYTHONPATH": str(tree),
@@ -1514,7 +1516,8 @@ def tree_commit(rev: str | None) -> dict[str, Any]:
 
 
 def export_tree(rev: str, dest: Path) -> Path:
-    """``git archive rev`` of ``TREE_PARTS`` into ``dest`` (emptied first)."""
+    """``git archive rev`` of ``TREE_PARTS`` into ``dest`` (emptied first), and the revision's
+    ``benchmarks/fault_app.py`` if it has one (``fault_app_for``)."""
     if dest.exists():
         shutil.rmtree(dest)
     dest.mkdir(parents=True)
@@ -1522,7 +1525,21 @@ def export_tree(rev: str, dest: Path) -> Path:
         ["git", "archive", rev, *TREE_PARTS], cwd=REPO, capture_output=True, timeout=60, check=True
     ).stdout
     subprocess.run(["tar", "-x", "-C", str(dest)], input=archive, check=True, timeout=60)
+    wrapper = subprocess.run(
+        ["git", "archive", rev, FAULT_APP_PATH], cwd=REPO, capture_output=True, timeout=60
+    )
+    if wrapper.returncode == 0:  # revisions before the wrapper have none
+        subprocess.run(["tar", "-x", "-C", str(dest)], input=wrapper.stdout, check=True, timeout=60)
     return dest
+
+
+def fault_app_for(tree: Path) -> Path:
+    """The app-fault wrapper to run ``tree`` under: the tree's own (an exported revision's), if
+    it writes the fault mark the runner checks; else this repository's."""
+    own = tree / FAULT_APP_PATH
+    if own.is_file() and "FLIGHTAPP_FAULT_MARK" in own.read_text(encoding="utf-8"):
+        return own
+    return FAULT_APP
 
 
 def parse_indices(text: str) -> list[int]:

@@ -138,6 +138,18 @@ def test_the_fault_app_refuses_an_unknown_fault() -> None:
     assert done.returncode == 2 and "FLIGHTAPP_FAULT='meteor_strike'" in done.stderr
 
 
+def test_a_flown_revision_brings_its_own_fault_wrapper(tmp_path: Path) -> None:
+    """``--commit`` exports the revision's ``fault_app.py`` with the app, and the runner uses
+    it; a tree without one, or with one older than the fault mark, gets this repository's."""
+    tree = fc.export_tree("HEAD", tmp_path / "tree")
+    own = tree / fc.FAULT_APP_PATH
+    assert own.is_file() and (tree / "flightapp" / "cli.py").is_file()
+    assert fc.fault_app_for(tree) == own
+    own.write_text('"""a wrapper from before the fault mark"""\n')
+    assert fc.fault_app_for(tree) == fc.FAULT_APP
+    assert fc.fault_app_for(tmp_path / "nowhere") == fc.FAULT_APP
+
+
 def test_the_fault_apps_detector_raises_only_once_armed(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
