@@ -27,8 +27,12 @@ lint: $(STAMP)
 types: $(STAMP)
 	$(BIN)/mypy
 
+# The tests run side by side in pytest-xdist workers (one per core; PYTEST_WORKERS=0: in this
+# process, one at a time). The flights are real time and mostly wait, each on its own ports and
+# system ids, so two cores take about half the time (docs/BENCHMARKS.md, "The test suite").
+PYTEST_WORKERS ?= auto
 pytest: $(STAMP)
-	$(BIN)/pytest
+	$(BIN)/pytest -n $(PYTEST_WORKERS) --dist worksteal
 
 test: lint types pytest
 

@@ -11,8 +11,9 @@ One launcher for the tests (``tests/stubproc.py``), the benchmarks and the fault
         stub.stop()  # SIGTERM, wait, SIGKILL; reads the final outcome record
 
 Each stub gets a free UDP port (never 14540/14550: another vehicle on the host could be there and
-MAVSDK would merge it into our System) and a system id no other stub of this process uses
-(``next_sysid``). The stub sends to the port (``udpout``); the app listens on it (``udpin://``).
+MAVSDK would merge it into our System) and a system id no other stub of this process, or of
+another pytest-xdist worker of the same run, uses (``next_sysid``). The stub sends to the port
+(``udpout``); the app listens on it (``udpin://``).
 Its stdout (the ready line), stderr log, outcome record and event log go to ``workdir``.
 """
 
@@ -38,7 +39,22 @@ SNAPSHOT_TIMEOUT_S = 5.0
 STOP_TIMEOUT_S = 5.0
 READY_PREFIX = "sitl_stub ready"
 
-_sysids = itertools.count(2 + os.getpid() % 200)
+SYSID_COUNT = 240
+"""System ids handed out: 2..241 (``next_sysid``)."""
+
+
+def sysid_sequence(env: dict[str, str], pid: int) -> itertools.count[int]:
+    """This process's ids. Under pytest-xdist (``PYTEST_XDIST_WORKER=gwK`` of
+    ``PYTEST_XDIST_WORKER_COUNT=W``) worker K takes every W-th id from K, so the workers of one
+    run never share an id while each has fewer than 240 / W stubs (``make test`` runs them in
+    parallel); otherwise the sequence starts at an id drawn from the process id."""
+    worker, count = env.get("PYTEST_XDIST_WORKER", ""), env.get("PYTEST_XDIST_WORKER_COUNT", "")
+    if worker.startswith("gw") and worker[2:].isdigit() and count.isdigit() and int(count) > 0:
+        return itertools.count(int(worker[2:]) % SYSID_COUNT, int(count))
+    return itertools.count(pid % 200)
+
+
+_sysids = sysid_sequence(dict(os.environ), os.getpid())
 
 
 class StubError(RuntimeError):
@@ -47,7 +63,7 @@ class StubError(RuntimeError):
 
 def next_sysid() -> int:
     """1..255 are valid; 1 (every PX4's default) and 245/255 (ground stations) are avoided."""
-    return 2 + (next(_sysids) - 2) % 240
+    return 2 + next(_sysids) % SYSID_COUNT
 
 
 @dataclass

@@ -14,6 +14,7 @@ from sitl_stub.__main__ import main
 from sitl_stub.link import Endpoint, EndpointKind, UdpLink, parse_endpoint
 from sitl_stub.modes import FlightMode
 from sitl_stub.params import ParamError, ParamTable, ParamType, from_wire, wire_value
+from sitl_stub.process import SYSID_COUNT, sysid_sequence
 from sitl_stub.runner import Runner, RunOptions
 from sitl_stub.scenario import ScenarioError, load_scenario
 from sitl_stub.streams import StreamSchedule
@@ -198,3 +199,34 @@ def test_latency_jitter_delays_each_packet_by_its_own_draw_and_reorders_them() -
         load_scenario(
             None, {"faults": [{"at_s": 1, "kind": "link_loss", "value": 0.1, "jitter_s": 0.1}]}
         )
+
+
+def _ids(env: dict[str, str], pid: int, n: int) -> list[int]:
+    seq = sysid_sequence(env, pid)
+    return [2 + next(seq) % SYSID_COUNT for _ in range(n)]
+
+
+@pytest.mark.parametrize("workers", [2, 3, 4])
+def test_parallel_test_workers_never_share_a_system_id(workers: int) -> None:
+    """``make test`` runs pytest-xdist workers side by side: their stubs' ids are disjoint,
+    valid (2..241) and none of them is a ground station's (245, 255) or PX4's default (1)."""
+    per_worker = SYSID_COUNT // workers
+    ids = [
+        _ids(
+            {"PYTEST_XDIST_WORKER": f"gw{k}", "PYTEST_XDIST_WORKER_COUNT": str(workers)},
+            4242 + k,
+            per_worker,
+        )
+        for k in range(workers)
+    ]
+    flat = [i for worker in ids for i in worker]
+    assert len(set(flat)) == len(flat)
+    assert min(flat) == 2 and max(flat) <= 241
+
+
+def test_a_process_outside_xdist_starts_its_ids_from_its_pid() -> None:
+    assert _ids({}, 1000, 3) == [2, 3, 4]
+    assert _ids({}, 1117, 2) == [119, 120]
+    # an unreadable worker variable is not trusted: the pid decides
+    assert _ids({"PYTEST_XDIST_WORKER": "master", "PYTEST_XDIST_WORKER_COUNT": "2"}, 1000, 1) == [2]
+    assert _ids({"PYTEST_XDIST_WORKER": "gw1", "PYTEST_XDIST_WORKER_COUNT": "0"}, 1000, 1) == [2]
