@@ -12,6 +12,9 @@ launch pad), drawn from ``--seed``; every controller flies the same placements. 
         [--scenario sea.state=4]
 
 ``--controller landing_target`` flies the PX4 flavour's precision landing (the stub's).
+``--track-set KEY=VALUE`` (repeatable) overrides a ``TrackGains`` field of ``track``'s law for
+every flight (``flightapp.controllers.track_gains`` is wrapped for this process), e.g.
+``--track-set velocity_above_m=3 --track-set velocity_gain_below=0.2``.
 
 It prints one line per flight (outcome, attempts, the stub's verdict, touchdown error) and a
 summary per controller: landed on the deck, first attempts, touchdown error median and max, and
@@ -60,6 +63,21 @@ def parse_sets(pairs: list[str]) -> dict[str, Any]:
     return out
 
 
+def override_track_gains(sets: dict[str, Any]) -> None:
+    """Every tracker this process builds gets ``sets`` on top of the config's gains."""
+    import dataclasses
+
+    import flightapp.controllers as controllers
+    from flightapp.policy.track import TrackGains
+
+    known = {f.name for f in dataclasses.fields(TrackGains)}
+    unknown = sorted(set(sets) - known)
+    if unknown:
+        raise SystemExit(f"--track-set {unknown}: not a TrackGains field ({sorted(known)})")
+    base = controllers.track_gains
+    controllers.track_gains = lambda cfg: dataclasses.replace(base(cfg), **sets)
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument(
@@ -79,7 +97,10 @@ def main() -> int:
         metavar="KEY=VALUE",
         help="a stub scenario key for every flight, e.g. sea.state=4",
     )
+    ap.add_argument("--track-set", action="append", default=[], metavar="KEY=VALUE")
     args = ap.parse_args()
+    if args.track_set:
+        override_track_gains(parse_sets(args.track_set))
     extra = parse_sets(args.set)
     world_keys = parse_sets(args.scenario)
     for kind in args.controller or ["p", "track"]:

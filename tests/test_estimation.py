@@ -560,6 +560,40 @@ def test_a_velocity_prior_seeds_the_next_initialisation_only() -> None:
             f.velocity_prior(*bad)
 
 
+def test_a_velocity_gain_below_one_scales_the_velocitys_correction_only() -> None:
+    """``update(velocity_gain=g)``: the velocity moves by g of the full gain's correction
+    (0: not at all), the position as with the full gain, the covariance stays symmetric and
+    positive; a gain outside [0, 1] is refused."""
+    cov = ((0.01, 0.0), (0.0, 0.01))
+
+    def after_jump(g: float) -> TargetFilter:
+        f = TargetFilter()
+        for i in range(100):
+            f.update(DeckMeasurement(0.05 * i, 1.0, 2.0, cov, 0.0, 0.0, 3.0))
+        res = f.update(DeckMeasurement(5.0, 1.3, 2.0, cov, 0.0, 0.0, 3.0), velocity_gain=g)
+        assert res.status == UpdateStatus.ACCEPTED
+        return f
+
+    full, none, part = after_jump(1.0), after_jump(0.0), after_jump(0.25)
+    prior = TargetFilter()
+    for i in range(100):
+        prior.update(DeckMeasurement(0.05 * i, 1.0, 2.0, cov, 0.0, 0.0, 3.0))
+    predicted = prior.predict(5.0)
+    assert predicted is not None
+    dv_full = full.x[2] - predicted.vn_m_s
+    assert dv_full > 0.05
+    assert none.x[2] == pytest.approx(predicted.vn_m_s, abs=1e-12)
+    assert part.x[2] - predicted.vn_m_s == pytest.approx(0.25 * dv_full, rel=1e-9)
+    for f in (none, part):
+        assert f.x[0] == pytest.approx(full.x[0], abs=1e-12)
+        assert np.allclose(f.p, f.p.T) and np.linalg.eigvalsh(f.p).min() > 0
+        # the velocity was corrected less, so it is at least as uncertain as after the full one
+        assert f.p[2, 2] >= full.p[2, 2] - 1e-12
+    for bad in (-0.5, 1.01, math.nan):
+        with pytest.raises(ValueError, match="velocity_gain"):
+            prior.update(DeckMeasurement(6.0, 1.0, 2.0, cov, 0.0, 0.0, 3.0), velocity_gain=bad)
+
+
 def test_estimate_record_for_the_log() -> None:
     f = TargetFilter()
     f.update(DeckMeasurement(1.0, 2.0, 3.0, ((0.04, 0.0), (0.0, 0.04)), 0.0, 0.0, 9.0))

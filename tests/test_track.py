@@ -215,6 +215,49 @@ def test_close_to_the_deck_outliers_never_restart_the_filter(
         # by the filter's own weighting, not as a new start at rest)
 
 
+@pytest.mark.parametrize(
+    ("height_m", "gains", "share"),
+    [
+        (2.5, TrackGains(velocity_above_m=3.0, velocity_gain_below=0.2), 0.2),
+        (2.5, TrackGains(velocity_above_m=3.0, velocity_gain_below=0.0), 0.0),
+        (3.5, TrackGains(velocity_above_m=3.0, velocity_gain_below=0.0), 1.0),
+        (2.5, TrackGains(), 1.0),  # the default: the full gain at every height
+    ],
+)
+def test_near_the_deck_a_jump_moves_the_velocity_by_the_configured_share(
+    height_m: float, gains: TrackGains, share: float
+) -> None:
+    """A steady track of 10 s on a static deck from 4 m, then one detection 0.3 m off from
+    ``height_m``: below ``velocity_above_m`` the velocity moves by ``velocity_gain_below`` of
+    what the full gain moves it (0: not at all); the position is corrected either way."""
+
+    def jump(g: TrackGains) -> tuple[float, float]:
+        tr = TargetTracker(GEOM, g, deck_down_m=-0.8)
+        for i in range(201):
+            t, h = 0.05 * i, (4.0 if i < 200 else height_m)
+            tr.on_pose(PoseSample(t, 0.0, 0.0, -0.8 - h, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0))
+            px_per_m = CAM.width_px / 2 / (h * math.tan(math.radians(CAM.hfov_deg / 2)))
+            dy = 0.0 if i < 200 else -0.3 * px_per_m
+            res = tr.on_detection(Detection(0.0, dy, 0.0, 1.0, 640, 480), t)
+            assert res is not None and res.applied
+        est = tr.estimate(10.0)
+        assert est is not None
+        return est.north_m, est.vn_m_s
+
+    north, vn = jump(gains)
+    full_north, full_vn = jump(TrackGains())
+    assert full_vn > 0.05  # the jump is read as a velocity by the full gain
+    assert vn == pytest.approx(share * full_vn, abs=1e-9)
+    assert north == pytest.approx(full_north, abs=1e-9)  # the position gain is the same
+    assert north > 0.05
+
+
+def test_the_velocity_share_is_checked() -> None:
+    for bad in (-0.1, 1.5, math.nan):
+        with pytest.raises(ValueError, match="velocity_gain_below"):
+            TrackGains(velocity_gain_below=bad)
+
+
 # -- closed loop on the shared world ------------------------------------------------------------
 
 

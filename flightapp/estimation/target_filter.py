@@ -271,12 +271,19 @@ class TargetFilter:
         self.rejections = 0
         self.initialised = True
 
-    def update(self, m: DeckMeasurement, restart: bool = True) -> UpdateResult:
+    def update(
+        self, m: DeckMeasurement, restart: bool = True, velocity_gain: float = 1.0
+    ) -> UpdateResult:
         """Apply one measurement at its capture time ``m.t_s``; see the module docstring.
         ``restart=False``: a rejection never restarts the filter from ``m``, however many came
         before it (they go on being counted); an estimate that has become lost still starts a
         new track at ``m`` (its position is unknown by then), but at the lost track's predicted
-        velocity and velocity sigma, not at rest."""
+        velocity and velocity sigma, not at rest. ``velocity_gain`` (0..1) scales the Kalman
+        gain's velocity rows: 0 corrects the position only and leaves the velocity as
+        predicted (a Schmidt, "consider" update); the covariance is updated for the gain used
+        (Joseph form), so it stays consistent."""
+        if not 0.0 <= velocity_gain <= 1.0:  # NaN too
+            raise ValueError(f"velocity_gain {velocity_gain!r}: must be in [0, 1]")
         if not self.initialised:
             self._initialise(m)
             return UpdateResult(UpdateStatus.INITIALISED, None, None)
@@ -304,6 +311,8 @@ class TargetFilter:
             self.x, self.p, self.t_s = x, p, t
             return UpdateResult(UpdateStatus.REJECTED, nis, innovation)
         k = p @ H.T @ np.linalg.inv(s)
+        if velocity_gain != 1.0:
+            k[2:, :] *= velocity_gain
         i_kh = np.eye(4) - k @ H
         self.x = x + k @ nu
         self.p = i_kh @ p @ i_kh.T + k @ r @ k.T  # Joseph form: stays symmetric and positive

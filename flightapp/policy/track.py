@@ -123,6 +123,16 @@ class TrackGains:
     vehicle then landed on the hull beside the deck. 0: restart at any height. An estimate
     lost meanwhile (no detection accepted for seconds) still starts a new track, at its last
     velocity (``TargetFilter.update``)."""
+    velocity_above_m: float = 0.0
+    """Below this height above the deck an accepted detection corrects the estimate's velocity
+    with only ``velocity_gain_below`` of the Kalman gain (``TargetFilter.update(velocity_gain=)``),
+    its position fully; 0 (the default): the full gain at every height. Off by default because
+    it trades the turning boat for the static one (docs/ESTIMATION.md, "Near the deck, the
+    velocity"): at 3 m and 0.2, in-process on a static deck the touchdown error median fell
+    from 0.13 to 0.008 m, and in fast mode the turning boat fell from 100 / 75 % to 65 / 25 %."""
+    velocity_gain_below: float = 0.0
+    """0..1: the share of the velocity's Kalman gain below ``velocity_above_m``; 0 corrects the
+    position only (the velocity flies on as predicted)."""
     final_descent_m_s: float = 0.7
     """Descent rate below ``commit_below_m`` inside the cone (the final approach, which the
     detector sees badly or not at all), if faster than ``descent_m_s``; 0: ``descent_m_s``.
@@ -138,6 +148,7 @@ class TrackGains:
             "cone_slope",
             "commit_below_m",
             "restart_above_m",
+            "velocity_above_m",
             "final_descent_m_s",
         ):
             v = getattr(self, name)
@@ -145,6 +156,10 @@ class TrackGains:
                 raise ValueError(f"TrackGains.{name}: {v!r} must be finite and >= 0")
         if not (math.isfinite(self.max_speed_m_s) and self.max_speed_m_s > 0):
             raise ValueError(f"TrackGains.max_speed_m_s: {self.max_speed_m_s!r} must be > 0")
+        if not 0.0 <= self.velocity_gain_below <= 1.0:
+            raise ValueError(
+                f"TrackGains.velocity_gain_below: {self.velocity_gain_below!r} must be in [0, 1]"
+            )
         for name in ("max_lead_m_s", "max_correction_m_s"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"TrackGains.{name}: {getattr(self, name)!r} must be > 0")
@@ -316,9 +331,11 @@ class TargetTracker:
             self.unpaired += 1
             return None
         self.last_measurement = m
-        below = self.controller.gains.restart_above_m
-        restart = not (h is not None and h < below)  # an unknown (NaN) height: as before
-        self.last_update = self.filter.update(m, restart=restart)
+        g = self.controller.gains
+        restart = not (h is not None and h < g.restart_above_m)  # unknown (NaN) height: as before
+        near = h is not None and h < g.velocity_above_m
+        vgain = g.velocity_gain_below if near else 1.0
+        self.last_update = self.filter.update(m, restart=restart, velocity_gain=vgain)
         return self.last_update
 
     def estimate(self, now_s: float) -> TargetEstimate | None:
