@@ -594,6 +594,49 @@ def test_a_velocity_gain_below_one_scales_the_velocitys_correction_only() -> Non
             prior.update(DeckMeasurement(6.0, 1.0, 2.0, cov, 0.0, 0.0, 3.0), velocity_gain=bad)
 
 
+def test_an_along_track_gain_keeps_the_speed_change_and_drops_the_sideways_one() -> None:
+    """A deck running north at 2 m/s, then a measurement 0.3 m ahead and 0.3 m east of the
+    prediction: with ``velocity_gain=0, along_track_gain=1`` the velocity takes the full
+    gain's change along the track (north) and none across it (east)."""
+    cov = ((0.01, 0.0), (0.0, 0.01))
+
+    def run(**kw: float) -> tuple[TargetFilter, np.ndarray]:
+        f = TargetFilter()
+        for i in range(100):
+            f.update(DeckMeasurement(0.05 * i, 2.0 * 0.05 * i, 0.0, cov, 0.0, 0.0, 3.0))
+        before = f.predict(5.0)
+        assert before is not None
+        res = f.update(DeckMeasurement(5.0, 10.3, 0.3, cov, 0.0, 0.0, 3.0), **kw)  # type: ignore[arg-type]
+        assert res.status == UpdateStatus.ACCEPTED
+        return f, f.x[2:] - before.velocity
+
+    full, dv_full = run()
+    _, dv = run(velocity_gain=0.0, along_track_gain=1.0)
+    assert dv_full[1] > 0.05  # the full gain turns the velocity east
+    assert dv[0] == pytest.approx(dv_full[0], rel=1e-3)  # the speed change is kept
+    assert abs(dv[1]) < 0.02 * abs(dv_full[1])  # the sideways one is not
+    with pytest.raises(ValueError, match="along_track_gain"):
+        full.update(DeckMeasurement(6.0, 12.0, 0.0, cov, 0.0, 0.0, 3.0), along_track_gain=2.0)
+
+
+def test_the_coordinated_turn_transition_follows_the_arc() -> None:
+    """With a turn rate the prediction keeps the speed and turns the velocity; a quarter
+    circle at 2 m/s and 0.1 rad/s ends 20 m east and 20 m north of its start, heading east."""
+    f = TargetFilter()
+    f.update(DeckMeasurement(0.0, 0.0, 0.0, ((0.01, 0.0), (0.0, 0.01)), 0.0, 0.0, 3.0))
+    f.x[2:] = [2.0, 0.0]
+    f.turn_rate_rad_s = 0.1
+    est = f.predict(math.pi / 2 / 0.1)
+    assert est is not None
+    assert (est.north_m, est.east_m) == pytest.approx((20.0, 20.0), abs=1e-9)
+    assert (est.vn_m_s, est.ve_m_s) == pytest.approx((0.0, 2.0), abs=1e-9)
+    f.turn_rate_rad_s = 0.0
+    straight = f.predict(1.0)
+    assert straight is not None and (straight.north_m, straight.east_m) == pytest.approx((2.0, 0.0))
+    f.reset()
+    assert f.turn_rate_rad_s == 0.0
+
+
 def test_estimate_record_for_the_log() -> None:
     f = TargetFilter()
     f.update(DeckMeasurement(1.0, 2.0, 3.0, ((0.04, 0.0), (0.0, 0.04)), 0.0, 0.0, 9.0))

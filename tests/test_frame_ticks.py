@@ -78,6 +78,7 @@ def test_track_ticks_on_each_frame_and_lands(tmp_path: Path) -> None:
     # every 40 ms (25 Hz), above the timer's 20 Hz; each tick begins on the step its frame came.
     assert len(ticks) / span > 23.0
     assert statistics.median(t["det_age_s"] for t in ticks) <= SIM_DT_S + 1e-6
+    on_frames_age = statistics.mean(t["det_age_s"] for t in ticks)
 
     # The same flight on the timer: 20 Hz, and the detection waits for the tick.
     timer = {**config, "mission.tick_on_frame": False}
@@ -86,7 +87,11 @@ def test_track_ticks_on_each_frame_and_lands(tmp_path: Path) -> None:
     ticks = tracking_ticks(logdir)
     span = ticks[-1]["loop_t"] - ticks[0]["loop_t"]
     assert 19.0 < len(ticks) / span < 21.0
-    assert statistics.median(t["det_age_s"] for t in ticks) > SIM_DT_S + 1e-6
+    # 20 Hz ticks on 25 Hz frames: ages of 0-40 ms by turns (10 ms steps), 15-20 ms on average
+    # (the median sits on a step, where the flight's length decides it); measured 2026-12-24:
+    # 15.0 ms on the timer against 2.5 ms on frames
+    timer_age = statistics.mean(t["det_age_s"] for t in ticks)
+    assert timer_age > on_frames_age + SIM_DT_S / 2
 
 
 def test_the_p_controller_keeps_its_fixed_rate_with_a_frame_source(tmp_path: Path) -> None:

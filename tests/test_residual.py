@@ -19,7 +19,7 @@ from flightapp.policy.observation import (
     VEL_SCALE_M_S,
     estimate_observation,
 )
-from flightapp.policy.residual import ResidualTracker
+from flightapp.policy.residual import ResidualTracker, recorded_gains
 from flightapp.policy.residual_env import ResidualLandingEnv
 from flightapp.policy.residual_eval import ResidualAgent, evaluation_env
 from flightapp.policy.track import TargetTracker, TrackGains
@@ -253,3 +253,15 @@ def test_residual_demonstrations_are_track_with_noise_and_cloning_starts_at_zero
     with torch.no_grad():
         out = model.actor(torch.from_numpy(obs[:50]))
     assert float(out.abs().max()) < 0.05
+
+
+def test_a_model_flies_the_law_it_was_trained_on_not_todays_defaults() -> None:
+    """Gains a model's metadata does not name existed after it was trained: they take the
+    value that means "not there" (0), not today's defaults; named ones are kept."""
+    old = recorded_gains({"residual": {"gains": {"kp_per_s": 1.0, "descent_m_s": 0.3}}})
+    for name in ("final_descent_m_s", "restart_above_m", "velocity_above_m", "turn_window_s"):
+        assert getattr(old, name) == 0.0, name
+    named = recorded_gains(
+        {"residual": {"gains": {"kp_per_s": 1.5, "velocity_above_m": 3.0, "turn_window_s": 3.0}}}
+    )
+    assert (named.kp_per_s, named.velocity_above_m, named.turn_window_s) == (1.5, 3.0, 3.0)

@@ -18,6 +18,7 @@ from flightapp.policy.track import (
     TrackGains,
     descent_cone_m,
     track_command,
+    turn_rate_of,
 )
 from flightapp.vision.detection import Detection
 from sitl_stub.boat import BoatMotion, BoatParams, initial_boat
@@ -181,14 +182,20 @@ def test_the_tracker_pairs_detections_with_the_pose_at_capture() -> None:
     assert no_height.on_detection(det, 0.0) is None and no_height.unpaired == 1
 
 
+FULL_GAIN = TrackGains(velocity_above_m=0.0)
+"""The filter's full velocity gain at every height (and so no turn handed to it)."""
+
+
 @pytest.mark.parametrize(("height_m", "restarts"), [(1.5, False), (3.0, True)])
 def test_close_to_the_deck_outliers_never_restart_the_filter(
     height_m: float, restarts: bool
 ) -> None:
     """A steady track of 10 s, then 1 s of detections 1 m off (the cabin, part of the hull):
     above ``restart_above_m`` (2 m) the filter restarts on them after ``reinit_after`` in a
-    row; below, it never does and flies on its own prediction (the boat cannot jump)."""
-    tr = TargetTracker(GEOM, deck_down_m=-0.8)
+    row; below, it never does and flies on its own prediction (the boat cannot jump). With
+    the full velocity gain at every height, so that only the restart rule differs (a reduced
+    gain near the deck leaves the velocity less certain and the gate wider, sooner)."""
+    tr = TargetTracker(GEOM, FULL_GAIN, deck_down_m=-0.8)
     down = -0.8 - height_m
     px_per_m = CAM.width_px / 2 / (height_m * math.tan(math.radians(CAM.hfov_deg / 2)))
     n_track, n_off = 200, 20
@@ -221,7 +228,8 @@ def test_close_to_the_deck_outliers_never_restart_the_filter(
         (2.5, TrackGains(velocity_above_m=3.0, velocity_gain_below=0.2), 0.2),
         (2.5, TrackGains(velocity_above_m=3.0, velocity_gain_below=0.0), 0.0),
         (3.5, TrackGains(velocity_above_m=3.0, velocity_gain_below=0.0), 1.0),
-        (2.5, TrackGains(), 1.0),  # the default: the full gain at every height
+        (2.5, TrackGains(), 0.2),  # the default (a static deck: both ways at the share)
+        (2.5, FULL_GAIN, 1.0),
     ],
 )
 def test_near_the_deck_a_jump_moves_the_velocity_by_the_configured_share(
@@ -245,17 +253,108 @@ def test_near_the_deck_a_jump_moves_the_velocity_by_the_configured_share(
         return est.north_m, est.vn_m_s
 
     north, vn = jump(gains)
-    full_north, full_vn = jump(TrackGains())
+    full_north, full_vn = jump(FULL_GAIN)
     assert full_vn > 0.05  # the jump is read as a velocity by the full gain
     assert vn == pytest.approx(share * full_vn, abs=1e-9)
     assert north == pytest.approx(full_north, abs=1e-9)  # the position gain is the same
     assert north > 0.05
 
 
+def test_near_the_deck_a_fast_deck_keeps_the_full_gain_along_its_track() -> None:
+    """A deck running north at 2 m/s, tracked from 4 m, then a detection 0.3 m ahead of it
+    from 2.5 m: with ``along_track_above_m_s`` the speed change is the full gain's, without it
+    ``velocity_gain_below`` of it."""
+
+    def dvn(g: TrackGains) -> float:
+        tr = TargetTracker(GEOM, g, deck_down_m=-0.8)
+        before = 0.0
+        for i in range(201):
+            t, h = 0.05 * i, (4.0 if i < 200 else 2.5)
+            tr.on_pose(PoseSample(t, 2.0 * t, 0.0, -0.8 - h, 2.0, 0.0, 0.0, 0.0, 0.0, 0.0))
+            px_per_m = CAM.width_px / 2 / (h * math.tan(math.radians(CAM.hfov_deg / 2)))
+            if i == 200:
+                est = tr.estimate(t)
+                assert est is not None
+                before = est.vn_m_s
+            dy = 0.0 if i < 200 else -0.3 * px_per_m
+            res = tr.on_detection(Detection(0.0, dy, 0.0, 1.0, 640, 480), t)
+            assert res is not None and res.applied
+        after = tr.estimate(10.0)
+        assert after is not None
+        return after.vn_m_s - before
+
+    near = {"velocity_above_m": 3.0, "velocity_gain_below": 0.2}
+    full = dvn(FULL_GAIN)
+    kept = dvn(TrackGains(**near, along_track_above_m_s=0.5))
+    shared = dvn(TrackGains(**near, along_track_above_m_s=0.0))
+    assert full > 0.05
+    assert kept == pytest.approx(full, rel=1e-3)
+    assert shared == pytest.approx(0.2 * full, rel=1e-3)
+    # slower than the threshold: both ways at the share
+    assert dvn(TrackGains(**near, along_track_above_m_s=3.0)) == pytest.approx(shared, rel=1e-9)
+
+
 def test_the_velocity_share_is_checked() -> None:
     for bad in (-0.1, 1.5, math.nan):
         with pytest.raises(ValueError, match="velocity_gain_below"):
             TrackGains(velocity_gain_below=bad)
+
+
+def _circle(w: float, speed: float, t: np.ndarray) -> list[tuple[float, float, float]]:
+    return [(float(x), speed * math.cos(w * x), speed * math.sin(w * x)) for x in t]
+
+
+def test_the_turn_rate_of_a_velocity_history() -> None:
+    t = np.arange(0.0, 3.0, 0.05)
+    assert turn_rate_of(_circle(0.1, 2.0, t), 3.0) == pytest.approx(0.1, rel=1e-6)
+    assert turn_rate_of(_circle(-0.05, 1.0, t + 100.0), 3.0) == pytest.approx(-0.05, rel=1e-6)
+    # through north-west-north (the heading wraps at ±180°)
+    wrap = [(x, -2.0 * math.cos(0.2 * x), 2.0 * math.sin(0.2 * x)) for x in t - 1.5]
+    assert turn_rate_of(wrap, 3.0) == pytest.approx(-0.2, rel=1e-6)
+    assert turn_rate_of(_circle(3.0, 2.0, t), 3.0) == 0.5  # clipped
+    assert turn_rate_of(_circle(0.1, 0.4, t), 3.0) == 0.0  # too slow for a heading
+    assert turn_rate_of(_circle(0.1, 2.0, t[:20]), 3.0) == 0.0  # 1 s of a 3 s window
+    assert turn_rate_of(_circle(0.1, 2.0, t), 0.0) == 0.0  # off
+    assert turn_rate_of([], 3.0) == 0.0
+    # only the last window counts: a straight run, then 3 s of turning
+    hist = _circle(0.0, 2.0, np.arange(0.0, 5.0, 0.05))
+    hist += [(5.0 + x, 2.0 * math.cos(0.1 * x), 2.0 * math.sin(0.1 * x)) for x in t]
+    assert turn_rate_of(hist, 3.0) == pytest.approx(0.1, rel=1e-2)
+
+
+def test_below_the_height_the_filter_predicts_along_the_turn_it_saw() -> None:
+    """A deck on a 20 m circle at 2 m/s, tracked from 4 m: when the vehicle goes below
+    ``velocity_above_m`` the tracker hands the turn rate of the last ``turn_window_s`` to the
+    filter, and a 2 s prediction follows the arc (the straight one leaves it by v·ω·t²/2)."""
+    w, r = 0.1, 20.0  # 2 m/s
+
+    def deck(t: float) -> tuple[float, float]:  # centre (0, r): starts at the origin, heading north
+        return r * math.sin(w * t), r * (1.0 - math.cos(w * t))
+
+    def run(g: TrackGains) -> tuple[TargetTracker, float]:
+        tr = TargetTracker(GEOM, g, deck_down_m=-0.8)
+        t = 0.0
+        for i in range(241):
+            t = 0.05 * i
+            h = 4.0 if i < 240 else 2.5
+            n, e = deck(t)
+            tr.on_pose(PoseSample(t, n, e, -0.8 - h, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0))
+            res = tr.on_detection(Detection(0.0, 0.0, 0.0, 1.0, 640, 480), t)
+            assert res is not None and res.applied
+        est = tr.estimate(t + 2.0)
+        assert est is not None
+        return tr, math.dist((est.north_m, est.east_m), deck(t + 2.0))
+
+    turned, err_turn = run(TrackGains(velocity_above_m=3.0, turn_window_s=3.0))
+    straight, err_straight = run(TrackGains(velocity_above_m=3.0, turn_window_s=0.0))
+    assert turned.filter.turn_rate_rad_s == pytest.approx(w, rel=0.05)
+    assert straight.filter.turn_rate_rad_s == 0.0
+    assert err_straight > 0.3
+    assert err_turn < 0.5 * err_straight
+    # back above the height, the filter predicts straight again (it learns the velocity there)
+    turned.on_pose(PoseSample(12.05, *deck(12.05), -4.8, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0))
+    turned.on_detection(Detection(0.0, 0.0, 0.0, 1.0, 640, 480), 12.05)
+    assert turned.filter.turn_rate_rad_s == 0.0
 
 
 # -- closed loop on the shared world ------------------------------------------------------------

@@ -185,10 +185,21 @@ def _sigma(cov2: FloatArray) -> float:
     return float(math.sqrt(max(0.0, float(np.linalg.eigvalsh(cov2)[-1]))))
 
 
-def transition(dt_s: float, q: float) -> tuple[FloatArray, FloatArray]:
-    """F and Q of the constant-velocity model over ``dt_s`` (see the module docstring)."""
+def transition(
+    dt_s: float, q: float, turn_rate_rad_s: float = 0.0
+) -> tuple[FloatArray, FloatArray]:
+    """F and Q of the constant-velocity model over ``dt_s`` (see the module docstring); with a
+    turn rate ω ≠ 0, F is the coordinated turn's (the velocity turns at ω, positive from north
+    towards east, its speed kept; the position follows the arc) and Q stays the straight
+    model's."""
     i2 = np.eye(2)
     f = np.block([[i2, dt_s * i2], [np.zeros((2, 2)), i2]])
+    w = turn_rate_rad_s
+    if w != 0.0:
+        sn, cs = math.sin(w * dt_s), math.cos(w * dt_s)
+        a, b = sn / w, (1.0 - cs) / w
+        f[0, 2], f[0, 3], f[1, 2], f[1, 3] = a, -b, b, a
+        f[2:, 2:] = [[cs, -sn], [sn, cs]]
     qm = q * np.block([[dt_s**3 / 3 * i2, dt_s**2 / 2 * i2], [dt_s**2 / 2 * i2, dt_s * i2]])
     return f, qm
 
@@ -211,6 +222,9 @@ class TargetFilter:
         self.last_nis: float | None = None
         self.initialised = False
         self._velocity_prior: tuple[float, float, float] | None = None
+        self.turn_rate_rad_s = 0.0
+        """The turn rate every prediction assumes (``transition``); 0: straight. The caller's
+        (the tracker's, near the deck); a reset sets it back to 0."""
 
     def velocity_prior(self, vn_m_s: float, ve_m_s: float, sigma_m_s: float) -> None:
         """The next initialisation starts at this velocity (1-sigma ``sigma_m_s`` per axis)
@@ -223,7 +237,7 @@ class TargetFilter:
     # -- prediction ----------------------------------------------------------------------------
     def _propagate(self, t_s: float) -> tuple[FloatArray, FloatArray]:
         dt = t_s - self.t_s
-        f, q = transition(dt, self.params.accel_psd_m2_s3)
+        f, q = transition(dt, self.params.accel_psd_m2_s3, self.turn_rate_rad_s)
         if dt < 0:  # backwards (a caller's clock behind the state): move the mean only
             return f @ self.x, self.p.copy()
         return f @ self.x, f @ self.p @ f.T + q
@@ -272,7 +286,11 @@ class TargetFilter:
         self.initialised = True
 
     def update(
-        self, m: DeckMeasurement, restart: bool = True, velocity_gain: float = 1.0
+        self,
+        m: DeckMeasurement,
+        restart: bool = True,
+        velocity_gain: float = 1.0,
+        along_track_gain: float | None = None,
     ) -> UpdateResult:
         """Apply one measurement at its capture time ``m.t_s``; see the module docstring.
         ``restart=False``: a rejection never restarts the filter from ``m``, however many came
@@ -281,9 +299,16 @@ class TargetFilter:
         velocity and velocity sigma, not at rest. ``velocity_gain`` (0..1) scales the Kalman
         gain's velocity rows: 0 corrects the position only and leaves the velocity as
         predicted (a Schmidt, "consider" update); the covariance is updated for the gain used
-        (Joseph form), so it stays consistent."""
-        if not 0.0 <= velocity_gain <= 1.0:  # NaN too
-            raise ValueError(f"velocity_gain {velocity_gain!r}: must be in [0, 1]")
+        (Joseph form), so it stays consistent. ``along_track_gain`` (0..1, None: not used):
+        ``velocity_gain`` then scales only the correction across the predicted velocity, and
+        this one the correction along it (a deck that speeds up or slows down is learned at
+        this share while its sideways wander is learned at the other)."""
+        for name, gain in (
+            ("velocity_gain", velocity_gain),
+            ("along_track_gain", along_track_gain),
+        ):
+            if gain is not None and not 0.0 <= gain <= 1.0:  # NaN too
+                raise ValueError(f"{name} {gain!r}: must be in [0, 1]")
         if not self.initialised:
             self._initialise(m)
             return UpdateResult(UpdateStatus.INITIALISED, None, None)
@@ -311,7 +336,12 @@ class TargetFilter:
             self.x, self.p, self.t_s = x, p, t
             return UpdateResult(UpdateStatus.REJECTED, nis, innovation)
         k = p @ H.T @ np.linalg.inv(s)
-        if velocity_gain != 1.0:
+        if along_track_gain is not None and float(np.hypot(x[2], x[3])) > 1e-6:
+            # cross-track scaled by velocity_gain, along-track by along_track_gain
+            u = x[2:] / float(np.hypot(x[2], x[3]))
+            along, cross = np.outer(u, u), np.eye(2) - np.outer(u, u)
+            k[2:, :] = (along_track_gain * along + velocity_gain * cross) @ k[2:, :]
+        elif velocity_gain != 1.0:
             k[2:, :] *= velocity_gain
         i_kh = np.eye(4) - k @ H
         self.x = x + k @ nu

@@ -140,11 +140,13 @@ def actor_policy(actor: OnnxActor) -> Policy:
 
 def recorded_gains(meta: dict[str, Any]) -> TrackGains:
     """The gains a residual model was trained on, from its metadata (``residual.gains``). A model
-    exported before ``final_descent_m_s`` or ``restart_above_m`` existed was trained without
-    them (0: a plain descent rate; a filter restarting at any height)."""
+    exported before ``final_descent_m_s``, ``restart_above_m``, ``velocity_above_m`` or
+    ``turn_window_s`` existed was trained without them (0: a plain descent rate; a filter
+    restarting at any height, learning the velocity with its full gain and predicting straight
+    at every height)."""
     gains = dict(meta["residual"]["gains"])
-    gains.setdefault("final_descent_m_s", 0.0)
-    gains.setdefault("restart_above_m", 0.0)
+    for name in ("final_descent_m_s", "restart_above_m", "velocity_above_m", "turn_window_s"):
+        gains.setdefault(name, 0.0)
     return TrackGains(**gains)
 
 

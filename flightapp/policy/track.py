@@ -48,9 +48,10 @@ wave trough, the boat left).
 
 Final approach: below ``commit_below_m`` the descent is ``final_descent_m_s`` (0.7 m/s, PX4's
 ``MPC_LAND_SPEED``) when that is faster. There the detector misses most frames and the estimate
-is a constant-velocity prediction; a deck turning at 0.2 m/s² (2 m/s on a 20 m circle) drifts
-from it by a·t²/2, 2.5 m over the 5 s that 1.5 m take at 0.3 m/s, 0.5 m over the 2.1 s at
-0.7 m/s. Measured 2026-12-15 (``flightapp evaluate --controller track --track-set
+is a prediction (straight, or since 2026-12-24 along the turn rate seen above
+``velocity_above_m``, ``turn_window_s``); a deck turning at 0.2 m/s² (2 m/s on a 20 m circle)
+drifts from a straight one by a·t²/2, 2.5 m over the 5 s that 1.5 m take at 0.3 m/s, 0.5 m
+over the 2.1 s at 0.7 m/s. Measured 2026-12-15 (``flightapp evaluate --controller track --track-set
 final_descent_m_s=0|0.7``, 20 tests × 3, detector error model v2): fast mode, seed 77 (tuning),
 turning boat 20 / 5 % → 100 / 100 % (success / first attempt), 2 m/s 100 / 90 → 100 / 100 %,
 static 100 / 95 → 100 / 100 %; seed 1000, turning 5 / 0 → 100 / 75 %, 4 m/s 90 / 60 → 90 / 85 %,
@@ -64,8 +65,12 @@ behind three calls with injected times: ``on_pose``, ``on_detection``, ``command
 
 from __future__ import annotations
 
+import collections
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
+
+import numpy as np
 
 from flightapp.estimation.measurement import (
     CameraGeometry,
@@ -123,16 +128,27 @@ class TrackGains:
     vehicle then landed on the hull beside the deck. 0: restart at any height. An estimate
     lost meanwhile (no detection accepted for seconds) still starts a new track, at its last
     velocity (``TargetFilter.update``)."""
-    velocity_above_m: float = 0.0
+    velocity_above_m: float = 3.0
     """Below this height above the deck an accepted detection corrects the estimate's velocity
-    with only ``velocity_gain_below`` of the Kalman gain (``TargetFilter.update(velocity_gain=)``),
-    its position fully; 0 (the default): the full gain at every height. Off by default because
-    it trades the turning boat for the static one (docs/ESTIMATION.md, "Near the deck, the
-    velocity"): at 3 m and 0.2, in-process on a static deck the touchdown error median fell
-    from 0.13 to 0.008 m, and in fast mode the turning boat fell from 100 / 75 % to 65 / 25 %."""
-    velocity_gain_below: float = 0.0
+    with only ``velocity_gain_below`` of the Kalman gain (``TargetFilter.update(velocity_gain=)``;
+    along the track of a fast deck, see ``along_track_above_m_s``), its position fully; 0: the
+    full gain at every height. There one jumpy detection gave a static deck a velocity that
+    the vehicle flew and the detections, erring with the vehicle's own motion, kept alive; the
+    blind final metre then flew what was left (docs/ESTIMATION.md, "Near the deck, the
+    velocity")."""
+    velocity_gain_below: float = 0.2
     """0..1: the share of the velocity's Kalman gain below ``velocity_above_m``; 0 corrects the
     position only (the velocity flies on as predicted)."""
+    along_track_above_m_s: float = 0.5
+    """Below ``velocity_above_m``, a deck estimated at least this fast keeps the full velocity
+    gain along its track (a change of speed is learned as before) and ``velocity_gain_below``
+    only across it (``TargetFilter.update(along_track_gain=1)``); slower, both ways. 0: off."""
+    turn_window_s: float = 3.0
+    """Seconds of the estimate's velocity (above ``velocity_above_m``) from which the deck's
+    turn rate is taken (:func:`turn_rate_of`) when the vehicle goes below that height; from
+    then on the filter predicts along that turn (a coordinated turn, ``TargetFilter.
+    turn_rate_rad_s``) instead of a straight line, so the velocity it no longer fully learns
+    keeps turning with the deck. 0: off (straight)."""
     final_descent_m_s: float = 0.7
     """Descent rate below ``commit_below_m`` inside the cone (the final approach, which the
     detector sees badly or not at all), if faster than ``descent_m_s``; 0: ``descent_m_s``.
@@ -149,6 +165,8 @@ class TrackGains:
             "commit_below_m",
             "restart_above_m",
             "velocity_above_m",
+            "turn_window_s",
+            "along_track_above_m_s",
             "final_descent_m_s",
         ):
             v = getattr(self, name)
@@ -239,6 +257,32 @@ def track_command(
     return TrackCommand(vn, ve, down, error, cone, descending, saturated, True, estimate.lost)
 
 
+TURN_MIN_SPEED_M_S = 0.5
+"""Below this speed (anywhere in the window) the heading is noise: no turn rate."""
+TURN_MAX_RAD_S = 0.5
+"""The largest turn rate believed (a 7 m boat at full rudder and 2 m/s turns at 0.2 rad/s)."""
+
+
+def turn_rate_of(samples: Sequence[tuple[float, float, float]], window_s: float) -> float:
+    """The turn rate (rad/s, positive from north towards east) of velocities ``(t_s, vn, ve)``:
+    the least-squares slope of their unwrapped heading over the last ``window_s``; 0 when
+    they span less than half the window, or any is slower than ``TURN_MIN_SPEED_M_S``.
+    Clipped to ±``TURN_MAX_RAD_S``."""
+    if window_s <= 0 or not samples:
+        return 0.0
+    t_end = samples[-1][0]
+    recent = [x for x in samples if x[0] >= t_end - window_s]
+    if len(recent) < 3 or t_end - recent[0][0] < window_s / 2:
+        return 0.0
+    a = np.asarray(recent, dtype=np.float64)
+    if float(np.hypot(a[:, 1], a[:, 2]).min()) < TURN_MIN_SPEED_M_S:
+        return 0.0
+    heading = np.unwrap(np.arctan2(a[:, 2], a[:, 1]))
+    t = a[:, 0] - a[0, 0]
+    slope = float(np.polyfit(t, heading, 1)[0])
+    return max(-TURN_MAX_RAD_S, min(TURN_MAX_RAD_S, slope))
+
+
 class TrackController:
     """:func:`track_command` with its gains bound (the object the mission or evaluation holds)."""
 
@@ -300,6 +344,9 @@ class TargetTracker:
         self.last_update: UpdateResult | None = None
         self.unpaired = 0
         """Detections dropped for want of a pose at their capture time (or of a height)."""
+        self._velocities: collections.deque[tuple[float, float, float]] = collections.deque()
+        """(t, vn, ve) after each update above ``velocity_above_m``, for ``turn_rate_of``."""
+        self._near = False
 
     def _height(self, pose: PoseSample, given: float | None) -> float | None:
         if given is not None:
@@ -334,8 +381,25 @@ class TargetTracker:
         g = self.controller.gains
         restart = not (h is not None and h < g.restart_above_m)  # unknown (NaN) height: as before
         near = h is not None and h < g.velocity_above_m
+        if near and not self._near:  # going below: the turn of the last seconds, from now on
+            self.filter.turn_rate_rad_s = turn_rate_of(self._velocities, g.turn_window_s)
+        elif not near:
+            self.filter.turn_rate_rad_s = 0.0
+        self._near = near
         vgain = g.velocity_gain_below if near else 1.0
-        self.last_update = self.filter.update(m, restart=restart, velocity_gain=vgain)
+        at = None
+        if near and g.along_track_above_m_s > 0:
+            est = self.filter.predict(m.t_s)
+            if est is not None and math.hypot(est.vn_m_s, est.ve_m_s) >= g.along_track_above_m_s:
+                at = 1.0
+        self.last_update = self.filter.update(
+            m, restart=restart, velocity_gain=vgain, along_track_gain=at
+        )
+        if not near and self.last_update.applied and g.turn_window_s > 0:
+            x = self.filter.x
+            self._velocities.append((self.filter.t_s, float(x[2]), float(x[3])))
+            while self._velocities[0][0] < self.filter.t_s - g.turn_window_s:
+                self._velocities.popleft()
         return self.last_update
 
     def estimate(self, now_s: float) -> TargetEstimate | None:
