@@ -5,6 +5,7 @@ from __future__ import annotations
 import asyncio
 import re
 import threading
+import time
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -66,6 +67,18 @@ async def test_a_video_file_is_read_to_its_end_with_rising_sequence_numbers(vide
         assert cam.state is SourceState.ENDED
     assert seqs == sorted(set(seqs)) and seqs[-1] <= N_FRAMES - 1
     assert cam.state is SourceState.CLOSED
+
+
+async def test_the_end_of_a_file_never_replaces_its_last_unread_frame(video: Path) -> None:
+    """The reader can read the whole clip and its end before the loop runs once (a loaded
+    machine; here the loop is blocked on purpose): the newest frame still arrives, then the
+    end. Before, the end replaced the unread frame and the source ended with no frame."""
+    async with open_source(str(video), options=FAST) as cam:
+        time.sleep(1.0)  # noqa: ASYNC251  (blocks the loop: the reader posts every frame, the end)
+        frame = await cam.wait_newer(-1, 5.0)
+        assert frame.seq == N_FRAMES - 1
+        with pytest.raises(SourceEnded):
+            await cam.wait_newer(frame.seq, 5.0)
 
 
 async def test_a_looping_file_keeps_delivering_past_its_end(video: Path) -> None:

@@ -75,7 +75,10 @@ class CaptureSource(StreamSource):
         stop = threading.Event()
 
         def deliver(item: object) -> None:
-            slot[:] = [item]  # newest wins: an unread frame is replaced
+            if isinstance(item, Frame):
+                slot[:] = [item]  # newest wins: an unread frame is replaced
+            else:  # the end or an error comes after the frame not yet read, never instead
+                slot[:] = [x for x in slot if isinstance(x, Frame)] + [item]
             ready.set()
 
         def post(item: object) -> bool:
@@ -97,13 +100,14 @@ class CaptureSource(StreamSource):
             while True:
                 await ready.wait()
                 ready.clear()
-                item = slot.pop() if slot else None
-                if item is _END:
-                    return
-                if isinstance(item, Frame):
-                    yield item
-                elif isinstance(item, Exception):
-                    raise item
+                while slot:
+                    item = slot.pop(0)
+                    if item is _END:
+                        return
+                    if isinstance(item, Frame):
+                        yield item
+                    elif isinstance(item, Exception):
+                        raise item
         finally:
             stop.set()
             await asyncio.shield(asyncio.to_thread(thread.join, JOIN_TIMEOUT_S))
