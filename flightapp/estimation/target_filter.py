@@ -291,6 +291,7 @@ class TargetFilter:
         restart: bool = True,
         velocity_gain: float = 1.0,
         along_track_gain: float | None = None,
+        along_track_min_speed_m_s: float = 0.0,
     ) -> UpdateResult:
         """Apply one measurement at its capture time ``m.t_s``; see the module docstring.
         ``restart=False``: a rejection never restarts the filter from ``m``, however many came
@@ -302,7 +303,8 @@ class TargetFilter:
         (Joseph form), so it stays consistent. ``along_track_gain`` (0..1, None: not used):
         ``velocity_gain`` then scales only the correction across the predicted velocity, and
         this one the correction along it (a deck that speeds up or slows down is learned at
-        this share while its sideways wander is learned at the other)."""
+        this share while its sideways wander is learned at the other), when the predicted
+        speed is at least ``along_track_min_speed_m_s``; slower, ``velocity_gain`` both ways."""
         for name, gain in (
             ("velocity_gain", velocity_gain),
             ("along_track_gain", along_track_gain),
@@ -336,9 +338,10 @@ class TargetFilter:
             self.x, self.p, self.t_s = x, p, t
             return UpdateResult(UpdateStatus.REJECTED, nis, innovation)
         k = p @ H.T @ np.linalg.inv(s)
-        if along_track_gain is not None and float(np.hypot(x[2], x[3])) > 1e-6:
+        speed = float(np.hypot(x[2], x[3]))
+        if along_track_gain is not None and speed > max(along_track_min_speed_m_s, 1e-6):
             # cross-track scaled by velocity_gain, along-track by along_track_gain
-            u = x[2:] / float(np.hypot(x[2], x[3]))
+            u = x[2:] / speed
             along, cross = np.outer(u, u), np.eye(2) - np.outer(u, u)
             k[2:, :] = (along_track_gain * along + velocity_gain * cross) @ k[2:, :]
         elif velocity_gain != 1.0:

@@ -387,13 +387,13 @@ class TargetTracker:
             self.filter.turn_rate_rad_s = 0.0
         self._near = near
         vgain = g.velocity_gain_below if near else 1.0
-        at = None
-        if near and g.along_track_above_m_s > 0:
-            est = self.filter.predict(m.t_s)
-            if est is not None and math.hypot(est.vn_m_s, est.ve_m_s) >= g.along_track_above_m_s:
-                at = 1.0
+        at = 1.0 if near and g.along_track_above_m_s > 0 else None
         self.last_update = self.filter.update(
-            m, restart=restart, velocity_gain=vgain, along_track_gain=at
+            m,
+            restart=restart,
+            velocity_gain=vgain,
+            along_track_gain=at,
+            along_track_min_speed_m_s=g.along_track_above_m_s,
         )
         if not near and self.last_update.applied and g.turn_window_s > 0:
             x = self.filter.x
