@@ -16,6 +16,7 @@ import contextlib
 import logging
 import signal
 import sys
+from collections.abc import AsyncIterator
 from pathlib import Path
 from typing import Any
 
@@ -24,7 +25,7 @@ from flightapp.errors import ConfigError, FlightappError, ModelError, PreflightE
 from flightapp.flightlog import FlightLog
 from flightapp.mission import Mission, MissionResult, Outcome
 from flightapp.mission_io import MonotonicClock
-from flightapp.operator_link import Operator
+from flightapp.operator_link import Operator, TerminalStatus, WaitLine
 from flightapp.policy.interface import Controller
 from flightapp.policy.track import TargetTracker
 from flightapp.safety.config import SafetyConfig
@@ -125,9 +126,10 @@ async def _fly(
         try:
             async with (
                 open_source(cfg.camera) as camera,
-                MavsdkVehicle(settings) as vehicle,
-                # STATUSTEXT to the ground station; the live line only for `land` on a TTY
-                Operator(vehicle.send_status_text, None if check_only else sys.stdout) as op,
+                connected(MavsdkVehicle(settings), v.url, v.connect_timeout_s) as vehicle,
+                # STATUSTEXT to the ground station; on a TTY the bar of a long wait, and the
+                # live line for `land`
+                Operator(vehicle.send_status_text, sys.stdout, live_line=not check_only) as op,
             ):
                 supervisor = Supervisor(safety, clock.now)
                 mission = Mission(
@@ -163,6 +165,22 @@ async def _fly(
 
             plot_flight_log(flog.directory)
     return EXIT_CODES[result.outcome], result
+
+
+@contextlib.asynccontextmanager
+async def connected(
+    vehicle: MavsdkVehicle, url: str, timeout_s: float
+) -> AsyncIterator[MavsdkVehicle]:
+    """``async with vehicle`` with the wait for the autopilot shown on a TTY: a wrong URL or
+    an autopilot still booting waits up to ``vehicle.connect_timeout_s`` (30 s)."""
+    async with contextlib.AsyncExitStack() as stack:
+        terminal = TerminalStatus(sys.stdout)
+        try:
+            async with WaitLine(terminal, f"the autopilot on {url}", timeout_s):
+                await stack.enter_async_context(vehicle)
+        finally:
+            terminal.close()
+        yield vehicle
 
 
 async def _run_cancellable(mission: Mission) -> MissionResult:

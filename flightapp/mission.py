@@ -28,7 +28,9 @@ stall watchdog in ``handover``, the per-tick record in ``ticklog``, what the ope
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import logging
+from collections.abc import Callable
 from typing import TYPE_CHECKING, Any
 
 from flightapp.config import AppConfig, ControllerKind
@@ -156,7 +158,16 @@ class Mission:
             self.event,
             self.safety.camera_timeout_s,
             self.fix_params,
+            self.waiting,
         ).run()
+
+    def waiting(
+        self, what: str, timeout_s: float, detail: Callable[[], str]
+    ) -> contextlib.AbstractAsyncContextManager[Any]:
+        """A long wait shown to the operator while it lasts (``Operator.waiting``)."""
+        if self.operator is None:
+            return contextlib.nullcontext()
+        return self.operator.waiting(what, timeout_s, detail)
 
     def finish(self, outcome: Outcome, reason: str) -> None:
         self.result.outcome, self.result.reason = outcome, reason
@@ -183,10 +194,15 @@ class Mission:
         def at_height(c: TelemetryCache) -> bool:
             return bool(c.position and home_down - c.position.value.down_m >= alt - 0.5)
 
-        if self._loop.watches_takeoff:  # the estimator already follows the boat in the climb
-            await self._loop.watch_takeoff(what, at_height, timeout_s)
-        else:
-            await self.vehicle.wait_until(what, at_height, timeout_s)
+        def height() -> str:
+            pos = self.vehicle.cache.position
+            return "" if pos is None else f"at {home_down - pos.value.down_m:.1f} m"
+
+        async with self.waiting(what, timeout_s, height):
+            if self._loop.watches_takeoff:  # the estimator already follows the boat in the climb
+                await self._loop.watch_takeoff(what, at_height, timeout_s)
+            else:
+                await self.vehicle.wait_until(what, at_height, timeout_s)
 
     def _link_lost(self) -> bool:
         """The supervisor's link-loss rule on the telemetry as it is now."""

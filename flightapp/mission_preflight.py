@@ -34,6 +34,13 @@ LAST_TEXTS = 3
 
 EventLog = Callable[..., None]
 """``event(kind, **fields)``: one line in the flight's event log, stamped by the mission."""
+Waiting = Callable[[str, float, Callable[[], str]], contextlib.AbstractAsyncContextManager[Any]]
+"""``waiting(what, timeout_s, detail)``: shows a long wait to the operator while it lasts
+(``Operator.waiting``: a bar on the terminal)."""
+
+
+def no_waiting(what: str, timeout_s: float, detail: Callable[[], str]) -> Any:
+    return contextlib.nullcontext()
 
 
 def disarmed(c: Any) -> bool:
@@ -105,9 +112,11 @@ class Preflight:
         event: EventLog,
         camera_timeout_s: float,
         fix_params: bool = False,
+        waiting: Waiting = no_waiting,
     ) -> None:
         self.cfg, self.vehicle, self.camera, self.clock = cfg, vehicle, camera, clock
         self.event, self.camera_timeout_s, self.fix_params = event, camera_timeout_s, fix_params
+        self.waiting = waiting
 
     async def run(self) -> None:
         await self._wait_ready_to_arm()
@@ -128,16 +137,22 @@ class Preflight:
         autopilot = self.cfg.vehicle.autopilot.value
         deadline = self.clock.now() + timeout
         left_offboard = autopilot != "px4"  # ArduPilot's OFFBOARD is GUIDED: it arms there
-        while not preflight.healthy(v.cache):
-            if not left_offboard and disarmed_in_offboard(v.cache):
-                left_offboard = True
-                await leave_offboard(v, self.event, "disarmed in OFFBOARD before arming")
-            if self.clock.now() >= deadline:
-                problems = "; ".join(preflight.health_problems(v.cache, autopilot=autopilot))
-                raise PreflightError(
-                    f"vehicle health: not ready to arm within {timeout:g} s: {problems}"
-                )
-            await self.clock.sleep(0.05)
+
+        def problems(texts: bool = True) -> str:
+            return "; ".join(preflight.health_problems(v.cache, texts=texts, autopilot=autopilot))
+
+        if preflight.healthy(v.cache):
+            return
+        async with self.waiting("vehicle health", timeout, lambda: problems(texts=False)):
+            while not preflight.healthy(v.cache):
+                if not left_offboard and disarmed_in_offboard(v.cache):
+                    left_offboard = True
+                    await leave_offboard(v, self.event, "disarmed in OFFBOARD before arming")
+                if self.clock.now() >= deadline:
+                    raise PreflightError(
+                        f"vehicle health: not ready to arm within {timeout:g} s: {problems()}"
+                    )
+                await self.clock.sleep(0.05)
 
     async def _check_one_vehicle(self) -> None:
         """Refuse an ambiguous link: several autopilots and none chosen, or telemetry that two
@@ -208,8 +223,14 @@ class Preflight:
             raise PreflightError("; ".join(refusals))
 
     async def _wait_for_a_frame(self) -> None:
-        deadline = self.clock.now() + self.camera_timeout_s * CAMERA_WAIT_FACTOR
-        while self.camera.latest() is None:
-            if self.clock.now() > deadline:
-                raise PreflightError(f"the camera delivered no frame ({self.cfg.camera.source})")
-            await self.clock.sleep(0.05)
+        timeout = self.camera_timeout_s * CAMERA_WAIT_FACTOR
+        deadline = self.clock.now() + timeout
+        if self.camera.latest() is not None:
+            return
+        async with self.waiting("a camera frame", timeout, lambda: self.cfg.camera.source):
+            while self.camera.latest() is None:
+                if self.clock.now() > deadline:
+                    raise PreflightError(
+                        f"the camera delivered no frame ({self.cfg.camera.source})"
+                    )
+                await self.clock.sleep(0.05)

@@ -6,7 +6,9 @@ line (the I/O that shows them is ``flightapp.operator_link``). No I/O; time is p
 - ``StatusTextLimiter``: at most ``MAX_PER_WINDOW`` messages per ``WINDOW_S``, coalescing the
   rest so that the most important message is never the one dropped;
 - ``format_status_line(sample, width)``: the terminal line (phase, height, the detection's
-  offset, the estimator's deck, the supervisor's action).
+  offset, the estimator's deck, the supervisor's action);
+- ``format_wait_line(what, elapsed_s, timeout_s, detail)``: the terminal line of a long wait
+  (the autopilot's connection, its health, the take-off): a bar toward the wait's limit.
 """
 
 from __future__ import annotations
@@ -214,6 +216,25 @@ def format_status_line(s: StatusSample, width: int = 100) -> str:
     deck_ne = s.deck_ne_m
     deck = f"{deck_ne[0]:+5.1f} N {deck_ne[1]:+5.1f} E m" if deck_ne and _finite(*deck_ne) else "-"
     line = f"{s.phase.upper():<9} h {h}  boat {boat}  deck {deck}  {s.action}"
+    return line[: max(0, width)]
+
+
+WAIT_BAR_CELLS = 20
+
+
+def format_wait_line(
+    what: str, elapsed_s: float, timeout_s: float, detail: str = "", width: int = 100
+) -> str:
+    """``waiting for vehicle health [######--------------] 18 / 60 s  position, home``: how
+    much of a wait's time limit has gone, at most ``width`` characters. The bar fills toward
+    the limit, where the wait fails with its reason."""
+    frac = min(1.0, max(0.0, elapsed_s / timeout_s)) if timeout_s > 0 else 1.0
+    filled = round(frac * WAIT_BAR_CELLS)
+    bar = "#" * filled + "-" * (WAIT_BAR_CELLS - filled)
+    shown = min(max(0.0, elapsed_s), timeout_s) if timeout_s > 0 else max(0.0, elapsed_s)
+    line = f"waiting for {what} [{bar}] {shown:3.0f} / {timeout_s:g} s"
+    if detail:
+        line += f"  {detail}"
     return line[: max(0, width)]
 
 

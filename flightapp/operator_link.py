@@ -4,7 +4,7 @@ line in a terminal. The choices (which event, which text, when) are ``flightapp.
 - ``StatusTextLink`` sends what the limiter releases; ``post`` never blocks, and a failed send
   is logged once and ignored: the operator's view must never block or break the flight.
 - ``TerminalStatus`` redraws the line in place, only when the stream is a TTY (logs and CI stay
-  clean).
+  clean); ``WaitLine`` draws a long wait's bar on it from a task of its own.
 - ``Operator`` is the mission's one handle on both (``async with``).
 """
 
@@ -26,6 +26,7 @@ from flightapp.operator import (
     StatusTextLimiter,
     deck_offset_ne_m,
     format_status_line,
+    format_wait_line,
     status_message,
 )
 
@@ -102,6 +103,59 @@ class _ClearBeforeLog(logging.Filter):
         return True
 
 
+class WaitLine:
+    """``async with``: while the block waits (one await inside a library is enough: the
+    connection), the wait's line with its bar toward ``timeout_s`` (``format_wait_line``),
+    redrawn every ``STATUS_PERIOD_S`` by a task of its own and cleared at the end. Nothing on a
+    terminal that is not a TTY, or without one. ``detail()`` says what the wait is still
+    waiting for; if it raises, the line goes without it."""
+
+    def __init__(
+        self,
+        terminal: TerminalStatus | None,
+        what: str,
+        timeout_s: float,
+        detail: Callable[[], str] | None = None,
+        clock: Callable[[], float] = time.monotonic,
+    ) -> None:
+        self.terminal, self.what, self.timeout_s = terminal, what, timeout_s
+        self.detail, self._clock = detail, clock
+        self._task: asyncio.Task[None] | None = None
+        self._t0 = 0.0
+
+    async def __aenter__(self) -> WaitLine:
+        if self.terminal is not None and self.terminal.enabled:
+            self._t0 = self._clock()
+            self._task = asyncio.create_task(self._draw())
+        return self
+
+    async def __aexit__(self, *exc: Any) -> None:
+        if self._task is None:
+            return
+        self._task.cancel()
+        with contextlib.suppress(asyncio.CancelledError):
+            await self._task
+        self._task = None
+        if self.terminal is not None:
+            self.terminal.clear()
+
+    def line(self) -> str:
+        detail = ""
+        if self.detail is not None:
+            try:
+                detail = self.detail()
+            except Exception:  # the operator's view must never break the wait
+                detail = ""
+        width = shutil.get_terminal_size((100, 24)).columns - 1
+        return format_wait_line(self.what, self._clock() - self._t0, self.timeout_s, detail, width)
+
+    async def _draw(self) -> None:
+        assert self.terminal is not None
+        while True:
+            self.terminal.show(self.line(), self._clock())
+            await asyncio.sleep(self.terminal.period_s)
+
+
 # -- sending ---------------------------------------------------------------------------------------
 Sender = Callable[[Severity, str], Awaitable[None]]
 
@@ -176,11 +230,16 @@ class StatusTextLink:
 
 class Operator:
     """The mission's handle: ``event`` turns flight-log events into STATUSTEXT, ``tick`` keeps
-    the terminal line and reports the supervisor's climb to search. Use ``async with``."""
+    the terminal line (``live_line``: ``land``, not ``check``) and reports the supervisor's
+    climb to search, ``waiting`` shows a long wait's bar on the same terminal. Use
+    ``async with``."""
 
-    def __init__(self, send: Sender | None, stream: TextIO | None) -> None:
+    def __init__(
+        self, send: Sender | None, stream: TextIO | None, *, live_line: bool = True
+    ) -> None:
         self.link = StatusTextLink(send) if send is not None else None
         self.terminal = TerminalStatus(stream) if stream is not None else None
+        self.live_line = live_line
         self._action = ""
 
     async def __aenter__(self) -> Operator:
@@ -216,8 +275,14 @@ class Operator:
             self.link.post(StatusMessage.of(Severity.NOTICE, text, "action"))
         self._action = action
         t = self.terminal
-        if t is None or not t.due(now):
+        if t is None or not self.live_line or not t.due(now):
             return
         offset = None if detection is None else (detection.dx_px, detection.dy_px)
         sample = StatusSample(phase, snap.height_m, offset, deck_offset_ne_m(tracker, now), action)
         t.show(format_status_line(sample), now)
+
+    def waiting(
+        self, what: str, timeout_s: float, detail: Callable[[], str] | None = None
+    ) -> WaitLine:
+        """``async with operator.waiting("vehicle health", 60, problems):`` the wait's bar."""
+        return WaitLine(self.terminal, what, timeout_s, detail)

@@ -29,9 +29,10 @@ from flightapp.operator import (
     StatusTextLimiter,
     fit_text,
     format_status_line,
+    format_wait_line,
     status_message,
 )
-from flightapp.operator_link import Operator, StatusTextLink, TerminalStatus
+from flightapp.operator_link import Operator, StatusTextLink, TerminalStatus, WaitLine
 from flightapp.safety.types import Rule, SafetyAction, SafetyDecision, VelocitySetpoint
 from sitl_stub import statustext
 
@@ -389,6 +390,65 @@ async def test_a_refusal_raised_through_the_operator_still_goes_out() -> None:
         (S.CRITICAL, "Refused: the vehicle is already armed"),  # the most important first
         (S.INFO, "Taking off"),  # "Arming" was superseded before it went
     ]
+
+
+# -- a long wait's bar -----------------------------------------------------------------------------
+def test_the_wait_line_fills_its_bar_toward_the_time_limit() -> None:
+    start = format_wait_line("vehicle health", 0.0, 60.0, "position, home")
+    assert start == "waiting for vehicle health [--------------------]   0 / 60 s  position, home"
+    half = format_wait_line("vehicle health", 30.0, 60.0)
+    assert "[##########----------]  30 / 60 s" in half
+    late = format_wait_line("vehicle health", 75.0, 60.0)  # past the limit: full, not beyond
+    assert "[####################]  60 / 60 s" in late
+    assert len(format_wait_line("x" * 300, 1.0, 2.0, width=40)) == 40
+
+
+async def test_a_long_wait_draws_its_bar_on_a_tty_and_clears_it_at_the_end() -> None:
+    out = Tty()
+    terminal = TerminalStatus(out, period_s=0.01)
+    try:
+        details = iter(["armable, position", "position"])
+        async with WaitLine(terminal, "vehicle health", 60.0, lambda: next(details, "")):
+            await asyncio.sleep(0.1)  # one await inside the block, as a library's wait
+    finally:
+        terminal.close()
+    drawn = out.getvalue()
+    assert drawn.count("\rwaiting for vehicle health [") >= 3, drawn
+    assert "armable, position" in drawn and "\n" not in drawn
+    assert drawn.endswith("\r\x1b[K"), "the line is cleared when the wait ends"
+
+
+async def test_a_wait_shows_nothing_where_the_stream_is_not_a_tty() -> None:
+    out = io.StringIO()
+    async with Operator(None, out, live_line=False) as op, op.waiting("the autopilot", 30.0):
+        await asyncio.sleep(0.05)
+    assert out.getvalue() == ""
+
+
+async def test_check_shows_its_waits_but_not_the_flights_live_line() -> None:
+    out = Tty()
+    snap: Any = type("Snap", (), {"height_m": 5.0})()
+    async with Operator(None, out, live_line=False) as op:
+        op.tick(0.0, "track", snap, None, decision(SafetyAction.CONTINUE), None)
+        assert out.getvalue() == ""
+        async with op.waiting("vehicle health", 60.0):
+            await asyncio.sleep(0.05)
+    assert "waiting for vehicle health" in out.getvalue()
+
+
+async def test_a_failing_detail_leaves_the_wait_line_without_it() -> None:
+    out = Tty()
+    terminal = TerminalStatus(out, period_s=0.01)
+
+    def broken() -> str:
+        raise RuntimeError("no cache yet")
+
+    try:
+        async with WaitLine(terminal, "a camera frame", 9.0, broken):
+            await asyncio.sleep(0.03)
+    finally:
+        terminal.close()
+    assert "waiting for a camera frame [" in out.getvalue()
 
 
 def decision(action: SafetyAction, reason: str = "r") -> SafetyDecision:

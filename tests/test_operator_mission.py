@@ -5,6 +5,8 @@ the ground station would be told of them."""
 from __future__ import annotations
 
 import asyncio
+import contextlib
+from collections.abc import AsyncIterator, Callable
 from pathlib import Path
 from typing import Any
 
@@ -42,6 +44,17 @@ class RecordingOperator:
     def __init__(self) -> None:
         self.events: list[tuple[str, dict[str, Any]]] = []
         self.lines: list[str] = []
+        self.waits: list[tuple[str, float, list[str]]] = []
+        """Each long wait: what, its limit, its detail when it began and when it ended."""
+
+    @contextlib.asynccontextmanager
+    async def waiting(
+        self, what: str, timeout_s: float, detail: Callable[[], str]
+    ) -> AsyncIterator[None]:
+        seen = [detail()]
+        self.waits.append((what, timeout_s, seen))
+        yield
+        seen.append(detail())
 
     def event(self, kind: str, fields: Any) -> None:
         self.events.append((kind, dict(fields)))
@@ -107,6 +120,12 @@ def test_a_landing_tells_the_operator_each_phase_and_the_result(tmp_path: Path) 
     tracking = [line for line in op.lines if line.startswith("TRACK")]
     assert tracking and any(" N " in line and " E m" in line for line in tracking)
     assert any("boat not seen" not in line for line in tracking)
+    # the long waits were shown, each with what it still waited for
+    waits = {what: (limit, seen) for what, limit, seen in op.waits}
+    limit, seen = waits["vehicle health"]
+    assert limit == 60.0 and seen[0], "the health wait names what is not ready"
+    limit, seen = waits["take-off to 8 m"]
+    assert seen[-1].startswith("at ") and float(seen[-1].split()[1]) >= 7.5
 
 
 def test_a_refusal_before_arming_is_told_as_critical(tmp_path: Path) -> None:
