@@ -2,12 +2,29 @@
 
 from __future__ import annotations
 
+import os
+import random
 from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
 import pytest
 from stubproc import StubProcess, start_stub
+
+FLAVOUR_SEED_ENV = "FLIGHTAPP_FLAVOUR_SEED"
+"""The run's seed for the flight tests that fly one stub flavour per run (``run_flavour`` in
+test_flights.py). Unset: drawn at random by the controlling process before any worker starts
+(the workers inherit it, so all collect the same tests), and printed in the header."""
+
+
+def pytest_configure(config: pytest.Config) -> None:
+    if FLAVOUR_SEED_ENV not in os.environ:
+        os.environ[FLAVOUR_SEED_ENV] = str(random.SystemRandom().randrange(1_000_000))
+
+
+def pytest_report_header(config: pytest.Config) -> str:
+    seed = os.environ[FLAVOUR_SEED_ENV]
+    return f"stub flavours per run: {FLAVOUR_SEED_ENV}={seed} (set it to fly the same again)"
 
 
 @pytest.hookimpl(wrapper=True)

@@ -21,11 +21,13 @@ from __future__ import annotations
 import contextlib
 import json
 import math
+import os
 import signal
 import socket
 import subprocess
 import sys
 import time
+import zlib
 from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
@@ -78,6 +80,28 @@ FLAVOURS = {
     "ardupilot": (ARDUPILOT_STUB_SETS, ARDUPILOT_APP_SETS),
 }
 """Per stub flavour (``--autopilot``): the stub's sets and the app's sets."""
+RETURN_MODE = {"px4": "AUTO_RTL", "ardupilot": "RTL"}
+LAND_MODE = {"px4": "AUTO_LAND", "ardupilot": "LAND"}
+"""The stub's names (outcome record, ``mode`` events) of each flavour's return and land."""
+
+
+def run_flavour(name: str) -> list[str]:
+    """The one flavour a slow flight flies in this run, drawn from the run's seed
+    (``FLIGHTAPP_FLAVOUR_SEED``, conftest.py) and the flight's name: over runs each of these
+    flights meets both autopilots at the price of one flight. As a ``parametrize`` list, so
+    the test's id names the flavour. ``FLIGHTAPP_FLAVOURS`` = ``px4``, ``ardupilot`` or
+    ``both`` flies these flights against that flavour, or both, instead."""
+    chosen = os.environ.get("FLIGHTAPP_FLAVOURS", "")
+    if chosen:
+        flavours = list(FLAVOURS) if chosen == "both" else [chosen]
+        unknown = set(flavours) - set(FLAVOURS)
+        if unknown:
+            raise ValueError(f"FLIGHTAPP_FLAVOURS={chosen!r}: px4, ardupilot or both")
+        return flavours
+    seed = os.environ.get("FLIGHTAPP_FLAVOUR_SEED", "0")
+    return [("px4", "ardupilot")[zlib.crc32(f"{seed}:{name}".encode()) % 2]]
+
+
 SAFE_RESTS = {"touchdown_deck", "touchdown_hull", "touchdown_pad"}
 """Where a flight may end safely: anywhere solid. ``ditched`` and ``airborne`` are failures."""
 APP_STOP_S = 20.0
@@ -294,18 +318,23 @@ def test_static_boat_lands_on_the_deck(
 
 
 @pytest.mark.timeout(180)
-def test_moving_boat_lands_on_the_deck(tmp_path: Path, stub_factory: StubFactory) -> None:
+@pytest.mark.parametrize("flavour", run_flavour("moving boat"))
+def test_moving_boat_lands_on_the_deck(
+    tmp_path: Path, stub_factory: StubFactory, flavour: str
+) -> None:
     """A boat under way at 0.5 m/s (straight), flown with ``controller.kind: track`` (the
     deck's velocity fed forward) and otherwise the default config (30 m fence, 2 m/s cap). The
     default P-controller (0.25 m/s per axis) cannot follow a boat this fast: at 0.4 m/s it lost
     it after 28 s and returned; with its limit raised to 0.6 m/s it landed 0.85-1.16 m behind
     the deck centre (measured). Faster boats need a wider fence and a higher cap
     (docs/SAFETY.md)."""
+    stub_sets, app_sets = FLAVOURS[flavour]
     stub = stub_factory(
         camera=True,
-        sets={**STUB_SETS, "boat.motion": "straight", "boat.speed_m_s": "0.5"},
+        sets={**stub_sets, "boat.motion": "straight", "boat.speed_m_s": "0.5"},
+        autopilot=flavour,
     )
-    with fly(tmp_path, stub, {"controller.kind": "track"}) as app:
+    with fly(tmp_path, stub, {**app_sets, "controller.kind": "track"}) as app:
         code = app.wait_exit(150)
     snap = stub.snapshot()
     assert code == 0, app.output()[-3000:]
@@ -325,11 +354,13 @@ def test_moving_boat_lands_on_the_deck(tmp_path: Path, stub_factory: StubFactory
 
 
 @pytest.mark.timeout(180)
+@pytest.mark.parametrize("flavour", run_flavour("camera blackout"))
 def test_camera_blackout_mid_descent_climbs_then_lands_or_aborts_safely(
-    tmp_path: Path, stub_factory: StubFactory
+    tmp_path: Path, stub_factory: StubFactory, flavour: str
 ) -> None:
-    stub = stub_factory(camera=True, sets=STUB_SETS)
-    with fly(tmp_path, stub) as app:
+    stub_sets, app_sets = FLAVOURS[flavour]
+    stub = stub_factory(camera=True, sets=stub_sets, autopilot=flavour)
+    with fly(tmp_path, stub, app_sets) as app:
         at = app.wait_tick("a descent below 4 m", descending_below(4.0), 90)
         stub.post_fault({"kind": "camera_blackout", "duration_s": 4.0})
         code = app.wait_exit(120)
@@ -352,7 +383,10 @@ def test_camera_blackout_mid_descent_climbs_then_lands_or_aborts_safely(
 
 
 @pytest.mark.timeout(150)
-def test_the_geofence_returns_before_the_breach(tmp_path: Path, stub_factory: StubFactory) -> None:
+@pytest.mark.parametrize("flavour", run_flavour("geofence"))
+def test_the_geofence_returns_before_the_breach(
+    tmp_path: Path, stub_factory: StubFactory, flavour: str
+) -> None:
     """A 3 m fence around home and the boat's centre 3.6 m out: the app tracks toward it. With
     ``fence_margin_m`` 0 the soft layer (the clamp on proposals) aims to stop right at the
     fence, and the vehicle's velocity lag carries its measured motion past that: the hard
@@ -361,11 +395,12 @@ def test_the_geofence_returns_before_the_breach(tmp_path: Path, stub_factory: St
     wind gust in the stub would have to be about 20 m/s to move it 1.6 m/s.) The autopilot's
     RTL lands at home. Ground truth: inside the fence when the autopilot switched to RTL."""
     fence_m = 3.0
-    stub = stub_factory(camera=True, sets=STUB_SETS)
+    stub_sets, app_sets = FLAVOURS[flavour]
+    stub = stub_factory(camera=True, sets=stub_sets, autopilot=flavour)
     with fly(
         tmp_path,
         stub,
-        {"safety.fence_radius_m": str(fence_m), "safety.fence_margin_m": "0"},
+        {**app_sets, "safety.fence_radius_m": str(fence_m), "safety.fence_margin_m": "0"},
     ) as app:
         code = app.wait_exit(90)
     snap = stub.snapshot()
@@ -375,15 +410,14 @@ def test_the_geofence_returns_before_the_breach(tmp_path: Path, stub_factory: St
     handovers = [e for e in app.events() if e["kind"] == "handover"]
     assert handovers and handovers[0]["action"] == "return", handovers
     assert handovers[0]["reason"].startswith("geofence: would stop"), handovers[0]
-    assert any(e["kind"] == "mode" and e["mode"] == "AUTO_RTL" for e in snap["events"])
+    rtl = RETURN_MODE[flavour]
+    assert any(e["kind"] == "mode" and e["mode"] == rtl for e in snap["events"])
     first_return = next(t for t in app.ticks() if t["action"] == "return")
     assert radius(first_return["ned"]) < fence_m, "handed over before the breach"
     # Ground truth at the autopilot's switch to RTL: inside. The hard layer fires when the
     # predicted stop reaches the fence, so by design the vehicle stops at about the fence; the
     # 0.2 m is the difference between the prediction's braking model and the vehicle's.
-    rtl_t = next(
-        e["t_s"] for e in snap["events"] if e["kind"] == "mode" and e["mode"] == "AUTO_RTL"
-    )
+    rtl_t = next(e["t_s"] for e in snap["events"] if e["kind"] == "mode" and e["mode"] == rtl)
     at_rtl = min(snap["track"], key=lambda p: abs(p["t_s"] - rtl_t))
     assert radius(at_rtl["vehicle_ned_m"]) < fence_m, at_rtl
     worst = max(radius(p["vehicle_ned_m"]) for p in snap["track"])
@@ -435,19 +469,25 @@ def test_the_pilot_taking_over_stops_the_app_commanding(
 
 
 @pytest.mark.timeout(180)
+@pytest.mark.parametrize("flavour", run_flavour("same-id vehicle"))
 def test_a_second_vehicle_with_the_same_id_is_never_taken_for_a_landing(
-    tmp_path: Path, stub_factory: StubFactory
+    tmp_path: Path, stub_factory: StubFactory, flavour: str
 ) -> None:
     """A second stub with our vehicle's system id appears mid-descent, disarmed on the ground
     (MAVSDK merges both into one System). Before: the app took its "disarmed, landed" for a
     touchdown on the deck and exited 0 while the vehicle hovered at 9–11 m. Now its telemetry
     conflicts (positions that jump, armed/mode flip-flopping): the app holds and never claims a
     landing; the pilot then brings the vehicle home."""
-    stub = stub_factory(camera=True, sets=STUB_SETS)
-    with fly(tmp_path, stub) as app:
+    stub_sets, app_sets = FLAVOURS[flavour]
+    stub = stub_factory(camera=True, sets=stub_sets, autopilot=flavour)
+    with fly(tmp_path, stub, app_sets) as app:
         app.wait_tick("a descent below 5 m", descending_below(5.0), 90)
         intruder = stub_factory(
-            "--sysid", str(stub.sysid), "--mavlink", f"udpout:127.0.0.1:{stub.port}"
+            "--sysid",
+            str(stub.sysid),
+            "--mavlink",
+            f"udpout:127.0.0.1:{stub.port}",
+            autopilot=flavour,
         )
         code = app.wait_exit(60)
     intruder.stop()
@@ -464,15 +504,17 @@ def test_a_second_vehicle_with_the_same_id_is_never_taken_for_a_landing(
 
 
 @pytest.mark.timeout(150)
+@pytest.mark.parametrize("flavour", run_flavour("malformed MAVLink"))
 def test_malformed_mavlink_at_the_apps_port_is_not_a_lost_link(
-    tmp_path: Path, stub_factory: StubFactory
+    tmp_path: Path, stub_factory: StubFactory, flavour: str
 ) -> None:
     """2,000 cut or mutated frames sent to the app's port mid-descent. Before the link guard
     they desynchronised MAVSDK's parser, the vehicle's heartbeats were swallowed and the app
     abandoned the landing ("link lost: no heartbeat for 2.5 s", 2 of 2 runs). Now they are
     dropped before MAVSDK and the landing goes on to the deck."""
-    stub = stub_factory(camera=True, sets=STUB_SETS)
-    with fly(tmp_path, stub) as app:
+    stub_sets, app_sets = FLAVOURS[flavour]
+    stub = stub_factory(camera=True, sets=stub_sets, autopilot=flavour)
+    with fly(tmp_path, stub, app_sets) as app:
         app.wait_tick("a descent below 5 m", descending_below(5.0), 90)
         with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as fuzzer:
             for datagram in malformed_mavlink(stub.sysid, 2000, seed=1):
@@ -487,11 +529,13 @@ def test_malformed_mavlink_at_the_apps_port_is_not_a_lost_link(
 
 
 @pytest.mark.timeout(150)
+@pytest.mark.parametrize("flavour", run_flavour("SIGINT"))
 def test_sigint_mid_descent_leaves_the_vehicle_safe(
-    tmp_path: Path, stub_factory: StubFactory
+    tmp_path: Path, stub_factory: StubFactory, flavour: str
 ) -> None:
-    stub = stub_factory(camera=True, sets=STUB_SETS)
-    with fly(tmp_path, stub) as app:
+    stub_sets, app_sets = FLAVOURS[flavour]
+    stub = stub_factory(camera=True, sets=stub_sets, autopilot=flavour)
+    with fly(tmp_path, stub, app_sets) as app:
         app.wait_tick("a descent below 4 m", descending_below(4.0), 90)
         app.proc.send_signal(signal.SIGINT)
         code = app.wait_exit(APP_STOP_S)
@@ -502,7 +546,7 @@ def test_sigint_mid_descent_leaves_the_vehicle_safe(
     assert action in ("return", "land"), safe  # in the air: return; over the deck: land
     snap = wait_stub(stub, "disarmed", disarmed, 60)
     assert_safe_end(snap)
-    wanted = {"return": "AUTO_RTL", "land": "AUTO_LAND"}[action]
+    wanted = {"return": RETURN_MODE[flavour], "land": LAND_MODE[flavour]}[action]
     assert any(e["mode"] == wanted for e in mode_events(snap)), mode_events(snap)
     if action == "return":
         assert snap["outcome"] == "touchdown_pad"

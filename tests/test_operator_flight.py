@@ -18,10 +18,10 @@ from conftest import StubFactory
 from test_flights import (
     APP_STOP_S,
     FLAVOURS,
-    STUB_SETS,
     descending_below,
     disarmed,
     fly,
+    run_flavour,
     wait_stub,
 )
 
@@ -73,13 +73,15 @@ def test_the_ground_station_hears_the_descent_and_the_landing_within_the_limits(
 
 
 @pytest.mark.timeout(150)
+@pytest.mark.parametrize("flavour", run_flavour("handover heard"))
 def test_a_handover_on_a_signal_reaches_the_ground_station_before_the_app_exits(
-    tmp_path: Path, stub_factory: StubFactory
+    tmp_path: Path, stub_factory: StubFactory, flavour: str
 ) -> None:
     """SIGINT mid-descent: the safe state (a handover) and the result are still heard, though
     the app is on its way out (it gives the last messages up to ``DRAIN_S``)."""
-    stub = stub_factory(camera=True, sets=STUB_SETS)
-    with fly(tmp_path, stub) as app:
+    stub_sets, app_sets = FLAVOURS[flavour]
+    stub = stub_factory(camera=True, sets=stub_sets, autopilot=flavour)
+    with fly(tmp_path, stub, app_sets) as app:
         app.wait_tick("a descent below 4 m", descending_below(4.0), 90)
         app.proc.send_signal(signal.SIGINT)
         code = app.wait_exit(APP_STOP_S)

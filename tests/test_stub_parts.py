@@ -230,3 +230,26 @@ def test_a_process_outside_xdist_starts_its_ids_from_its_pid() -> None:
     # an unreadable worker variable is not trusted: the pid decides
     assert _ids({"PYTEST_XDIST_WORKER": "master", "PYTEST_XDIST_WORKER_COUNT": "2"}, 1000, 1) == [2]
     assert _ids({"PYTEST_XDIST_WORKER": "gw1", "PYTEST_XDIST_WORKER_COUNT": "0"}, 1000, 1) == [2]
+
+
+def test_each_slow_flight_meets_both_flavours_over_runs(monkeypatch: pytest.MonkeyPatch) -> None:
+    """``run_flavour`` (test_flights.py): one flavour per flight and run, drawn from the run's
+    seed, both over a few runs; ``FLIGHTAPP_FLAVOURS`` overrides the draw."""
+    from test_flights import run_flavour
+
+    monkeypatch.delenv("FLIGHTAPP_FLAVOURS", raising=False)
+    for name in ("moving boat", "geofence", "SIGINT"):
+        drawn = set()
+        for seed in range(12):
+            monkeypatch.setenv("FLIGHTAPP_FLAVOUR_SEED", str(seed))
+            (flavour,) = run_flavour(name)
+            drawn.add(flavour)
+            assert run_flavour(name) == [flavour], "the same run draws the same"
+        assert drawn == {"px4", "ardupilot"}, name
+    monkeypatch.setenv("FLIGHTAPP_FLAVOURS", "both")
+    assert run_flavour("geofence") == ["px4", "ardupilot"]
+    monkeypatch.setenv("FLIGHTAPP_FLAVOURS", "ardupilot")
+    assert run_flavour("geofence") == ["ardupilot"]
+    monkeypatch.setenv("FLIGHTAPP_FLAVOURS", "apm")
+    with pytest.raises(ValueError, match="px4, ardupilot or both"):
+        run_flavour("geofence")
