@@ -48,6 +48,8 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
+from flightapp.defaults import CAMERA_HEIGHT_PX as H
+from flightapp.defaults import CAMERA_WIDTH_PX as W
 from flightapp.policy.env import EnvConfig, LandingEnv, Placement
 from flightapp.policy.env_config import Detector, default_detector
 from flightapp.policy.evaluation import TrackAgent
@@ -225,9 +227,9 @@ def marginals(cols: dict[str, np.ndarray], detect_s: np.ndarray, source: str) ->
         det = cols["det"][i] > 0
         err = math.hypot(cols["ddx"][i] - dx, cols["ddy"][i] - dy) if det else math.nan
         res = Result(det, cols["ddx"][i], cols["ddy"][i], cols["hit"][i] > 0, err, detect_s[i])
-        in_view = cols["in_front"][i] > 0 and abs(dx) < 320 and abs(dy) < 240
-        centre = (320 + dx, 240 + dy)
-        row = Row(None, dx, dy, centre, vis, cols["height_m"][i], in_view, 640, 480, {"h": res})  # type: ignore[arg-type]
+        in_view = cols["in_front"][i] > 0 and abs(dx) < W / 2 and abs(dy) < H / 2
+        centre = (W / 2 + dx, H / 2 + dy)
+        row = Row(None, dx, dy, centre, vis, cols["height_m"][i], in_view, W, H, {"h": res})  # type: ignore[arg-type]
         rows.append(row)
     free = int(sum(not r.boat_seen for r in rows))
     # fit_error_model measures false positives on boat-free frames; in these flights those are

@@ -5,7 +5,8 @@ the image's top is the vehicle's nose (+x), so image "down" (+v) is body -x. Pix
 ``(dx_px, dy_px)`` are measured from the image centre, +dx right, +dy down: a boat ahead of and to
 the right of the vehicle appears up and right of centre (dx > 0, dy < 0).
 
-Focal length ``f = (W/2)/tan(FOV/2)`` (REFERENCES.md), the same for both axes (square pixels).
+Focal length ``f = (W/2)/tan(FOV/2)`` (the pinhole model, docs/SIMULATION.md "Projection"), the same
+for both axes (square pixels).
 """
 
 from __future__ import annotations

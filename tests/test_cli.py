@@ -44,7 +44,8 @@ def test_python_dash_m_flightapp_runs_the_same_cli() -> None:
 
 
 def test_flying_does_not_import_torch_or_the_simulator() -> None:
-    """The companion computer installs only the runtime dependencies (DESIGN.md)."""
+    """The companion computer installs only the runtime dependencies (README, "Install on a
+    companion computer")."""
     code = (
         "import sys, flightapp.cli, flightapp.app, flightapp.mission, flightapp.vehicle\n"
         "flightapp.cli.build_parser()\n"

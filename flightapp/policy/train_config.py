@@ -1,7 +1,7 @@
 """Training configuration: one dataclass, read from ``configs/train*.yaml``.
 
-Defaults are the paper's DDPG settings (REFERENCES.md); every deviation is a key in the YAML file
-and is reported next to the paper's settings in docs/EVALUATION.md.
+Defaults are the paper's DDPG settings (docs/EVALUATION.md, "The paper's settings, side by
+side"); every deviation is a key in the YAML file and is reported in that table.
 """
 
 from __future__ import annotations

@@ -145,7 +145,8 @@ class VehicleSnapshot:
     heading_deg: float | None
     """Yaw, degrees clockwise from north; None or NaN if unknown."""
     height_m: float | None
-    """Height above what is below (rangefinder if fresh, else relative altitude); None: unknown."""
+    """Height above what is below (rangefinder if fresh, else the local position above home, never
+    the relative altitude: ``TelemetryCache.height_m``); None: unknown."""
     armed: bool
     flight_mode: str
     """MAVSDK ``FlightMode.name``: "OFFBOARD", "HOLD", "POSCTL"; ArduPilot GUIDED is "OFFBOARD"."""

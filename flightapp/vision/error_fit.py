@@ -44,6 +44,7 @@ from typing import Any
 
 import numpy as np
 
+from flightapp.defaults import CAMERA_HEIGHT_PX, CAMERA_WIDTH_PX
 from flightapp.vision.error_model import DetectorErrorModel
 
 Traces = dict[str, np.ndarray]
@@ -94,7 +95,7 @@ def fit_correlation(
 ) -> tuple[DetectorErrorModel, dict[str, Any]]:
     """``model`` (its detection and outlier tables) with the modes, the noise tables and the
     version-2 terms fitted to ``traces``, and the report."""
-    w, h = 640, 480  # the traces' frames (the model's width scales the sigma)
+    w, h = CAMERA_WIDTH_PX, CAMERA_HEIGHT_PX  # the traces' frames (width scales the sigma)
     model, offset_m, coarse = fit_modes(model, traces, w)
     dx, dy, vis, hgt = (traces[k] for k in ("dx", "dy", "vis", "height_m"))
     hit, det = traces["hit"] > 0, traces["det"] > 0
@@ -237,7 +238,7 @@ def _band(cur: np.ndarray, f: _Frames, label: str) -> dict[str, Any]:
 
 
 def fit_modes(
-    model: DetectorErrorModel, traces: Traces, w: int = 640
+    model: DetectorErrorModel, traces: Traces, w: int = CAMERA_WIDTH_PX
 ) -> tuple[DetectorErrorModel, tuple[float, ...], np.ndarray]:
     """The model with its noise tables fitted on the fine hits, ``coarse_offset_m`` per height
     bin (see the module docstring), and which frames are coarse hits."""

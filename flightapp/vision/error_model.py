@@ -202,7 +202,7 @@ class DetectorErrorModel:
             false_positive_rate=float(data["false_positive_rate"]),
             latency_s=float(data["latency_s"]),
             edge_margin=float(data.get("edge_margin", 0.1)),
-            image_w_px=int(data.get("image_w_px", 640)),
+            image_w_px=int(data.get("image_w_px", CAMERA_WIDTH_PX)),
             source=str(data.get("source", "")),
             version=int(data.get("version", 1)),
             frame_period_s=float(data.get("frame_period_s", 0.05)),
