@@ -82,6 +82,14 @@ def make_controller(cfg: AppConfig) -> Controller | TargetTracker:
             control_period_s=period_s,
         )
         return make_residual(cfg, actor) if actor.residual else actor
+    return make_p_controller(cfg)
+
+
+def make_p_controller(cfg: AppConfig) -> PController:
+    """The P-controller as ``land`` flies it (whatever ``controller.kind`` says): the config's
+    gain and limit, at the mission's control rate. ``flightapp evaluate`` flies this one too."""
+    cam, period_s = cfg.camera, 1.0 / cfg.mission.control_rate_hz
+    c = cfg.controller
     # Each detection is given once; ticks without a new one are bridged (the last command
     # held) for as long as a detection may be steered on (safety.max_frame_age_s).
     max_missed = max(1, math.ceil(cfg.safety_config().max_frame_age_s / period_s))

@@ -355,3 +355,54 @@ def test_table_i_markdown_labels_the_papers_column_as_100_over_attempts() -> Non
     assert "paper's relative % (100/attempts)" in md.splitlines()[0]
     assert "| 2 | 2 | 10 | 11 | 50.00 |" in md  # 2 of 20 tests, 2 of 18 landings
     assert "| 0 | 2 | 10 | – | 0.00 |" in md
+
+
+def test_evaluate_flies_the_p_controller_land_flies_from_the_app_config(tmp_path: Path) -> None:
+    """Without ``--baseline`` the p-controller row is ``controllers.make_p_controller`` of
+    ``--config`` (its gain, limit and control rate), the controller ``land`` would fly."""
+    from flightapp.policy import cli
+
+    app = tmp_path / "app.yaml"
+    app.write_text(
+        "controller: {p_gain_per_s: 1.2, max_speed_m_s: 0.4}\nmission: {control_rate_hz: 25}\n"
+    )
+    root = Path(__file__).resolve().parents[1]
+    parser = argparse.ArgumentParser(prog="flightapp")
+    cli.add_parsers(parser.add_subparsers(dest="command", required=True))
+    out = tmp_path / "eval.json"
+    args = parser.parse_args(
+        [
+            *("evaluate", "--model", str(root / "models/actor.onnx"), "--config", str(app)),
+            *("--mode", "fast", "--tests", "1", "--attempts", "1", "--controller", "p"),
+            *("--scenario", "paper", "--out", str(out)),
+        ]
+    )
+    assert cli.run(args) == cli.EXIT_OK
+    report = json.loads(out.read_text())
+    p = report["p_controller"]
+    assert p["source"] == f"--config {app} (as land flies it)"
+    assert (p["kp_per_s"], p["max_speed_m_s"]) == (1.2, 0.4)
+    assert p["control_period_s"] == pytest.approx(0.04)
+    assert p["max_missed"] == 8  # safety.max_frame_age_s 0.3 s at 25 Hz
+    assert report["results"]["paper / p-controller"]["summary"]["tests"] == 1
+    # and the default config is the one `land` reads by default
+    _, default_args = _evaluate_args()
+    assert parser.parse_args(["evaluate"]).config == Path("configs/boat.yaml")
+    assert default_args.baseline is not None  # _evaluate_args asks for the tuned gains
+
+
+def test_evaluate_refuses_an_app_config_whose_camera_is_not_the_evaluations(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from flightapp.policy import cli
+
+    app = tmp_path / "app.yaml"
+    app.write_text("camera: {width_px: 320, height_px: 240}\n")
+    out = tmp_path / "eval.json"
+    _, args = _evaluate_args(
+        *("--config", str(app), "--controller", "p", "--scenario", "paper", "--out", str(out))
+    )
+    args.baseline = None
+    assert cli.run(args) == cli.EXIT_USAGE
+    assert f"--config {app}: camera 320x240 90 deg" in capsys.readouterr().err
+    assert not out.exists(), "refused before any flight"

@@ -266,6 +266,20 @@ def assert_safe_end(snap: dict[str, Any]) -> None:
     assert not snap["armed"]
 
 
+def assert_log_survived_a_sigkill(app: FlightApp) -> list[dict[str, Any]]:
+    """After a SIGKILL the flight log parses, but for at most its last line (a torn write): each
+    line is flushed as it is written (``flightapp/flightlog.py``). Returns the ticks."""
+    directory = app.flight_dir
+    assert directory is not None, "the app made no flight log"
+    parsed: dict[str, list[dict[str, Any]]] = {}
+    for name in ("ticks.jsonl", "events.jsonl"):
+        pieces = (directory / name).read_bytes().split(b"\n")
+        pieces.pop()  # after the last newline: empty, or the one line a kill may tear
+        parsed[name] = [json.loads(raw) for raw in pieces if raw.strip()]
+    assert not (directory / "summary.json").exists(), "a killed app writes no summary"
+    return parsed["ticks.jsonl"]
+
+
 def descending_below(height_m: float) -> Callable[[dict[str, Any]], bool]:
     """A tick of the app tracking the boat and descending, below ``height_m``."""
 
@@ -554,6 +568,39 @@ def test_sigint_mid_descent_leaves_the_vehicle_safe(
 
 
 @pytest.mark.timeout(180)
+def test_a_killed_app_leaves_px4_holding_and_its_log_readable(
+    tmp_path: Path, stub_factory: StubFactory
+) -> None:
+    """SIGKILL mid-descent: nothing is handed over. With ``COM_OBL_RC_ACT`` 5 (as the preflight
+    demands; PX4's default 0 was a blind descent into the water on real PX4, docs/FACTS.md §7)
+    PX4's offboard-loss failsafe holds where the vehicle is once ``COM_OF_LOSS_T`` (1 s) has
+    passed; then the pilot brings it home. The flight log parses up to the kill."""
+    stub = stub_factory(camera=True, sets=STUB_SETS)
+    with fly(tmp_path, stub) as app:
+        app.wait_tick("a descent below 5 m", descending_below(5.0), 90)
+        app.proc.kill()
+        app.proc.wait(timeout=10)
+    killed = stub.snapshot()
+    ticks = assert_log_survived_a_sigkill(app)
+    assert ticks and ticks[-1]["height_m"] < 5.0, "the log reaches the descent it was killed in"
+    time.sleep(6.0)  # wall time: the stub runs in real time; the failsafe fires after 1 s
+    held = stub.snapshot()
+    after = [e for e in mode_events(held) if e["t_s"] > killed["sim_time_s"]]
+    assert after and after[0]["mode"] == "AUTO_LOITER", after
+    assert held["armed"] and held["outcome"] == "airborne", "holding in the air, not landing"
+    track = [p for p in held["track"] if p["t_s"] > after[0]["t_s"] + 1.0]
+    assert track, "the hold lasted"
+    heights = [-p["vehicle_ned_m"][2] for p in track]
+    assert max(heights) - min(heights) < 0.5, f"height held: {min(heights):.2f}-{max(heights):.2f}"
+    drift = math.dist(track[0]["vehicle_ned_m"][:2], track[-1]["vehicle_ned_m"][:2])
+    assert drift < 0.5, f"position held: drifted {drift:.2f} m"
+    stub.post_fault({"kind": "pilot_mode", "mode": "RTL"})
+    snap = wait_stub(stub, "disarmed after RTL", disarmed, 90)
+    assert_safe_end(snap)
+    print(f"killed at {killed['sim_time_s']:.1f} s (sim): {[e['mode'] for e in after]}")
+
+
+@pytest.mark.timeout(180)
 def test_link_loss_mid_descent_ends_safe(tmp_path: Path, stub_factory: StubFactory) -> None:
     """Nothing passes either way for 7 s. The autopilot is set up as the preflight asks
     (``NAV_DLL_ACT`` 2: return on data-link loss after ``COM_DL_LOSS_T`` 5 s, the smallest PX4
@@ -810,6 +857,8 @@ def test_arducopters_gcs_failsafe_returns_the_copter_when_the_app_is_killed(
         app.proc.kill()
         app.proc.wait(timeout=10)
     killed_t = stub.snapshot()["sim_time_s"]
+    ticks = assert_log_survived_a_sigkill(app)
+    assert ticks and ticks[-1]["height_m"] < 5.0, "the log reaches the descent it was killed in"
     snap = wait_stub(stub, "disarmed at home", disarmed, 120)
     assert_safe_end(snap)
     assert snap["outcome"] == "touchdown_pad"

@@ -24,6 +24,8 @@ EXIT_OK = 0
 EXIT_USAGE = 2
 DEFAULT_MODEL = Path("models/actor.onnx")
 DEFAULT_BASELINE = Path("configs/baseline.yaml")
+"""The P gains ``--tune-baseline`` found (kp 2.5/s at the actor's ±1.5 m/s): ``--baseline``."""
+DEFAULT_APP_CONFIG = Path("configs/boat.yaml")
 CONTROLLER_SETS = {
     "both": ("actor", "p-controller"),
     "actor": ("actor",),
@@ -78,7 +80,19 @@ def add_parsers(subparsers: Any) -> None:
         "evaluate", help="the paper's protocol: actor vs P-controller (vs the tracking controller)"
     )
     ev.add_argument("--model", type=Path, default=DEFAULT_MODEL)
-    ev.add_argument("--baseline", type=Path, default=DEFAULT_BASELINE)
+    ev.add_argument(
+        "--config",
+        type=Path,
+        default=DEFAULT_APP_CONFIG,
+        help="the app config `land` flies: the p-controller row is its P-controller (gain, "
+        "limit, control rate, frame-age bridging; default configs/boat.yaml)",
+    )
+    ev.add_argument(
+        "--baseline",
+        type=Path,
+        help="fly the p-controller row with these gains at the actor's scale and period "
+        f"instead (the tables before 2026-12-24: {DEFAULT_BASELINE})",
+    )
     ev.add_argument("--mode", choices=("pixels", "fast"), default="pixels")
     ev.add_argument("--tests", type=int, default=100)
     ev.add_argument("--attempts", type=int, default=10)
@@ -197,7 +211,8 @@ def _evaluate(args: argparse.Namespace) -> int:
         base = evaluation_env(base)
     if args.tune_baseline:
         return _tune(base, args)
-    gains = load_gains(args.baseline)
+    p_spec = _p_spec(args, base)
+    gains = p_spec["gains"]
     wanted = CONTROLLER_SETS[args.controller]
     track_overrides = _overrides(args.track_set, "--track-set")
     scenario_overrides = _overrides(args.set)
@@ -218,6 +233,7 @@ def _evaluate(args: argparse.Namespace) -> int:
         "model": str(args.model),
         "model_sha256": actor.meta.sha256,
         "baseline_gains": vars(gains),
+        "p_controller": {k: v for k, v in p_spec.items() if k not in ("gains", "factory")},
         "overrides": scenario_overrides,
         "results": {},
     }
@@ -228,11 +244,12 @@ def _evaluate(args: argparse.Namespace) -> int:
         for name in scenarios:
             cfg = scenario_env(base, name, args.mode, overrides=scenario_overrides)
             conditions = dataclasses.asdict(override_scenario(SCENARIOS[name], scenario_overrides))
-            for label, make in _factories(args, wanted, cfg, gains, track_overrides).items():
+            flown = _factories(args, wanted, cfg, p_spec, track_overrides)
+            for label, (make, label_cfg) in flown.items():
                 extra: dict[str, Any] = {"scenario": conditions}
                 if label == "track":  # the scenario's own descent rate is in its gains
                     extra["track_gains"] = dataclasses.asdict(_track_gains(cfg, track_overrides))
-                _run_one(pool, args, report, f"{name} / {label}", make, cfg, extra)
+                _run_one(pool, args, report, f"{name} / {label}", make, label_cfg, extra)
     print(f"wrote {args.out}")
     if args.markdown:
         from flightapp.policy.evaluation_report import report_markdown
@@ -243,28 +260,86 @@ def _evaluate(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def _p_spec(args: argparse.Namespace, base: Any) -> dict[str, Any]:
+    """The P-controller the p-controller row flies, as ``land`` flies it from ``--config``
+    (``controllers.make_p_controller``: its gain and limit at the mission's control rate), or
+    with ``--baseline``'s gains at the actor's scale and period (the earlier tables)."""
+    from functools import partial
+
+    if args.baseline is not None:
+        from flightapp.policy.evaluation import make_baseline
+
+        gains = load_gains(args.baseline)
+        return {
+            "source": f"--baseline {args.baseline}",
+            "gains": gains,
+            "kp_per_s": gains.kp_per_s,
+            "max_speed_m_s": base.max_speed_m_s,
+            "control_period_s": base.control_period_s,
+            "factory": lambda cfg: partial(make_baseline, cfg, gains),
+        }
+    from flightapp.config import load_config
+    from flightapp.controllers import make_p_controller
+
+    app = load_config(args.config)
+    cam = app.camera
+    if (cam.width_px, cam.height_px, cam.hfov_deg) != (
+        base.image_w_px,
+        base.image_h_px,
+        base.hfov_deg,
+    ):
+        raise ValueError(
+            f"--config {args.config}: camera {cam.width_px}x{cam.height_px} {cam.hfov_deg:g} deg, "
+            f"the evaluation's is {base.image_w_px}x{base.image_h_px} {base.hfov_deg:g} deg"
+        )
+    p = make_p_controller(app)
+    return {
+        "source": f"--config {args.config} (as land flies it)",
+        "gains": p.gains,
+        "kp_per_s": p.gains.kp_per_s,
+        "max_speed_m_s": p.scaling.max_speed_m_s,
+        "control_period_s": p.period_s,
+        "max_missed": p.builder.max_missed,
+        "factory": lambda cfg: partial(make_p_controller, app),
+    }
+
+
+def _p_env(cfg: Any, spec: dict[str, Any]) -> Any:
+    """The scenario's environment at the P-controller's control period, its action scale wide
+    enough not to clip the P's own limit."""
+    return dataclasses.replace(
+        cfg,
+        control_period_s=spec["control_period_s"],
+        max_speed_m_s=max(cfg.max_speed_m_s, spec["max_speed_m_s"]),
+    )
+
+
 def _factories(
-    args: argparse.Namespace, wanted: Sequence[str], cfg: Any, gains: Any, track: dict[str, Any]
-) -> dict[str, Any]:
-    """The controllers to fly, as factories, not controllers: each worker process builds its
-    own (a factory must pickle)."""
+    args: argparse.Namespace,
+    wanted: Sequence[str],
+    cfg: Any,
+    p_spec: dict[str, Any],
+    track: dict[str, Any],
+) -> dict[str, tuple[Any, Any]]:
+    """The controllers to fly, each as (factory, environment): factories, not controllers, as
+    each worker process builds its own (a factory must pickle)."""
     from functools import partial
 
     from flightapp.policy.actor import OnnxActor
-    from flightapp.policy.evaluation import TrackAgent, make_baseline
+    from flightapp.policy.evaluation import TrackAgent
 
-    out: dict[str, Any] = {}
+    out: dict[str, tuple[Any, Any]] = {}
     if "actor" in wanted:
         if OnnxActor.load(args.model).residual:
             from flightapp.policy.residual_eval import load_residual_agent
 
-            out["actor"] = partial(load_residual_agent, cfg, args.model)
+            out["actor"] = (partial(load_residual_agent, cfg, args.model), cfg)
         else:
-            out["actor"] = partial(OnnxActor.load, args.model)
+            out["actor"] = (partial(OnnxActor.load, args.model), cfg)
     if "p-controller" in wanted:
-        out["p-controller"] = partial(make_baseline, cfg, gains)
+        out["p-controller"] = (p_spec["factory"](cfg), _p_env(cfg, p_spec))
     if "track" in wanted:
-        out["track"] = partial(TrackAgent, cfg, _track_gains(cfg, track))
+        out["track"] = (partial(TrackAgent, cfg, _track_gains(cfg, track)), cfg)
     return out
 
 
