@@ -4,12 +4,14 @@ final-descent height, losing sight does not abort."""
 
 from __future__ import annotations
 
+import math
+
 import pytest
 
 from flightapp.safety.config import SafetyConfig
-from flightapp.safety.target import TargetState
+from flightapp.safety.target import Steadiness, TargetState
 from flightapp.safety.testing import Harness, centred_detection
-from flightapp.safety.types import Phase, Rule, SafetyAction, VelocitySetpoint
+from flightapp.safety.types import Phase, Rule, SafetyAction, SafetyDecision, VelocitySetpoint
 
 A = SafetyAction
 
@@ -212,3 +214,55 @@ def test_the_lost_boat_climb_flies_the_missions_search_within_the_limits() -> No
     d = blind.run_until(lambda d: d.action == A.CLIMB_SEARCH, timeout_s=3.0)
     assert d.rule == Rule.CAMERA and d.setpoint is not None
     assert (d.setpoint.north_m_s, d.setpoint.east_m_s) == (0.0, 0.0)
+
+
+# -- a steady approach -----------------------------------------------------------------------------
+def swing(h: Harness, seconds: float, speed_m_s: float = 1.4) -> list[SafetyDecision]:
+    """The horizontal command reverses every tick (the shipped actor below 3 m swung ±1.4 m/s
+    across the deck); returns each tick's decision."""
+    out: list[SafetyDecision] = []
+    for i in range(round(seconds / 0.05)):
+        s = speed_m_s if i % 2 else -speed_m_s
+        h.proposed = VelocitySetpoint(s, -s, 0.3)
+        out.append(h.tick())
+    return out
+
+
+def test_steadiness_is_the_commands_total_change_over_its_window() -> None:
+    s = Steadiness(window_s=1.0, max_m_s=3.0)
+    for i in range(21):  # a ramp 0 -> 2 m/s over 1 s: changed 2 m/s in all
+        s.update(i * 0.05, 0.1 * i, 0.0)
+    assert s.variation_m_s == pytest.approx(2.0) and s.steady
+    for i in range(21, 31):  # now reversing by 0.4 m/s every tick for 0.5 s
+        s.update(i * 0.05, 2.0 + (0.4 if i % 2 else 0.0), 0.0)
+    assert s.variation_m_s > 3.0 and not s.steady
+    s.update(1.6, math.nan, 0.0)  # nothing finite proposed: the window starts again
+    assert s.variation_m_s == 0.0 and s.steady
+
+
+def test_a_command_swinging_across_the_deck_never_starts_the_final_descent() -> None:
+    h = Harness(detection=centred_detection(), proposed=VelocitySetpoint(0.0, 0.0, 0.3), fly=True)
+    h.vehicle(position_ned_m=(0.0, 0.0, -1.2), height_m=1.2)  # the boat centred below
+    decisions = swing(h, 5.0)  # 0.3 m/s down would be at the deck by now
+    height = -h.snapshot.position_ned_m[2]
+    assert h.supervisor.status().target == TargetState.TRACKING, "not FINAL"
+    assert 0.5 < height <= h.config.final_descent_height_m + 0.05, height
+    late = decisions[-10:]
+    assert all(d.action == A.CONTINUE and d.setpoint and d.setpoint.down_m_s == 0.0 for d in late)
+    assert "approach not steady" in late[-1].reason
+    # steady again (a held command): the final descent begins
+    h.proposed = VelocitySetpoint(0.2, 0.0, 0.3)
+    d = h.run(1.1)
+    assert h.supervisor.status().target == TargetState.FINAL, d.reason
+    assert d.setpoint is not None and d.setpoint.down_m_s > 0.0
+
+
+def test_in_the_final_descent_a_swinging_command_pauses_it() -> None:
+    h = Harness(detection=centred_detection(), proposed=VelocitySetpoint(0.2, 0.0, 0.3))
+    h.vehicle(position_ned_m=(0.0, 0.0, -0.5), height_m=0.5)
+    assert h.tick().action == A.CONTINUE and h.supervisor.status().target == TargetState.FINAL
+    decisions = swing(h, 1.0)
+    assert h.supervisor.status().target == TargetState.FINAL, "still over the deck"
+    d = decisions[-1]
+    assert d.setpoint is not None and d.setpoint.down_m_s == 0.0, d.reason
+    assert "approach not steady" in d.reason

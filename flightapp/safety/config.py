@@ -96,6 +96,15 @@ class SafetyConfig:
     final_descent_height_m: float = field(default=0.6, metadata=_POSITIVE)
     """Below this over the deck, losing sight never aborts (the deck fills the view): ArduPilot
     PLND_ALT_MIN is 0.75 m."""
+    final_steady_window_s: float = field(default=1.0, metadata=_POSITIVE)
+    """The final descent goes down only on a steady approach: over this long, the controller's
+    horizontal command ..."""
+    final_steady_max_m_s: float = field(default=3.0, metadata=_POSITIVE)
+    """... changed by at most this in all (the sum of each tick's change, m/s), else the descent
+    pauses at the final height (or in the final descent). The shipped actor swinging ±1.4 m/s
+    across the deck (3.7-10.5 m/s a second below 3 m, 10th-90th percentile) began the blind final
+    metre and came down 4.5 m off, in the water; ``track`` onto a 2 m/s deck changed its command
+    by 2.5 m/s a second at most (docs/SAFETY.md, "A steady approach")."""
     final_blind_descent_m_s: float = field(default=0.5, metadata=_POSITIVE)
     """Descent in the final descent when nothing is proposed (the boat out of view): under PX4's
     MPC_LAND_SPEED (0.7 m/s), so the touchdown stays soft; the last horizontal velocity is kept."""

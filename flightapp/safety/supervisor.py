@@ -48,7 +48,7 @@ from flightapp.safety.geofence import FenceState, Geofence
 from flightapp.safety.guard import GuardState, SetpointGuard, SetpointWatchdog, WatchdogState
 from flightapp.safety.inputs import TickInputs, clean_inputs
 from flightapp.safety.pilot import FAILSAFE_GAP_S, PilotOverride, PilotState
-from flightapp.safety.target import TargetState, TargetTracker
+from flightapp.safety.target import Steadiness, TargetState, TargetTracker
 from flightapp.safety.touchdown import TouchdownMonitor, TouchdownState
 from flightapp.safety.types import (
     HANDOVER_MODES,
@@ -118,6 +118,7 @@ class Supervisor:
         self._fence = Geofence(config)
         self._camera = CameraWatchdog(config)
         self._target = TargetTracker(config)
+        self._steadiness = Steadiness(config.final_steady_window_s, config.final_steady_max_m_s)
         self._watchdog = SetpointWatchdog(config)
         self._latched: SafetyDecision | None = None
         self._last_snapshot: VehicleSnapshot | None = None
@@ -258,7 +259,13 @@ class Supervisor:
         if found is not None and (known is None or found.severity > known.severity):
             self._failsafe = found
         in_cone = inp.offset_frac is None or inp.offset_frac <= self.config.descent_cone_frac
-        self._target.update(now, phase, inp.fresh, in_cone, inp.height_m, inp.altitude_m)
+        sp = inp.proposed if phase.landing else None
+        if sp is None:  # nothing proposed (in the final descent: the blind descent goes on)
+            self._steadiness.clear()
+        else:
+            self._steadiness.update(now, sp.north_m_s, sp.east_m_s)
+        steady = self._steadiness.steady
+        self._target.update(now, phase, inp.fresh, in_cone, inp.height_m, inp.altitude_m, steady)
         self._touchdown.update(now, snap.armed, snap.landed, self._target.over_deck, phase.offboard)
         self._guard.update(now, inp.proposed, self._commanding(phase))
         self._estimator.update(now, snap.position_ok, snap.home_ok, inp.pose_finite)
@@ -460,6 +467,12 @@ class Supervisor:
         return VelocitySetpoint(last.north_m_s, last.east_m_s, down, yaw)
 
     def _pause_reason(self, inp: TickInputs) -> str:
+        if self._target.unsteady:
+            s = self._steadiness
+            return (
+                f"approach not steady (the command changed {s.variation_m_s:.2f} m/s in "
+                f"{s.span_s:.1f} s > {s.max_m_s:g}): not descending the final metre"
+            )
         if not inp.fresh:
             return f"no detection in the last {self.config.max_frame_age_s:g} s"
         return (

@@ -25,11 +25,18 @@ the view, so losing sight (or the camera) does not abort; the descent goes on. F
 "over the deck" means for the rest of the supervisor (where LAND and DISARM are allowed).
 
 In TRACKING the descent is allowed only with a fresh detection inside the descent cone; otherwise
-the setpoint's descent is removed (horizontal motion stays with the controller).
+the setpoint's descent is removed (horizontal motion stays with the controller). FINAL begins
+only on a steady approach (``Steadiness``: the controller's horizontal command changed by at
+most ``final_steady_max_m_s`` in all over the last ``final_steady_window_s``), and in FINAL an
+unsteady command pauses the descent too: a controller swinging across the deck does not fly the
+last metre.
 """
 
 from __future__ import annotations
 
+import itertools
+import math
+from collections import deque
 from enum import StrEnum
 
 from flightapp.safety.config import SafetyConfig
@@ -40,6 +47,45 @@ FINAL_EXIT_HYSTERESIS_M = 0.3
 not toggle it."""
 SEARCH_ALT_TOLERANCE_M = 0.3
 """Counts as "at the search altitude" this close below it (altitude noise, see docs/FACTS.md §7)."""
+
+
+class Steadiness:
+    """How much the controller's horizontal command changed over the last ``window_s``: the
+    sum of each tick's change (its total variation, m/s). A tracking controller's command
+    changes smoothly (a ramp counts once, whatever its length); a controller swinging across the
+    deck reverses it tick after tick. Steady: that sum at most ``max_m_s``. A tick without a
+    finite command (nothing proposed, the boat lost) empties the window."""
+
+    def __init__(self, window_s: float, max_m_s: float) -> None:
+        self.window_s, self.max_m_s = window_s, max_m_s
+        self._samples: deque[tuple[float, float, float]] = deque()
+
+    def update(self, now: float, north_m_s: float | None, east_m_s: float | None) -> None:
+        if north_m_s is None or east_m_s is None:
+            self._samples.clear()
+            return
+        if not (math.isfinite(north_m_s) and math.isfinite(east_m_s)):
+            self._samples.clear()
+            return
+        self._samples.append((now, float(north_m_s), float(east_m_s)))
+        while self._samples and self._samples[0][0] < now - self.window_s:
+            self._samples.popleft()
+
+    def clear(self) -> None:
+        self._samples.clear()
+
+    @property
+    def span_s(self) -> float:
+        return self._samples[-1][0] - self._samples[0][0] if self._samples else 0.0
+
+    @property
+    def variation_m_s(self) -> float:
+        pairs = itertools.pairwise(self._samples)
+        return sum(math.hypot(b[1] - a[1], b[2] - a[2]) for a, b in pairs)
+
+    @property
+    def steady(self) -> bool:
+        return self.variation_m_s <= self.max_m_s
 
 
 class TargetState(StrEnum):
@@ -64,6 +110,8 @@ class TargetTracker:
         self._at_altitude_since: float | None = None
         self._descent_allowed = False
         self._why = ""
+        self.unsteady = False
+        """At the final height over the deck, the descent paused: the approach is not steady."""
 
     @property
     def over_deck(self) -> bool:
@@ -89,9 +137,11 @@ class TargetTracker:
         in_cone: bool,
         height_m: float | None,
         altitude_m: float | None,
+        steady: bool = True,
     ) -> None:
         """Advance one tick. ``in_cone``: the boat's offset is inside the descent cone (or not
-        known, when the mission passes no detection)."""
+        known, when the mission passes no detection); ``steady``: the approach is steady
+        (``Steadiness``), which the final descent needs."""
         c = self.config
         if fresh:
             self._last_seen = now
@@ -102,6 +152,7 @@ class TargetTracker:
             c.reacquire_confirm_s
         )
         self._descent_allowed = phase == Phase.ACQUIRE or self.state == TargetState.FINAL
+        self.unsteady = False
         if self.state == TargetState.GIVE_UP:
             return
         if not phase.offboard:
@@ -121,9 +172,10 @@ class TargetTracker:
         if self.state in (TargetState.LOST_STOP, TargetState.CLIMBING):
             self._update_reacquire(now, confirmed, altitude_m)
         if self.state == TargetState.TRACKING:
-            self._update_tracking(now, fresh, in_cone, height_m)
+            self._update_tracking(now, fresh, in_cone, height_m, steady)
         elif self.state == TargetState.FINAL:
-            self._descent_allowed = True
+            self._descent_allowed = steady
+            self.unsteady = not steady
 
     def _update_searching(self, now: float) -> None:
         if self.state != TargetState.SEARCHING:
@@ -136,13 +188,16 @@ class TargetTracker:
             )
 
     def _update_tracking(
-        self, now: float, fresh: bool, in_cone: bool, height_m: float | None
+        self, now: float, fresh: bool, in_cone: bool, height_m: float | None, steady: bool
     ) -> None:
         c = self.config
         unseen_s = now - (now if self._last_seen is None else self._last_seen)
-        if fresh and in_cone and height_m is not None and height_m <= c.final_descent_height_m:
+        final = height_m is not None and height_m <= c.final_descent_height_m
+        if fresh and in_cone and final and steady:
             self._descent_allowed = True
             self._enter(now, TargetState.FINAL, f"over the deck at {height_m:.2f} m")
+        elif fresh and in_cone and final:
+            self._descent_allowed, self.unsteady = False, True
         elif unseen_s > c.lost_timeout_s:
             self._lose(now, f"boat not seen for {unseen_s:.2f} s (> {c.lost_timeout_s:g} s)")
         else:
