@@ -225,5 +225,6 @@ def summary_of(result: MissionResult, directory: Path) -> dict[str, Any]:
         "duration_s": round(result.duration_s, 2),
         "phases": result.phases,
         "controller": result.controller,
+        "telemetry_conflicts": result.telemetry_conflicts,
         "log_dir": str(directory),
     }

@@ -173,6 +173,7 @@ class Mission:
         self.result.outcome, self.result.reason = outcome, reason
         self.result.attempts = self.supervisor.attempt
         self.result.duration_s = self.clock.now() - self.t0
+        self.result.telemetry_conflicts = self.vehicle.cache.conflict_total
         self.flog.event(self.result.duration_s, "result", outcome=outcome.value, reason=reason)
         if self.operator is not None:
             self.operator.event("result", {"outcome": outcome.value, "reason": reason})

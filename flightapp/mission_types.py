@@ -50,3 +50,6 @@ class MissionResult:
     phases: list[str] = field(default_factory=list)
     controller: dict[str, Any] = field(default_factory=dict)
     """What steered (``app.describe_controller``): kind, name, and a model's file and sha256."""
+    telemetry_conflicts: int = 0
+    """Telemetry no single vehicle could send, refused or flagged (``TelemetryCache``: positions
+    that jump, armed state or mode flip-flopping: two vehicles with one system id?)."""

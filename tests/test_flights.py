@@ -323,6 +323,7 @@ def test_static_boat_lands_on_the_deck(
     assert not snap["armed"]
     summary = app.summary()
     assert summary["outcome"] == "landed"
+    assert summary["telemetry_conflicts"] == 0, "one vehicle: nothing it could not send"
     phases = summary["phases"]
     assert phases.index("acquire") < phases.index("track") < phases.index("disarmed")
     ticks = app.ticks()
@@ -507,6 +508,7 @@ def test_a_second_vehicle_with_the_same_id_is_never_taken_for_a_landing(
     intruder.stop()
     assert code != 0, app.output()[-3000:]
     assert app.summary()["outcome"] != "landed", app.summary()
+    assert app.summary()["telemetry_conflicts"] > 0, "the conflicts are in the summary"
     snap = stub.snapshot()
     assert snap["outcome"] != "touchdown_deck" or snap["armed"] is False
     ticks = app.ticks()
