@@ -257,18 +257,12 @@ def test_a_command_swinging_across_the_deck_never_starts_the_final_descent() -> 
     assert d.setpoint is not None and d.setpoint.down_m_s > 0.0
 
 
-def test_in_the_final_descent_a_swinging_command_is_not_flown() -> None:
-    """Over the deck the supervisor goes on down on the steady approach's course (its mean
-    command when the final descent began), not on the swing."""
+def test_in_the_final_descent_a_swinging_command_pauses_it() -> None:
     h = Harness(detection=centred_detection(), proposed=VelocitySetpoint(0.2, 0.0, 0.3))
     h.vehicle(position_ned_m=(0.0, 0.0, -0.5), height_m=0.5)
     assert h.tick().action == A.CONTINUE and h.supervisor.status().target == TargetState.FINAL
     decisions = swing(h, 1.0)
     assert h.supervisor.status().target == TargetState.FINAL, "still over the deck"
     d = decisions[-1]
-    assert "the command swings" in d.reason, d.reason
-    assert d.setpoint == VelocitySetpoint(0.2, 0.0, 0.5, yaw_deg=0.0), d.setpoint
-    h.proposed = VelocitySetpoint(0.1, 0.1, 0.3)  # steady again: the controller's own command
-    d = h.run(1.1)
-    assert d.setpoint is not None
-    assert (d.setpoint.north_m_s, d.setpoint.east_m_s) == pytest.approx((0.1, 0.1)), d.reason
+    assert d.setpoint is not None and d.setpoint.down_m_s == 0.0, d.reason
+    assert "approach not steady" in d.reason

@@ -119,9 +119,6 @@ class Supervisor:
         self._camera = CameraWatchdog(config)
         self._target = TargetTracker(config)
         self._steadiness = Steadiness(config.final_steady_window_s, config.final_steady_max_m_s)
-        self._steady_course: tuple[float, float] | None = None
-        """The steady approach's mean command when the final descent began: what it flies on
-        if the controller's command then starts to swing."""
         self._watchdog = SetpointWatchdog(config)
         self._latched: SafetyDecision | None = None
         self._last_snapshot: VehicleSnapshot | None = None
@@ -268,12 +265,7 @@ class Supervisor:
         else:
             self._steadiness.update(now, sp.north_m_s, sp.east_m_s)
         steady = self._steadiness.steady
-        was_final = self._target.over_deck
         self._target.update(now, phase, inp.fresh, in_cone, inp.height_m, inp.altitude_m, steady)
-        if not self._target.over_deck:
-            self._steady_course = None
-        elif not was_final:
-            self._steady_course = self._steadiness.mean
         self._touchdown.update(now, snap.armed, snap.landed, self._target.over_deck, phase.offboard)
         self._guard.update(now, inp.proposed, self._commanding(phase))
         self._estimator.update(now, snap.position_ok, snap.home_ok, inp.pose_finite)
@@ -445,13 +437,6 @@ class Supervisor:
         if sp is None and self._target.over_deck:
             sp = self._blind_final_descent(yaw)
             notes.append((Rule.TARGET, "final descent with nothing proposed: carrying on down"))
-        elif self._target.over_deck and self._target.unsteady:
-            sp = self._steady_final_descent(yaw)
-            swing = self._steadiness.variation_m_s
-            notes.append(
-                (Rule.TARGET, f"final descent: the command swings ({swing:.1f} m/s in 1 s): "
-                 "carrying on down on the approach's steady course")
-            )  # fmt: skip
         elif sp is None:  # unreachable: the setpoint rule stops a missing proposal first
             return SafetyDecision(A.STOP, VelocitySetpoint.zero(yaw), "no proposal", Rule.SETPOINT)
         elif self._target.over_deck:
@@ -473,14 +458,6 @@ class Supervisor:
             why = f"{phase.value}: all checks pass ({self._target.describe()})"
             return SafetyDecision(A.CONTINUE, sp, why, Rule.NOMINAL)
         return SafetyDecision(A.CONTINUE, sp, "; ".join(n for _, n in notes), notes[0][0])
-
-    def _steady_final_descent(self, yaw: float | None) -> VelocitySetpoint:
-        """The final descent on the course of the steady approach that began it (its mean
-        command), down at no less than ``final_blind_descent_m_s``."""
-        north, east = self._steady_course or (0.0, 0.0)
-        last = self._last_final or VelocitySetpoint.zero(yaw)
-        down = max(last.down_m_s, self.config.final_blind_descent_m_s)
-        return VelocitySetpoint(north, east, down, yaw)
 
     def _blind_final_descent(self, yaw: float | None) -> VelocitySetpoint:
         """Keep the last final-descent horizontal velocity (it was tracking the deck) and go on

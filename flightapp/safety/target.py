@@ -27,9 +27,9 @@ the view, so losing sight (or the camera) does not abort; the descent goes on. F
 In TRACKING the descent is allowed only with a fresh detection inside the descent cone; otherwise
 the setpoint's descent is removed (horizontal motion stays with the controller). FINAL begins
 only on a steady approach (``Steadiness``: the controller's horizontal command changed by at
-most ``final_steady_max_m_s`` in all over the last ``final_steady_window_s``); in FINAL an
-unsteady command is not flown (the supervisor goes on down on the last steady one): a controller
-swinging across the deck does not fly the last metre.
+most ``final_steady_max_m_s`` in all over the last ``final_steady_window_s``), and in FINAL an
+unsteady command pauses the descent too: a controller swinging across the deck does not fly the
+last metre.
 """
 
 from __future__ import annotations
@@ -77,14 +77,6 @@ class Steadiness:
     @property
     def span_s(self) -> float:
         return self._samples[-1][0] - self._samples[0][0] if self._samples else 0.0
-
-    @property
-    def mean(self) -> tuple[float, float] | None:
-        """The window's mean command (north, east), or None if it is empty."""
-        n = len(self._samples)
-        if n == 0:
-            return None
-        return (sum(s[1] for s in self._samples) / n, sum(s[2] for s in self._samples) / n)
 
     @property
     def variation_m_s(self) -> float:
@@ -182,8 +174,8 @@ class TargetTracker:
         if self.state == TargetState.TRACKING:
             self._update_tracking(now, fresh, in_cone, height_m, steady)
         elif self.state == TargetState.FINAL:
-            self._descent_allowed = True
-            self.unsteady = not steady  # the supervisor flies the last steady command instead
+            self._descent_allowed = steady
+            self.unsteady = not steady
 
     def _update_searching(self, now: float) -> None:
         if self.state != TargetState.SEARCHING:
