@@ -19,12 +19,15 @@ settings (take-off to 6 m, 0.5 m/s descent) unless ``--set`` says otherwise.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import itertools
 import json
+import signal
 import statistics
 import subprocess
 import sys
 import tempfile
+import time
 from pathlib import Path
 from typing import Any
 
@@ -48,6 +51,19 @@ STUB_SETS = {
     },
 }
 FLIGHT_TIMEOUT_S = 240.0
+"""Wall time a flight may take; then the app is stopped by SIGINT (its safe state), the
+vehicle's own landing awaited, and the flight recorded with exit ``"timeout"``."""
+STOP_TIMEOUT_S = 20.0
+LANDED_TIMEOUT_S = 90.0
+
+
+def _wait_disarmed(stub: Any) -> None:
+    """After the app's safe state, until the stub's vehicle is disarmed (or the limit)."""
+    deadline = time.monotonic() + LANDED_TIMEOUT_S
+    while time.monotonic() < deadline:
+        if not stub.snapshot()["armed"]:
+            return
+        time.sleep(1.0)
 
 
 def one_flight(
@@ -75,7 +91,14 @@ def one_flight(
             cmd += ["--set", f"{key}={value}"]
         with (workdir / "app.txt").open("wb") as out:
             app = subprocess.Popen(cmd, stdout=out, stderr=subprocess.STDOUT, cwd=REPO)
-        code = app.wait(timeout=FLIGHT_TIMEOUT_S)
+        try:
+            code: int | str = app.wait(timeout=FLIGHT_TIMEOUT_S)
+        except subprocess.TimeoutExpired:  # still flying: stop it as a user would (safe state)
+            app.send_signal(signal.SIGINT)
+            with contextlib.suppress(subprocess.TimeoutExpired):
+                app.wait(timeout=STOP_TIMEOUT_S)
+            code = "timeout"
+            _wait_disarmed(stub)
     finally:
         if app is not None and app.poll() is None:
             app.kill()
