@@ -14,7 +14,7 @@ from flightapp.safety.geofence import (
     stopping_distance_m,
 )
 from flightapp.safety.target import TargetState
-from flightapp.safety.testing import Harness, centred_detection
+from flightapp.safety.testing import SETTLE_S, Harness, centred_detection
 from flightapp.safety.types import Phase, Rule, SafetyAction, VelocitySetpoint
 
 DT = 0.05
@@ -128,7 +128,7 @@ def test_a_breach_in_the_final_descent_lands_on_the_deck_instead_of_leaving_it()
         detection=centred_detection(),
     )
     h.vehicle(position_ned_m=(29.5, 0.0, -0.5), velocity_ned_m_s=(0.5, 0.0, 0.3), height_m=0.5)
-    d = h.tick()
+    d = h.run(SETTLE_S)
     assert d.action == SafetyAction.CONTINUE, "following the deck in the final descent"
     assert d.setpoint == VelocitySetpoint(0.5, 0.0, 0.3, yaw_deg=0.0), "not clamped over the deck"
     h.vehicle(position_ned_m=(30.2, 0.0, -0.4))
@@ -145,7 +145,7 @@ def test_over_a_moving_deck_the_landing_finishes_past_the_fence_within_the_allow
     h = Harness(cfg, detection=centred_detection(), proposed=VelocitySetpoint(2.0, 0.0, 0.7))
     n = cfg.fence_radius_m - 2.0
     h.vehicle(position_ned_m=(n, 0.0, -0.5), height_m=0.5, velocity_ned_m_s=(2.0, 0.0, 0.0))
-    assert h.tick(DT).action == SafetyAction.CONTINUE
+    assert h.run(SETTLE_S, DT).action == SafetyAction.CONTINUE
     assert h.supervisor.status().target == TargetState.FINAL
     while n < cfg.fence_radius_m + cfg.fence_final_allowance_m - 0.1:
         n += 2.0 * DT
@@ -167,7 +167,7 @@ def test_over_a_moving_deck_the_landing_finishes_past_the_fence_within_the_allow
         height_m=0.5,
         velocity_ned_m_s=(2.0, 0.0, 0.0),
     )
-    strict.tick(DT)
+    strict.run(SETTLE_S, DT)
     strict.vehicle(position_ned_m=(cfg.fence_radius_m - 0.5, 0.0, -0.5))
     d = strict.tick(DT)
     assert d.action == SafetyAction.LAND and "would stop" in d.reason

@@ -3,7 +3,7 @@ at once, and never again in this flight."""
 
 from __future__ import annotations
 
-from flightapp.safety.testing import Harness, centred_detection
+from flightapp.safety.testing import SETTLE_S, Harness, centred_detection
 from flightapp.safety.touchdown import DISARM_CONFIRM_S
 from flightapp.safety.types import Phase, Rule, SafetyAction, SafetyDecision
 
@@ -112,7 +112,7 @@ def test_a_hold_of_the_failsafe_after_a_link_cut_over_the_deck_is_not_a_pilot() 
     still ours to deliver: no release, and the supervisor says it is undelivered."""
     h = Harness(detection=centred_detection())
     h.vehicle(position_ned_m=(0.0, 0.0, -0.5), height_m=0.5)
-    h.tick()
+    h.run(SETTLE_S)
     h.vehicle(telemetry_age_s=3.0, heartbeat_age_s=3.0)  # the cut
     assert h.tick().action == A.LAND
     assert h.supervisor.handover_undelivered is None, "not while the link is down"

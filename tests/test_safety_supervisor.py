@@ -10,7 +10,7 @@ import pytest
 
 from flightapp.safety.config import SafetyConfig
 from flightapp.safety.target import TargetState
-from flightapp.safety.testing import Harness, centred_detection, healthy_snapshot
+from flightapp.safety.testing import SETTLE_S, Harness, centred_detection, healthy_snapshot
 from flightapp.safety.types import Phase, Rule, SafetyAction, VelocitySetpoint
 
 A = SafetyAction
@@ -140,7 +140,7 @@ def test_a_handover_only_escalates_hold_then_return_and_never_commands_again() -
 def test_touchdown_on_the_deck_is_confirmed_before_disarming() -> None:
     h = Harness(detection=centred_detection())
     h.vehicle(position_ned_m=(0.0, 0.0, -0.3), height_m=0.3)
-    h.tick()
+    h.run(SETTLE_S)
     h.vehicle(landed=True, height_m=0.05)
     assert h.run(0.3).action == A.CONTINUE, "touching, not yet confirmed"
     h.vehicle(landed=False)  # the deck heaved away for a moment
@@ -191,7 +191,7 @@ def test_shutdown_on_the_ground_disarms(armed: bool) -> None:
 def test_shutdown_over_the_deck_lands_and_the_decision_is_latched() -> None:
     h = Harness(detection=centred_detection())
     h.vehicle(position_ned_m=(0.0, 0.0, -0.5), height_m=0.5)
-    h.tick()
+    h.run(SETTLE_S)
     d = h.supervisor.on_shutdown()
     assert d.action == A.LAND and d.rule == Rule.SHUTDOWN
     assert h.tick().action == A.LAND, "later ticks keep it"
@@ -255,7 +255,7 @@ def test_a_handover_over_the_deck_lands_instead_of_hovering_off_a_moving_deck(
 ) -> None:
     h = Harness(IMMEDIATE, detection=centred_detection())
     h.vehicle(position_ned_m=(0.0, 0.0, -0.5), height_m=0.5)
-    h.tick()
+    h.run(SETTLE_S)
     fault(h)
     d = h.tick()
     assert d.action == A.LAND and "over the deck in the final descent: landing instead" in d.reason
@@ -324,7 +324,7 @@ def test_a_fault_in_a_tick_hands_over_like_a_shutdown_and_is_latched() -> None:
 def test_a_fault_over_the_deck_lands() -> None:
     h = Harness(detection=centred_detection())
     h.vehicle(position_ned_m=(0.0, 0.0, -0.5), height_m=0.5)
-    h.tick()
+    h.run(SETTLE_S)
     assert h.supervisor.on_fault("ValueError").action == A.LAND
 
 

@@ -10,7 +10,7 @@ import pytest
 
 from flightapp.safety.config import SafetyConfig
 from flightapp.safety.target import Steadiness, TargetState
-from flightapp.safety.testing import Harness, centred_detection
+from flightapp.safety.testing import SETTLE_S, Harness, centred_detection
 from flightapp.safety.types import Phase, Rule, SafetyAction, SafetyDecision, VelocitySetpoint
 
 A = SafetyAction
@@ -182,7 +182,8 @@ def test_a_mission_that_proposes_nothing_while_the_boat_is_lost_still_gets_the_c
 def test_in_the_final_descent_nothing_proposed_still_goes_down_at_the_last_horizontal() -> None:
     h = Harness(detection=centred_detection(), proposed=VelocitySetpoint(0.2, 0.0, 0.3))
     h.vehicle(position_ned_m=(0.0, 0.0, -0.5), height_m=0.5)
-    assert h.tick().action == A.CONTINUE and h.supervisor.status().target == TargetState.FINAL
+    assert h.run(SETTLE_S).action == A.CONTINUE
+    assert h.supervisor.status().target == TargetState.FINAL
     lose_the_boat(h)
     h.proposed = None  # the mission has nothing to steer on: the deck fills the view
     d = h.tick()
@@ -217,9 +218,10 @@ def test_the_lost_boat_climb_flies_the_missions_search_within_the_limits() -> No
 
 
 # -- a steady approach -----------------------------------------------------------------------------
-def swing(h: Harness, seconds: float, speed_m_s: float = 1.4) -> list[SafetyDecision]:
-    """The horizontal command reverses every tick (the shipped actor below 3 m swung ±1.4 m/s
-    across the deck); returns each tick's decision."""
+def swing(h: Harness, seconds: float, speed_m_s: float = 0.6) -> list[SafetyDecision]:
+    """The horizontal command reverses every tick, north and east (the shipped actor below 3 m
+    swung ±1.4 m/s across the deck; at ±0.6 m/s each reversal is 1.7 m/s, under the 3 m/s
+    limit alone: the window's sum decides); returns each tick's decision."""
     out: list[SafetyDecision] = []
     for i in range(round(seconds / 0.05)):
         s = speed_m_s if i % 2 else -speed_m_s
@@ -235,9 +237,18 @@ def test_steadiness_is_the_commands_total_change_over_its_window() -> None:
     assert s.variation_m_s == pytest.approx(2.0) and s.steady
     for i in range(21, 31):  # now reversing by 0.4 m/s every tick for 0.5 s
         s.update(i * 0.05, 2.0 + (0.4 if i % 2 else 0.0), 0.0)
-    assert s.variation_m_s > 3.0 and not s.steady
-    s.update(1.6, math.nan, 0.0)  # nothing finite proposed: the window starts again
-    assert s.variation_m_s == 0.0 and s.steady
+    assert s.variation_m_s > 3.0 and s.swinging and not s.steady
+    s.update(1.6, math.nan, 0.0)  # nothing finite proposed: adds nothing, forgets nothing
+    assert s.swinging
+    s.update(2.6, None, None)  # a window without commands: the swing is forgotten ...
+    assert not s.swinging and s.variation_m_s == 0.0
+    assert not s.steady, "... but no command is no steady approach either"
+    for i in range(4):  # 0.15 s of calm commands: too short to start the final descent on
+        s.update(2.7 + 0.05 * i, 0.2, 0.0)
+    assert not s.steady
+    s.update(2.9, 0.2, 0.0)  # 0.2 s ...
+    s.update(2.95, 0.2, 0.0)  # 0.25 s: a quarter of the window
+    assert s.steady
 
 
 def test_a_command_swinging_across_the_deck_never_starts_the_final_descent() -> None:
@@ -260,9 +271,44 @@ def test_a_command_swinging_across_the_deck_never_starts_the_final_descent() -> 
 def test_in_the_final_descent_a_swinging_command_pauses_it() -> None:
     h = Harness(detection=centred_detection(), proposed=VelocitySetpoint(0.2, 0.0, 0.3))
     h.vehicle(position_ned_m=(0.0, 0.0, -0.5), height_m=0.5)
-    assert h.tick().action == A.CONTINUE and h.supervisor.status().target == TargetState.FINAL
+    assert h.run(SETTLE_S).action == A.CONTINUE
+    assert h.supervisor.status().target == TargetState.FINAL
     decisions = swing(h, 1.0)
     assert h.supervisor.status().target == TargetState.FINAL, "still over the deck"
     d = decisions[-1]
     assert d.setpoint is not None and d.setpoint.down_m_s == 0.0, d.reason
-    assert "approach not steady" in d.reason
+    assert "final descent paused: approach not steady" in d.reason
+    assert h.supervisor.descent_allowed, "an autopilot's precision landing is not taken back"
+
+
+def test_a_blind_final_descent_after_a_swing_goes_straight_down() -> None:
+    """The swing takes the boat out of view and nothing more is proposed: the blind final
+    descent never keeps a swing's command (its first reversals still looked steady): once a
+    swing is seen it goes straight down, after the swing has left the window."""
+    h = Harness(detection=centred_detection(), proposed=VelocitySetpoint(0.2, 0.0, 0.3))
+    h.vehicle(position_ned_m=(0.0, 0.0, -0.5), height_m=0.5)
+    h.run(SETTLE_S)
+    swing(h, 0.5, speed_m_s=1.4)
+    lose_the_boat(h)
+    h.proposed = None
+    d = h.tick()
+    assert d.setpoint is not None and d.setpoint.down_m_s == 0.0, "the swing is remembered"
+    assert (d.setpoint.north_m_s, d.setpoint.east_m_s) == (0.0, 0.0), d.reason
+    d = h.run(1.1)  # the swing has left the window: straight down
+    assert d.setpoint == VelocitySetpoint(0.0, 0.0, 0.5, yaw_deg=0.0), d.reason
+
+
+def test_after_a_gap_a_single_calm_command_does_not_start_the_final_descent() -> None:
+    """Centred below the final height with nothing proposed for a while (a controller that had
+    lost the boat), then one calm command: that says nothing about the next; a quarter of the
+    window of them does."""
+    h = Harness(detection=centred_detection(), proposed=None)
+    h.vehicle(position_ned_m=(0.0, 0.0, -0.5), height_m=0.5)
+    h.run(0.5)
+    assert h.supervisor.status().target != TargetState.FINAL, "no command, no final descent"
+    h.proposed = VelocitySetpoint(0.1, 0.0, 0.3)
+    d = h.tick()
+    assert h.supervisor.status().target != TargetState.FINAL, "one calm command is not enough"
+    assert d.setpoint is not None and d.setpoint.down_m_s == 0.0
+    d = h.run(SETTLE_S)
+    assert h.supervisor.status().target == TargetState.FINAL, d.reason

@@ -9,7 +9,7 @@ import pytest
 
 from flightapp.safety.config import SafetyConfig
 from flightapp.safety.target import TargetState
-from flightapp.safety.testing import Harness, centred_detection
+from flightapp.safety.testing import SETTLE_S, Harness, centred_detection
 from flightapp.safety.types import Phase, Rule, SafetyAction, VelocitySetpoint
 
 A = SafetyAction
@@ -19,7 +19,7 @@ NAN_SETPOINT = VelocitySetpoint(math.nan, 0.0, 0.3)
 def over_the_deck(h: Harness) -> Harness:
     h.detection = centred_detection()
     h.vehicle(position_ned_m=(0.0, 0.0, -0.5), height_m=0.5)
-    h.tick()
+    h.run(SETTLE_S)
     assert h.supervisor.status().target == TargetState.FINAL
     return h
 

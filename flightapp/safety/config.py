@@ -101,7 +101,8 @@ class SafetyConfig:
     horizontal command ..."""
     final_steady_max_m_s: float = field(default=3.0, metadata=_POSITIVE)
     """... changed by at most this in all (the sum of each tick's change, m/s), else the descent
-    pauses at the final height (or in the final descent). The shipped actor swinging ±1.4 m/s
+    pauses at the final height (or, in the final descent, the descent the supervisor flies). The
+    shipped actor swinging ±1.4 m/s
     across the deck (3.7-10.5 m/s a second below 3 m, 10th-90th percentile) began the blind final
     metre and came down 4.5 m off, in the water; ``track`` onto a 2 m/s deck changed its command
     by 2.5 m/s a second at most (docs/SAFETY.md, "A steady approach")."""

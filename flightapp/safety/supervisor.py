@@ -260,12 +260,11 @@ class Supervisor:
             self._failsafe = found
         in_cone = inp.offset_frac is None or inp.offset_frac <= self.config.descent_cone_frac
         sp = inp.proposed if phase.landing else None
-        if sp is None:  # nothing proposed (in the final descent: the blind descent goes on)
-            self._steadiness.clear()
-        else:
-            self._steadiness.update(now, sp.north_m_s, sp.east_m_s)
-        steady = self._steadiness.steady
-        self._target.update(now, phase, inp.fresh, in_cone, inp.height_m, inp.altitude_m, steady)
+        st = self._steadiness
+        st.update(now, None if sp is None else sp.north_m_s, None if sp is None else sp.east_m_s)
+        self._target.update(
+            now, phase, inp.fresh, in_cone, inp.height_m, inp.altitude_m, st.steady, st.swinging
+        )
         self._touchdown.update(now, snap.armed, snap.landed, self._target.over_deck, phase.offboard)
         self._guard.update(now, inp.proposed, self._commanding(phase))
         self._estimator.update(now, snap.position_ok, snap.home_ok, inp.pose_finite)
@@ -439,8 +438,10 @@ class Supervisor:
             notes.append((Rule.TARGET, "final descent with nothing proposed: carrying on down"))
         elif sp is None:  # unreachable: the setpoint rule stops a missing proposal first
             return SafetyDecision(A.STOP, VelocitySetpoint.zero(yaw), "no proposal", Rule.SETPOINT)
-        elif self._target.over_deck:
-            self._last_final = sp
+        elif self._target.over_deck and not self._target.unsteady:
+            self._last_final = sp  # what a blind final descent keeps ...
+        elif self._target.over_deck:  # ... never a swing: its first reversals looked steady
+            self._last_final = VelocitySetpoint(0.0, 0.0, sp.down_m_s, sp.yaw_deg)
         if sp.yaw_deg is None and yaw is not None:
             sp = replace(sp, yaw_deg=yaw)
         sp, note = self._guard.limit(sp)
@@ -449,6 +450,9 @@ class Supervisor:
         if phase.landing and not self._target.descent_allowed and sp.down_m_s > 0.0:
             sp = replace(sp, down_m_s=0.0)
             notes.append((Rule.TARGET, f"descent paused: {self._pause_reason(inp)}"))
+        elif self._target.over_deck and self._target.unsteady and sp.down_m_s > 0.0:
+            sp = replace(sp, down_m_s=0.0)
+            notes.append((Rule.TARGET, f"final descent paused: {self._swing_reason()}"))
         if not self._target.over_deck:
             floor = not self._target.boat_below
             sp, note = self._fence.clamp(sp, inp.position, floor)
@@ -466,13 +470,18 @@ class Supervisor:
         down = max(last.down_m_s, self.config.final_blind_descent_m_s)
         return VelocitySetpoint(last.north_m_s, last.east_m_s, down, yaw)
 
+    def _swing_reason(self) -> str:
+        s = self._steadiness
+        if not s.swinging:
+            return f"approach not steady yet (commands over {s.span_s:.2f} s only)"
+        return (
+            f"approach not steady (the command changed {s.variation_m_s:.2f} m/s in "
+            f"{s.span_s:.1f} s > {s.max_m_s:g}): not descending the final metre"
+        )
+
     def _pause_reason(self, inp: TickInputs) -> str:
         if self._target.unsteady:
-            s = self._steadiness
-            return (
-                f"approach not steady (the command changed {s.variation_m_s:.2f} m/s in "
-                f"{s.span_s:.1f} s > {s.max_m_s:g}): not descending the final metre"
-            )
+            return self._swing_reason()
         if not inp.fresh:
             return f"no detection in the last {self.config.max_frame_age_s:g} s"
         return (

@@ -27,9 +27,9 @@ the view, so losing sight (or the camera) does not abort; the descent goes on. F
 In TRACKING the descent is allowed only with a fresh detection inside the descent cone; otherwise
 the setpoint's descent is removed (horizontal motion stays with the controller). FINAL begins
 only on a steady approach (``Steadiness``: the controller's horizontal command changed by at
-most ``final_steady_max_m_s`` in all over the last ``final_steady_window_s``), and in FINAL an
-unsteady command pauses the descent too: a controller swinging across the deck does not fly the
-last metre.
+most ``final_steady_max_m_s`` in all over the last ``final_steady_window_s``, over a window at
+least a quarter of that long), and in FINAL a swinging command pauses the descent the supervisor
+flies: a controller swinging across the deck does not fly the last metre.
 """
 
 from __future__ import annotations
@@ -49,30 +49,37 @@ SEARCH_ALT_TOLERANCE_M = 0.3
 """Counts as "at the search altitude" this close below it (altitude noise, see docs/FACTS.md §7)."""
 
 
+MIN_SPAN_FRACTION = 0.25
+"""The final descent begins only on a window of commands at least this much of
+``final_steady_window_s`` long (at 20 Hz and 1 s: 5 ticks): after a gap, one calm command says
+nothing about the next."""
+
+
 class Steadiness:
     """How much the controller's horizontal command changed over the last ``window_s``: the
     sum of each tick's change (its total variation, m/s). A tracking controller's command
     changes smoothly (a ramp counts once, whatever its length); a controller swinging across the
-    deck reverses it tick after tick. Steady: that sum at most ``max_m_s``. A tick without a
-    finite command (nothing proposed, the boat lost) empties the window."""
+    deck reverses it tick after tick.
+
+    ``swinging``: that sum over ``max_m_s``. ``steady``: not swinging, over a window at least
+    ``MIN_SPAN_FRACTION`` of ``window_s`` long (what starting the final descent needs). A tick
+    without a finite command adds nothing; commands older than ``window_s`` drop out, so a
+    swing is remembered for ``window_s`` after the last command of it."""
 
     def __init__(self, window_s: float, max_m_s: float) -> None:
         self.window_s, self.max_m_s = window_s, max_m_s
         self._samples: deque[tuple[float, float, float]] = deque()
 
     def update(self, now: float, north_m_s: float | None, east_m_s: float | None) -> None:
-        if north_m_s is None or east_m_s is None:
-            self._samples.clear()
-            return
-        if not (math.isfinite(north_m_s) and math.isfinite(east_m_s)):
-            self._samples.clear()
-            return
-        self._samples.append((now, float(north_m_s), float(east_m_s)))
+        if (
+            north_m_s is not None
+            and east_m_s is not None
+            and math.isfinite(north_m_s)
+            and math.isfinite(east_m_s)
+        ):
+            self._samples.append((now, float(north_m_s), float(east_m_s)))
         while self._samples and self._samples[0][0] < now - self.window_s:
             self._samples.popleft()
-
-    def clear(self) -> None:
-        self._samples.clear()
 
     @property
     def span_s(self) -> float:
@@ -84,8 +91,13 @@ class Steadiness:
         return sum(math.hypot(b[1] - a[1], b[2] - a[2]) for a, b in pairs)
 
     @property
+    def swinging(self) -> bool:
+        return self.variation_m_s > self.max_m_s
+
+    @property
     def steady(self) -> bool:
-        return self.variation_m_s <= self.max_m_s
+        long_enough = self.span_s >= MIN_SPAN_FRACTION * self.window_s - 1e-9
+        return long_enough and not self.swinging
 
 
 class TargetState(StrEnum):
@@ -111,7 +123,8 @@ class TargetTracker:
         self._descent_allowed = False
         self._why = ""
         self.unsteady = False
-        """At the final height over the deck, the descent paused: the approach is not steady."""
+        """At the final height the approach is not steady (no FINAL: the descent pauses), or in
+        FINAL the command swings (the supervisor pauses the descent of what it flies)."""
 
     @property
     def over_deck(self) -> bool:
@@ -138,10 +151,11 @@ class TargetTracker:
         height_m: float | None,
         altitude_m: float | None,
         steady: bool = True,
+        swinging: bool = False,
     ) -> None:
         """Advance one tick. ``in_cone``: the boat's offset is inside the descent cone (or not
-        known, when the mission passes no detection); ``steady``: the approach is steady
-        (``Steadiness``), which the final descent needs."""
+        known, when the mission passes no detection); ``steady``: the approach is steady, which
+        starting the final descent needs; ``swinging``: the command swings (``Steadiness``)."""
         c = self.config
         if fresh:
             self._last_seen = now
@@ -174,8 +188,10 @@ class TargetTracker:
         if self.state == TargetState.TRACKING:
             self._update_tracking(now, fresh, in_cone, height_m, steady)
         elif self.state == TargetState.FINAL:
-            self._descent_allowed = steady
-            self.unsteady = not steady
+            # Still "descent allowed": the autopilot's precision landing, reading it, is not
+            # taken back for what our controller proposes; the supervisor pauses its own.
+            self._descent_allowed = True
+            self.unsteady = swinging
 
     def _update_searching(self, now: float) -> None:
         if self.state != TargetState.SEARCHING:

@@ -17,6 +17,9 @@ from flightapp.safety.types import Phase, SafetyDecision, VehicleSnapshot, Veloc
 from flightapp.vision.detection import Detection
 
 TICK_S = 0.05
+SETTLE_S = 0.3
+"""Ticks at one place long enough for the final descent to begin: it needs a quarter of
+``final_steady_window_s`` of steady commands (``safety.target.MIN_SPAN_FRACTION``)."""
 """The mission's control tick (20 Hz)."""
 
 
