@@ -39,7 +39,7 @@ def main() -> None:
     )
     print(f"| case | exit | median s | max s (of {args.repeats}) |")
     print("|---|---:|---:|---:|")
-    worst = 0.0
+    worst, wrong = 0.0, []
     for case in CLI_CASES:
         times, codes = [], set()
         for _ in range(args.repeats):
@@ -50,10 +50,14 @@ def main() -> None:
                 times.append(time.perf_counter() - t0)
                 codes.add(out.returncode)
         worst = max(worst, max(times))
+        if codes != {2}:
+            wrong.append(case)
         code = ",".join(str(c) for c in sorted(codes))
         print(f"| {case} | {code} | {statistics.median(times):.2f} | {max(times):.2f} |")
     verdict = "within" if worst <= TARGET_S else "NOT within"
     print(f"slowest {worst:.2f} s: {verdict} the {TARGET_S:g} s target")
+    if wrong:
+        print(f"NOT refused with exit 2: {', '.join(wrong)}")
 
 
 if __name__ == "__main__":

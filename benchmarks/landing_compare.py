@@ -61,7 +61,10 @@ def _wait_disarmed(stub: Any) -> None:
     """After the app's safe state, until the stub's vehicle is disarmed (or the limit)."""
     deadline = time.monotonic() + LANDED_TIMEOUT_S
     while time.monotonic() < deadline:
-        if not stub.snapshot()["armed"]:
+        try:
+            if not stub.snapshot()["armed"]:
+                return
+        except Exception:  # the stub is gone: its final record says what is known
             return
         time.sleep(1.0)
 

@@ -80,14 +80,16 @@ class TerminalStatus:
     def clear(self) -> None:
         if self._shown:
             self._shown, self._last_t = False, -math.inf
-            self.stream.write("\r\x1b[K")
-            self.stream.flush()
+            with contextlib.suppress(OSError, ValueError):  # a terminal that went away
+                self.stream.write("\r\x1b[K")
+                self.stream.flush()
 
     def close(self) -> None:
         if self._shown:
-            self.stream.write("\n")
-            self.stream.flush()
             self._shown = False
+            with contextlib.suppress(OSError, ValueError):
+                self.stream.write("\n")
+                self.stream.flush()
         for h in logging.getLogger().handlers:
             h.removeFilter(self._filter)
 
@@ -130,14 +132,18 @@ class WaitLine:
         return self
 
     async def __aexit__(self, *exc: Any) -> None:
-        if self._task is None:
+        """Stop the drawing; whatever the block raised goes on unchanged (a failed terminal
+        never replaces it, and a cancellation of the caller is not swallowed here)."""
+        task, self._task = self._task, None
+        if task is None:
             return
-        self._task.cancel()
-        with contextlib.suppress(asyncio.CancelledError):
-            await self._task
-        self._task = None
+        task.cancel()
+        await asyncio.wait({task})
+        if not task.cancelled() and task.exception() is not None:
+            log.warning("the wait's terminal line failed: %s", task.exception())
         if self.terminal is not None:
-            self.terminal.clear()
+            with contextlib.suppress(Exception):
+                self.terminal.clear()
 
     def line(self) -> str:
         detail = ""
@@ -152,7 +158,11 @@ class WaitLine:
     async def _draw(self) -> None:
         assert self.terminal is not None
         while True:
-            self.terminal.show(self.line(), self._clock())
+            try:
+                self.terminal.show(self.line(), self._clock())
+            except Exception as e:  # a terminal that went away: stop drawing, the wait goes on
+                log.warning("the wait's terminal line stopped: %s", e)
+                return
             await asyncio.sleep(self.terminal.period_s)
 
 

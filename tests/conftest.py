@@ -18,8 +18,19 @@ test_flights.py). Unset: drawn at random by the controlling process before any w
 
 
 def pytest_configure(config: pytest.Config) -> None:
-    if FLAVOUR_SEED_ENV not in os.environ:
-        os.environ[FLAVOUR_SEED_ENV] = str(random.SystemRandom().randrange(1_000_000))
+    """Draw the run's seed (kept in pytest's cache: ``--lf`` and ``--sw`` reuse the last one, so
+    a failed flight's ``[flavour]`` id is collected again). Workers on other machines
+    (``--tx ssh=...``) do not inherit it: set ``FLIGHTAPP_FLAVOUR_SEED`` for those."""
+    if FLAVOUR_SEED_ENV in os.environ:
+        return
+    cache = getattr(config, "cache", None)
+    reuse = getattr(config.option, "lf", False) or getattr(config.option, "stepwise", False)
+    seed = cache.get("flightapp/flavour_seed", None) if cache is not None and reuse else None
+    if seed is None:
+        seed = random.SystemRandom().randrange(1_000_000)
+    if cache is not None:
+        cache.set("flightapp/flavour_seed", seed)
+    os.environ[FLAVOUR_SEED_ENV] = str(seed)
 
 
 def pytest_report_header(config: pytest.Config) -> str:

@@ -406,3 +406,33 @@ def test_evaluate_refuses_an_app_config_whose_camera_is_not_the_evaluations(
     assert cli.run(args) == cli.EXIT_USAGE
     assert f"--config {app}: camera 320x240 90 deg" in capsys.readouterr().err
     assert not out.exists(), "refused before any flight"
+
+
+def test_the_p_rows_environment_keeps_the_attempts_time_limit() -> None:
+    from flightapp.policy import cli
+    from flightapp.policy.env_config import EnvConfig
+
+    base = EnvConfig(control_period_s=0.1, max_steps=1000, max_speed_m_s=1.5)
+    env = cli._p_env(base, {"control_period_s": 0.05, "max_speed_m_s": 0.25})
+    assert (env.control_period_s, env.max_steps) == (0.05, 2000)  # 100 s either way
+    assert env.max_speed_m_s == 1.5, "wide enough not to clip the P's own 0.25 m/s"
+
+
+def test_a_bad_app_config_is_exit_2_and_only_the_p_row_needs_it(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from flightapp.policy import cli
+
+    missing = tmp_path / "nowhere.yaml"
+    out = tmp_path / "eval.json"
+    _, args = _evaluate_args("--config", str(missing), "--scenario", "paper", "--out", str(out))
+    args.baseline = None
+    assert cli.run(args) == cli.EXIT_USAGE
+    assert "--config: " in capsys.readouterr().err
+    _, args = _evaluate_args(
+        *("--config", str(missing), "--controller", "track", "--scenario", "paper"),
+        *("--mode", "fast", "--tests", "1", "--attempts", "1", "--out", str(out)),
+    )
+    args.baseline = None
+    assert cli.run(args) == cli.EXIT_OK, "track alone never reads the app config"
+    assert "p_controller" not in json.loads(out.read_text())

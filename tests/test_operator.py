@@ -522,3 +522,41 @@ def test_the_stub_vehicle_hands_statustext_to_the_recorder(tmp_path: Path) -> No
         link.close()
     texts = [(k, f["text"], f["severity"]) for k, f in records]
     assert texts == [("statustext_received", "Touchdown", "INFO")]
+
+
+class _BrokenTty(Tty):
+    def write(self, s: str) -> int:
+        raise OSError("terminal hung up")
+
+
+async def test_a_broken_terminal_never_replaces_what_the_wait_raised() -> None:
+    terminal = TerminalStatus(_BrokenTty(), period_s=0.01)
+    try:
+        with pytest.raises(PreflightError, match="not ready"):
+            async with WaitLine(terminal, "vehicle health", 60.0):
+                await asyncio.sleep(0.05)
+                raise PreflightError("vehicle health: not ready")
+        async with WaitLine(terminal, "vehicle health", 60.0):  # and a wait that succeeds
+            await asyncio.sleep(0.05)
+    finally:
+        terminal.close()  # on a broken stream too: quietly
+
+
+async def test_a_cancelled_wait_stays_cancelled() -> None:
+    """A SIGINT during a long wait cancels the mission's task: the line must not swallow it."""
+    out = Tty()
+    terminal = TerminalStatus(out, period_s=0.01)
+
+    async def waiting() -> None:
+        async with WaitLine(terminal, "the autopilot", 30.0):
+            await asyncio.sleep(10.0)
+
+    try:
+        task = asyncio.create_task(waiting())
+        await asyncio.sleep(0.05)
+        task.cancel()
+        with pytest.raises(asyncio.CancelledError):
+            await task
+    finally:
+        terminal.close()
+    assert out.getvalue().endswith("\r\x1b[K")

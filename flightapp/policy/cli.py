@@ -211,9 +211,8 @@ def _evaluate(args: argparse.Namespace) -> int:
         base = evaluation_env(base)
     if args.tune_baseline:
         return _tune(base, args)
-    p_spec = _p_spec(args, base)
-    gains = p_spec["gains"]
     wanted = CONTROLLER_SETS[args.controller]
+    p_spec = _p_spec(args, base) if "p-controller" in wanted else {}
     track_overrides = _overrides(args.track_set, "--track-set")
     scenario_overrides = _overrides(args.set)
     scenarios = args.scenario or list(SCENARIOS)
@@ -232,11 +231,12 @@ def _evaluate(args: argparse.Namespace) -> int:
         "workers": args.workers,
         "model": str(args.model),
         "model_sha256": actor.meta.sha256,
-        "baseline_gains": vars(gains),
-        "p_controller": {k: v for k, v in p_spec.items() if k not in ("gains", "factory")},
         "overrides": scenario_overrides,
         "results": {},
     }
+    if p_spec:
+        report["baseline_gains"] = vars(p_spec["gains"])
+        report["p_controller"] = {k: v for k, v in p_spec.items() if k not in ("gains", "factory")}
     if "track" in wanted:
         report["track_gains"] = dataclasses.asdict(_track_gains(base, track_overrides))
 
@@ -280,8 +280,12 @@ def _p_spec(args: argparse.Namespace, base: Any) -> dict[str, Any]:
         }
     from flightapp.config import load_config
     from flightapp.controllers import make_p_controller
+    from flightapp.errors import ConfigError
 
-    app = load_config(args.config)
+    try:
+        app = load_config(args.config)
+    except ConfigError as e:  # the evaluation's own usage error: exit 2, naming it
+        raise ValueError(f"--config: {e}") from e
     cam = app.camera
     if (cam.width_px, cam.height_px, cam.hfov_deg) != (
         base.image_w_px,
@@ -306,11 +310,15 @@ def _p_spec(args: argparse.Namespace, base: Any) -> dict[str, Any]:
 
 def _p_env(cfg: Any, spec: dict[str, Any]) -> Any:
     """The scenario's environment at the P-controller's control period, its action scale wide
-    enough not to clip the P's own limit."""
+    enough not to clip the P's own limit, and as many steps as keep the attempt's time limit.
+    (The controller is the one ``land`` flies; the supervisor's pauses around it are not in the
+    environment, for any controller.)"""
+    period = spec["control_period_s"]
     return dataclasses.replace(
         cfg,
-        control_period_s=spec["control_period_s"],
+        control_period_s=period,
         max_speed_m_s=max(cfg.max_speed_m_s, spec["max_speed_m_s"]),
+        max_steps=max(1, round(cfg.max_steps * cfg.control_period_s / period)),
     )
 
 
