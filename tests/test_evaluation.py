@@ -366,17 +366,12 @@ def test_evaluate_flies_the_p_controller_land_flies_from_the_app_config(tmp_path
     app.write_text(
         "controller: {p_gain_per_s: 1.2, max_speed_m_s: 0.4}\nmission: {control_rate_hz: 25}\n"
     )
-    root = Path(__file__).resolve().parents[1]
-    parser = argparse.ArgumentParser(prog="flightapp")
-    cli.add_parsers(parser.add_subparsers(dest="command", required=True))
     out = tmp_path / "eval.json"
-    args = parser.parse_args(
-        [
-            *("evaluate", "--model", str(root / "models/actor.onnx"), "--config", str(app)),
-            *("--mode", "fast", "--tests", "1", "--attempts", "1", "--controller", "p"),
-            *("--scenario", "paper", "--out", str(out)),
-        ]
+    parser, args = _evaluate_args(
+        *("--config", str(app), "--mode", "fast", "--tests", "1", "--attempts", "1"),
+        *("--controller", "p", "--scenario", "paper", "--out", str(out)),
     )
+    args.baseline = None  # as `flightapp evaluate` without --baseline
     assert cli.run(args) == cli.EXIT_OK
     report = json.loads(out.read_text())
     p = report["p_controller"]
@@ -385,10 +380,9 @@ def test_evaluate_flies_the_p_controller_land_flies_from_the_app_config(tmp_path
     assert p["control_period_s"] == pytest.approx(0.04)
     assert p["max_missed"] == 8  # safety.max_frame_age_s 0.3 s at 25 Hz
     assert report["results"]["paper / p-controller"]["summary"]["tests"] == 1
-    # and the default config is the one `land` reads by default
-    _, default_args = _evaluate_args()
-    assert parser.parse_args(["evaluate"]).config == Path("configs/boat.yaml")
-    assert default_args.baseline is not None  # _evaluate_args asks for the tuned gains
+    # and the default config is the one `land` reads by default, with no tuned gains
+    defaults = parser.parse_args(["evaluate"])
+    assert (defaults.config, defaults.baseline) == (Path("configs/boat.yaml"), None)
 
 
 def test_evaluate_refuses_an_app_config_whose_camera_is_not_the_evaluations(
