@@ -251,6 +251,21 @@ def test_steadiness_is_the_commands_total_change_over_its_window() -> None:
     assert s.steady
 
 
+def test_a_swing_that_dwells_at_its_extremes_is_still_a_swing() -> None:
+    """±1.5 m/s held 0.5 s between reversals (the shipped actor's ditching, seed 4252 flight 8):
+    a 1 s window holds one reversal at times, 2.1 m/s, under the limit alone; it stays a
+    swing for a whole window after the last tick that showed two."""
+    s = Steadiness(window_s=1.0, max_m_s=3.0)
+    verdicts = []
+    for i in range(80):  # 4 s at 20 Hz
+        v = 1.5 if (i // 10) % 2 else -1.5
+        s.update(i * 0.05, v, 0.0)
+        if i >= 20:
+            verdicts.append((s.variation_m_s <= 3.0, s.steady))
+    assert any(calm for calm, _ in verdicts), "one reversal alone is under the limit at times"
+    assert not any(steady for _, steady in verdicts), "but the swing is never steady"
+
+
 def test_a_command_swinging_across_the_deck_never_starts_the_final_descent() -> None:
     h = Harness(detection=centred_detection(), proposed=VelocitySetpoint(0.0, 0.0, 0.3), fly=True)
     h.vehicle(position_ned_m=(0.0, 0.0, -1.2), height_m=1.2)  # the boat centred below
@@ -263,7 +278,7 @@ def test_a_command_swinging_across_the_deck_never_starts_the_final_descent() -> 
     assert "approach not steady" in late[-1].reason
     # steady again (a held command): the final descent begins
     h.proposed = VelocitySetpoint(0.2, 0.0, 0.3)
-    d = h.run(1.1)
+    d = h.run(2.1)
     assert h.supervisor.status().target == TargetState.FINAL, d.reason
     assert d.setpoint is not None and d.setpoint.down_m_s > 0.0
 
@@ -294,7 +309,7 @@ def test_a_blind_final_descent_after_a_swing_goes_straight_down() -> None:
     d = h.tick()
     assert d.setpoint is not None and d.setpoint.down_m_s == 0.0, "the swing is remembered"
     assert (d.setpoint.north_m_s, d.setpoint.east_m_s) == (0.0, 0.0), d.reason
-    d = h.run(1.1)  # the swing has left the window: straight down
+    d = h.run(2.1)  # the swing has left the window, and a calm one followed: straight down
     assert d.setpoint == VelocitySetpoint(0.0, 0.0, 0.5, yaw_deg=0.0), d.reason
 
 

@@ -105,7 +105,8 @@ class SafetyConfig:
     shipped actor swinging ±1.4 m/s
     across the deck (3.7-10.5 m/s a second below 3 m, 10th-90th percentile) began the blind final
     metre and came down 4.5 m off, in the water; ``track`` onto a 2 m/s deck changed its command
-    by 2.5 m/s a second at most (docs/SAFETY.md, "A steady approach")."""
+    by 2.5 m/s a second at most (docs/SAFETY.md, "A steady approach"). A swing counts for a
+    whole window after the last tick that showed one."""
     final_blind_descent_m_s: float = field(default=0.5, metadata=_POSITIVE)
     """Descent in the final descent when nothing is proposed (the boat out of view): under PX4's
     MPC_LAND_SPEED (0.7 m/s), so the touchdown stays soft; the last horizontal velocity is kept."""

@@ -474,6 +474,11 @@ class Supervisor:
         s = self._steadiness
         if not s.swinging:
             return f"approach not steady yet (commands over {s.span_s:.2f} s only)"
+        if s.variation_m_s <= s.max_m_s:
+            return (
+                f"approach not steady (the command swung less than {s.window_s:g} s ago): "
+                "not descending the final metre"
+            )
         return (
             f"approach not steady (the command changed {s.variation_m_s:.2f} m/s in "
             f"{s.span_s:.1f} s > {s.max_m_s:g}): not descending the final metre"

@@ -61,14 +61,19 @@ class Steadiness:
     changes smoothly (a ramp counts once, whatever its length); a controller swinging across the
     deck reverses it tick after tick.
 
-    ``swinging``: that sum over ``max_m_s``. ``steady``: not swinging, over a window at least
+    ``swinging``: that sum was over ``max_m_s`` at some tick of the last ``window_s`` (a swing
+    that dwells at each extreme shows only one reversal to a 1 s window at times, which alone
+    can stay under the limit: the shipped actor held ±1.5 m/s 0.5 s between reversals and
+    ditched so, docs/SAFETY.md). ``steady``: not swinging, over a window at least
     ``MIN_SPAN_FRACTION`` of ``window_s`` long (what starting the final descent needs). A tick
-    without a finite command adds nothing; commands older than ``window_s`` drop out, so a
-    swing is remembered for ``window_s`` after the last command of it."""
+    without a finite command adds nothing; commands older than ``window_s`` drop out."""
 
     def __init__(self, window_s: float, max_m_s: float) -> None:
         self.window_s, self.max_m_s = window_s, max_m_s
         self._samples: deque[tuple[float, float, float]] = deque()
+        self._now = -math.inf
+        self._swung_t = -math.inf
+        """The last tick at which the window's change was over the limit."""
 
     def update(self, now: float, north_m_s: float | None, east_m_s: float | None) -> None:
         if (
@@ -80,6 +85,9 @@ class Steadiness:
             self._samples.append((now, float(north_m_s), float(east_m_s)))
         while self._samples and self._samples[0][0] < now - self.window_s:
             self._samples.popleft()
+        self._now = now
+        if self.variation_m_s > self.max_m_s:
+            self._swung_t = now
 
     @property
     def span_s(self) -> float:
@@ -92,7 +100,7 @@ class Steadiness:
 
     @property
     def swinging(self) -> bool:
-        return self.variation_m_s > self.max_m_s
+        return self._now - self._swung_t < self.window_s
 
     @property
     def steady(self) -> bool:
