@@ -44,6 +44,9 @@ docker-check:
 	build/runtime-venv/bin/python -m pip install --quiet --no-cache-dir .
 	build/runtime-venv/bin/flightapp --version
 	! build/runtime-venv/bin/python -c "import torch" 2>/dev/null
+	# the packaged detector network is in the wheel and runs on onnxruntime alone
+	cd build && runtime-venv/bin/python -c "from flightapp.vision.learned_detector import \
+	    LearnedDetector; LearnedDetector.load()"
 	# the land path imports without torch or the simulator, and refuses a bad config with 2
 	build/runtime-venv/bin/flightapp land --config configs/boat.yaml \
 	    --set mission.control_rate_hz=1; test $$? -eq 2

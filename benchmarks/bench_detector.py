@@ -22,8 +22,8 @@ frames 1/30 s apart and every detector sees both, the second is scored. Printed,
 it (default: the shipped ``flightapp/vision/data/detector_error_model.json``).
 
 ``--detectors KEY,...`` picks the rows (``ALL_VARIANTS``: ours, grey, lk, paper, paper-remove,
-threshold, water (``WaterModelDetector``, no paint colour), hybrid (``HybridDetector``); default
-all).
+threshold, water (``WaterModelDetector``, no paint colour), hybrid (``HybridDetector``), learned
+(``LearnedDetector``, the packaged network); default all).
 
 ``--randomise`` scores the detectors instead (default ours, water, hybrid) on scenes with the
 renderer's domain randomisation (seeds from ``--seed``, default ``RANDOMISED_SEED``, 500000; a
@@ -87,6 +87,7 @@ from reference_detectors import PaperDetector, ThresholdDetector  # noqa: E402
 from flightapp.vision.detection import Detection  # noqa: E402
 from flightapp.vision.detector import STAGES, ClassicDetector, DetectorParams  # noqa: E402
 from flightapp.vision.error_model import DEFAULT_PATH  # noqa: E402
+from flightapp.vision.learned_detector import LearnedDetector  # noqa: E402
 from flightapp.vision.water_detector import (  # noqa: E402
     BEFORE_REFUSALS,
     WATER_STAGES,
@@ -105,6 +106,11 @@ ALL_VARIANTS: dict[str, tuple[str, Callable[[], object]]] = {
     "threshold": ("threshold baseline", lambda: ThresholdDetector()),
     "water": ("water model", lambda: WaterModelDetector()),
     "hybrid": ("hybrid (paint, else water model)", lambda: HybridDetector()),
+    "learned": ("learned (the packaged network)", LearnedDetector.shared),
+    "hybrid-learned": (
+        "hybrid with the network (paint, else learned)",
+        lambda: HybridDetector(fallback=LearnedDetector.shared(), fallback_name="learned"),
+    ),
     "water-before": (
         "water model, before the foam/glint refusals",
         lambda: WaterModelDetector(BEFORE_REFUSALS),

@@ -24,7 +24,8 @@ to nothing on two equal frames: no point moves, so it has no reflections to buil
 limit with nothing to mask (Canny over the whole frame, the same closing and largest contour).
 ``water`` is the appearance-agnostic detector (``WaterModelDetector``: no state between
 frames, so the second call sees the frame as the first did) and ``hybrid`` the classic detector
-where it finds the deck's paint, else the water model (``HybridDetector``).
+where it finds the deck's paint, else the water model (``HybridDetector``). ``learned`` is the
+packaged network (``LearnedDetector``), trained on renders only, one frame at a time.
 
 Printed as Markdown and written to ``--out`` (JSON, keys below) per detector: recall (frames
 with a labelled boat whose detection centre is inside a boat's box), centre error to the nearest
@@ -97,6 +98,7 @@ from reference_detectors import MIN_AREA_FULL_PX, PaperDetector, ThresholdDetect
 from flightapp.vision import stages  # noqa: E402
 from flightapp.vision.detection import Detection  # noqa: E402
 from flightapp.vision.detector import ClassicDetector, DetectorParams  # noqa: E402
+from flightapp.vision.learned_detector import LearnedDetector  # noqa: E402
 from flightapp.vision.water_detector import (  # noqa: E402
     BEFORE_REFUSALS,
     HybridDetector,
@@ -148,6 +150,11 @@ DETECTORS: dict[str, tuple[str, Callable[[], Detects]]] = {
     "threshold": ("threshold baseline (Otsu + largest contour)", ThresholdDetector),
     "water": ("water model (`WaterModelDetector`, no paint colour)", WaterModelDetector),
     "hybrid": ("hybrid (`HybridDetector`: paint, else water model)", HybridDetector),
+    "learned": ("learned (`LearnedDetector`, the packaged network)", LearnedDetector.shared),
+    "hybrid-learned": (
+        "hybrid with the network (paint, else `LearnedDetector`)",
+        lambda: HybridDetector(fallback=LearnedDetector.shared(), fallback_name="learned"),
+    ),
     "water-before": (
         "water model, before the foam/glint refusals",
         lambda: WaterModelDetector(BEFORE_REFUSALS),

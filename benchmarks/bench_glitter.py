@@ -32,6 +32,7 @@ from detector_dataset import render_scene
 from detector_scoring import HIT_TOLERANCE_PX, score
 from glitter_dataset import glitter_scenes
 
+from flightapp.vision.learned_detector import LearnedDetector
 from flightapp.vision.water_detector import (
     BEFORE_REFUSALS,
     HybridDetector,
@@ -46,6 +47,10 @@ VARIANTS = {
     "hybrid, after": lambda: HybridDetector(water=AFTER),
     "water model, before": lambda: WaterModelDetector(BEFORE),
     "water model, after": lambda: WaterModelDetector(AFTER),
+    "learned": LearnedDetector.shared,
+    "hybrid with the network": lambda: HybridDetector(
+        fallback=LearnedDetector.shared(), fallback_name="learned"
+    ),
 }
 
 

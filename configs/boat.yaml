@@ -53,7 +53,8 @@ mission:
 detector: {}                      # detector parameter overrides, checked at start-up: names,
                                   # types and bounds in flightapp/vision/detector_params.py;
                                   # kind: hybrid (default: the deck's paint where found, else the
-                                  # paint-free water model) | water_model | classic (DETECTOR.md)
+                                  # paint-free water model) | water_model | classic | learned (a
+                                  # network trained on renders) | hybrid_learned (DETECTOR.md)
 safety:                           # supervisor thresholds: every key and its reason in docs/SAFETY.md
   search_altitude_m: 10.0         # climb back here after losing the boat (a wider view)
   max_frame_age_s: 0.3            # older frames are never steered on

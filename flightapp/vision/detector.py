@@ -264,7 +264,9 @@ class ClassicDetector:
         )
 
 
-class _Detects(Protocol):
+class DetectorLike(Protocol):
+    """What the app needs of a detector: ``detect``, ``reset`` and ``last_trace``."""
+
     last_trace: DetectorTrace
 
     def reset(self) -> None: ...
@@ -272,9 +274,19 @@ class _Detects(Protocol):
     def detect(self, image: np.ndarray) -> Detection | None: ...
 
 
-def make_detector(params: DetectorParams | None = None) -> ClassicDetector | _Detects:
-    """The detector that ``params.kind`` names (``classic``, ``water_model`` or ``hybrid``)."""
+def make_detector(params: DetectorParams | None = None) -> ClassicDetector | DetectorLike:
+    """The detector that ``params.kind`` names (``classic``, ``water_model``, ``hybrid``,
+    ``learned``: the packaged network, ``learned_detector.py``, or ``hybrid_learned``: the
+    paint where it is on the network's boat, else the network)."""
     params = params or DetectorParams()
+    if params.kind in ("learned", "hybrid_learned"):
+        from flightapp.vision.learned_detector import LearnedDetector
+        from flightapp.vision.water_detector import HybridDetector
+
+        net = LearnedDetector.load()
+        if params.kind == "learned":
+            return net
+        return HybridDetector(params, fallback=net, fallback_name="learned")
     if params.kind == "water_model":
         from flightapp.vision.water_detector import WaterModelDetector
 

@@ -39,7 +39,7 @@ def _span(low: float, high: float, *, optional: bool = False) -> dict[str, Any]:
 
 _FLAG: dict[str, Any] = {"kind": "flag"}
 
-DETECTOR_KINDS = ("classic", "water_model", "hybrid")
+DETECTOR_KINDS = ("classic", "water_model", "hybrid", "learned", "hybrid_learned")
 """``DetectorParams.kind``: which detector ``BoatDetector`` runs (docs/DETECTOR.md)."""
 
 
@@ -58,7 +58,10 @@ class DetectorParams:
     ``water_model``, the appearance-agnostic detector alone (no paint colour;
     ``flightapp/vision/water_detector.py``, its own settings: the fields below do not apply); or
     ``classic``, the paper's pipeline with the reflections as the water model and the deck's
-    paint (the fields below), the flight default until 2026-12-15. Bounds: one of those names
+    paint (the fields below), the flight default until 2026-12-15; ``learned``, the packaged
+    network (``flightapp/vision/learned_detector.py``; the fields below do not apply);
+    ``hybrid_learned``, the paint as in ``hybrid`` with the network in the water model's
+    place. Bounds: one of those names
     (docs/DETECTOR.md, "An appearance-agnostic detector", has what each measures)."""
     work_width_px: int = field(default=320, metadata=_whole(32, 4096))
     """Width the frame is processed at: half of 640 quarters the work; offsets stay full-frame.

@@ -33,7 +33,7 @@ import cv2
 import numpy as np
 
 from flightapp.vision.detection import Detection
-from flightapp.vision.detector import ClassicDetector, DetectorParams, DetectorTrace
+from flightapp.vision.detector import ClassicDetector, DetectorLike, DetectorParams, DetectorTrace
 from flightapp.vision.stages import U8, BadFrame, Candidate
 from flightapp.vision.water_candidates import Planes, Region, candidates
 from flightapp.vision.water_model import (
@@ -272,13 +272,21 @@ class HybridDetector:
     (another boat's deck, or an orange buoy, elsewhere in the frame is refused). The classic
     detector's answers without the paint are not used (on randomised scenes they are mostly on
     the water). ``last_trace`` is the trace of the detector whose answer was taken;
-    ``last_source`` names it (``paint``, ``water_model`` or ``none``)."""
+    ``last_source`` names it (``paint``, ``water_model``, ``learned`` or ``none``).
+
+    ``fallback``: another paint-free detector in the water model's place (``detector.kind:
+    hybrid_learned`` passes the learned one, ``learned_detector.py``)."""
 
     def __init__(
-        self, classic: DetectorParams | None = None, water: WaterDetectorParams | None = None
+        self,
+        classic: DetectorParams | None = None,
+        water: WaterDetectorParams | None = None,
+        fallback: DetectorLike | None = None,
+        fallback_name: str = "water_model",
     ) -> None:
         self.classic = ClassicDetector(classic)
-        self.water = WaterModelDetector(water)
+        self.water: DetectorLike = fallback if fallback is not None else WaterModelDetector(water)
+        self.fallback_name = fallback_name if fallback is not None else "water_model"
         self.last_trace = DetectorTrace()
         self.last_source = "none"
 
@@ -294,7 +302,7 @@ class HybridDetector:
             self.last_trace, self.last_source = self.classic.last_trace, "paint"
             return old
         self.last_trace = self.water.last_trace
-        self.last_source = "water_model" if new is not None else "none"
+        self.last_source = self.fallback_name if new is not None else "none"
         return new
 
     def _agrees(self, paint: Detection, found: Detection | None) -> bool:
