@@ -17,6 +17,7 @@ outline's size in pixels (for the heat map's width).
 90,000, 500,000, 700,000 and up, each a few thousand wide).
 
     .venv/bin/python benchmarks/boatnet_data.py --out DATA.npz --frames 8000 --seed 3000000
+    .venv/bin/python benchmarks/boatnet_data.py --out CLOSE.npz --frames 3000 --seed 3100000 --close
 """
 
 from __future__ import annotations
@@ -28,6 +29,7 @@ import sys
 import time
 from collections.abc import Iterable
 from dataclasses import replace
+from functools import partial
 from multiprocessing import Pool
 from pathlib import Path
 
@@ -43,7 +45,10 @@ from flightapp.vision.learned_detector import INPUT_HW, STRIDE_PX
 from sitl_stub.render_appearance import sample_appearance
 
 TRAIN_SEED = 3_000_000
+CLOSE_SEED = 3_100_000
+"""``--close`` training frames."""
 VAL_SEED = 3_900_000
+VAL_CLOSE_SEED = 3_960_000
 FULL_W, FULL_H = 640, 480
 
 
@@ -77,9 +82,30 @@ def _outline_size_px(outline: NDArray[np.float64]) -> float:
     return float(math.sqrt(max(cv2.contourArea(outline.astype(np.float32)), 1.0)))
 
 
-def render_one(seed: int) -> tuple[NDArray[np.uint8], NDArray[np.float32], NDArray[np.uint8]]:
-    """(network-input image H×W×3 BGR, label [u, v, size] in full-frame px, mask at the grid)."""
+def close_scene(seed: int) -> Scene:
+    """``training_scene(seed)`` brought down to 0.5-3 m (times the boat's length over 7 m)
+    above the deck, the deck centre near the image centre, the camera within 8° of level: the
+    last metres of a landing, where the deck fills much or all of the frame."""
     scene = training_scene(seed)
+    rng = np.random.default_rng([seed, 0xC105E])
+    length = scene.appearance.target.length_m if scene.appearance is not None else 7.0
+    scale = max(1.0, (length or 7.0) / 7.0)
+    return replace(
+        scene,
+        height_m=float(np.exp(rng.uniform(np.log(0.5), np.log(3.0)))) * scale,
+        u_frac=float(rng.uniform(0.3, 0.7)),
+        v_frac=float(rng.uniform(0.3, 0.7)),
+        roll_deg=float(rng.uniform(-8, 8)),
+        pitch_deg=float(rng.uniform(-8, 8)),
+    )
+
+
+def render_one(
+    seed: int, close: bool = False
+) -> tuple[NDArray[np.uint8], NDArray[np.float32], NDArray[np.uint8]]:
+    """(network-input image H×W×3 BGR, label [u, v, size] in full-frame px, mask at the grid)
+    for ``training_scene(seed)``, or ``close_scene(seed)`` with ``close``."""
+    scene = close_scene(seed) if close else training_scene(seed)
     sample = render_scene(scene)
     frame = sample.frames[-1]
     h, w = INPUT_HW
@@ -103,9 +129,12 @@ def _init_worker() -> None:
     cv2.setNumThreads(1)
 
 
-def build(seeds: list[int], workers: int, progress: bool = True) -> dict[str, NDArray]:
+def build(
+    seeds: list[int], workers: int, progress: bool = True, close: bool = False
+) -> dict[str, NDArray]:
     """Render every seed (in ``workers`` processes) into arrays ``images``, ``labels``,
-    ``masks``, ``seeds``."""
+    ``masks``, ``seeds`` (``close``: ``close_scene``)."""
+    render = partial(render_one, close=close)
     from tqdm import tqdm
 
     images, labels, masks = [], [], []
@@ -117,10 +146,10 @@ def build(seeds: list[int], workers: int, progress: bool = True) -> dict[str, ND
             masks.append(m)
 
     if workers <= 1:
-        collect(map(render_one, seeds))
+        collect(map(render, seeds))
     else:
         with Pool(workers, initializer=_init_worker) as pool:
-            collect(pool.imap(render_one, seeds, chunksize=16))
+            collect(pool.imap(render, seeds, chunksize=16))
     return {
         "images": np.stack(images),
         "labels": np.stack(labels),
@@ -135,11 +164,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--frames", type=int, default=8000)
     ap.add_argument("--seed", type=int, default=TRAIN_SEED, help="first scene seed")
     ap.add_argument("--workers", type=int, default=os.cpu_count() or 1)
+    ap.add_argument("--close", action="store_true", help="the last metres (close_scene)")
     args = ap.parse_args(argv)
     if args.frames < 1:
         ap.error("--frames: at least 1")
     t0 = time.perf_counter()
-    data = build(list(range(args.seed, args.seed + args.frames)), args.workers)
+    data = build(list(range(args.seed, args.seed + args.frames)), args.workers, close=args.close)
     args.out.parent.mkdir(parents=True, exist_ok=True)
     np.savez(args.out, **data)
     n_boat = int(np.isfinite(data["labels"][:, 0]).sum())

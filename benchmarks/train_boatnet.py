@@ -205,6 +205,20 @@ def score(
     }
 
 
+def load(paths: list[Path]) -> dict[str, np.ndarray]:
+    """The frames of every ``boatnet_data.py`` file, concatenated. A hull that covers every cell
+    of the grid (the deck fills the frame: the last metre) has no centre to find, so its label
+    says none: the detector is to say nothing there, as the others do."""
+    parts = [np.load(p) for p in paths]
+    data = {
+        k: np.concatenate([d[k] for d in parts]) for k in ("images", "labels", "masks", "seeds")
+    }
+    data["ranges"] = np.asarray([[d["seeds"].min(), d["seeds"].max()] for d in parts])
+    data["labels"] = data["labels"].copy()
+    data["labels"][data["masks"].reshape(len(data["masks"]), -1).min(axis=1) > 0] = np.nan
+    return data
+
+
 def boat_free(masks: np.ndarray) -> np.ndarray:
     """Frames where no part of the target hull is in the image."""
     return masks.reshape(len(masks), -1).max(axis=1) == 0
@@ -230,8 +244,9 @@ def export(net: Any, path: Path) -> None:
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
-    ap.add_argument("--train", type=Path, required=True)
-    ap.add_argument("--val", type=Path, required=True)
+    ap.add_argument("--train", type=Path, nargs="+", required=True)
+    ap.add_argument("--val", type=Path, nargs="+", required=True)
+    ap.add_argument("--init", type=Path, help="start from these weights (a best.pt)")
     ap.add_argument("--out", type=Path, required=True)
     ap.add_argument("--epochs", type=int, default=40)
     ap.add_argument("--minutes", type=float, default=25.0, help="stop after this wall time")
@@ -250,10 +265,12 @@ def main(argv: list[str] | None = None) -> int:
     torch.manual_seed(args.seed)
     torch.set_num_threads(args.threads)
     rng = np.random.default_rng(args.seed)
-    train, val = np.load(args.train), np.load(args.val)
+    train, val = load(args.train), load(args.val)
     images, labels, masks = train["images"], train["labels"], train["masks"]
     v_images, v_labels, v_free = val["images"], val["labels"], boat_free(val["masks"])
     net = build_net(args.width)
+    if args.init is not None:
+        net.load_state_dict(torch.load(args.init))
     opt = torch.optim.AdamW(net.parameters(), lr=args.lr, weight_decay=1e-4)
     steps_per_epoch = len(images) // args.batch
     sched = torch.optim.lr_scheduler.OneCycleLR(
@@ -339,9 +356,9 @@ def main(argv: list[str] | None = None) -> int:
         ),
         "training": {
             "train_frames": len(images),
-            "train_seeds": [int(train["seeds"].min()), int(train["seeds"].max())],
+            "train_seeds": train["ranges"].tolist(),
             "val_frames": len(v_images),
-            "val_seeds": [int(val["seeds"].min()), int(val["seeds"].max())],
+            "val_seeds": val["ranges"].tolist(),
             "epochs_run": len(history),
             "best_epoch": int(best_row["epoch"]),
             "steps": step,
@@ -349,6 +366,7 @@ def main(argv: list[str] | None = None) -> int:
             "lr": args.lr,
             "width": args.width,
             "seed": args.seed,
+            "init": None if args.init is None else str(args.init),
             "train_s": round(time.perf_counter() - t0, 1),
             "machine": f"{platform.processor() or platform.machine()}, torch {torch.__version__}",
             "validation": {

@@ -2,7 +2,8 @@
 rendered scenes it was not trained on, its model checks, and the training script's labels.
 
 Scenes come from ``benchmarks/detector_dataset.py`` with seeds 700000 and up (the network was
-trained on seeds 3000000-3011999 and selected on 3900000-3900999, ``benchmarks/boatnet_data.py``).
+trained on seeds 3000000-3011999 and 3100000-3102999 and selected on 3900000-3900999 and
+3960000-3960299, ``benchmarks/boatnet_data.py``).
 """
 
 from __future__ import annotations
@@ -77,9 +78,9 @@ def on_boat(sample: Any, det: Detection | None) -> bool:
 
 
 # -- on scenes it was not trained on ---------------------------------------------------------------
-# Measured on these scenes: workboat 8, rib 10, skiff 7, pontoon 8, fishing 9, catamaran 8 of 10
-# (50 of 60); one fewer each is allowed.
-FLOOR = {"workboat": 7, "rib": 9, "skiff": 6, "pontoon": 7, "fishing": 8, "catamaran": 7}
+# Measured on these scenes with the packaged model (run 2): workboat 9, rib 10, skiff 7, pontoon 9,
+# fishing 9, catamaran 9 of 10 (53 of 60); one fewer each is allowed.
+FLOOR = {"workboat": 8, "rib": 9, "skiff": 6, "pontoon": 8, "fishing": 8, "catamaran": 8}
 
 
 @pytest.mark.parametrize("family", list(Family), ids=lambda f: f.value)
@@ -174,7 +175,7 @@ def test_the_packaged_metadata_describes_the_packaged_model() -> None:
     assert meta["input_hw"] == list(INPUT_HW)
     assert 0.0 < meta["min_confidence"] < 1.0
     assert "never on photographs" in meta["what"]
-    assert meta["training"]["train_seeds"][0] >= 3_000_000
+    assert min(lo for lo, _ in meta["training"]["train_seeds"]) >= 3_000_000
 
 
 @pytest.mark.parametrize("damage", ["bytes", "json", "format", "missing", "input"])
@@ -245,3 +246,30 @@ def test_the_training_script_writes_a_model_the_detector_loads(tmp_path: Path) -
     det = LearnedDetector.load(out / "boatnet.onnx")
     assert det.min_confidence == pytest.approx(meta["min_confidence"])
     det.detect(np.zeros((480, 640, 3), np.uint8))  # runs; an untrained net may say anything
+
+
+def test_a_deck_that_fills_the_frame_is_labelled_without_a_centre(tmp_path: Path) -> None:
+    """The last metre: the hull covers every cell, so there is no centre to find (the other
+    detectors say nothing there and the mission holds its last command)."""
+    train = _module("train_boatnet")
+    data = _module("boatnet_data")
+    grid = (480 // STRIDE_PX, 640 // STRIDE_PX)
+    masks = np.zeros((3, *grid), np.uint8)
+    masks[0] = 1  # fills the frame
+    masks[1, 5:20, 5:30] = 1  # a hull in view
+    labels = np.array([[320, 240, 900], [300, 200, 300], [np.nan, np.nan, 0]], np.float32)
+    path = tmp_path / "f.npz"
+    np.savez(
+        path,
+        images=np.zeros((3, *INPUT_HW, 3), np.uint8),
+        labels=labels,
+        masks=masks,
+        seeds=np.array([1, 2, 3]),
+    )
+    loaded = train.load([path, path])
+    assert len(loaded["labels"]) == 6 and loaded["ranges"].tolist() == [[1, 3], [1, 3]]
+    assert np.isnan(loaded["labels"][0, 0]) and loaded["labels"][1, 0] == 300
+    # close scenes are the last metres of a landing, near the image centre
+    for seed in range(3_960_500, 3_960_510):
+        s = data.close_scene(seed)
+        assert 0.5 <= s.height_m <= 3.0 * 15 / 7 and 0.3 <= s.u_frac <= 0.7
