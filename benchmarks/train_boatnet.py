@@ -366,7 +366,12 @@ def main(argv: list[str] | None = None) -> int:
             "lr": args.lr,
             "width": args.width,
             "seed": args.seed,
-            "init": None if args.init is None else str(args.init),
+            "init": None
+            if args.init is None
+            else {
+                "file": args.init.name,
+                "sha256": hashlib.sha256(args.init.read_bytes()).hexdigest(),
+            },
             "train_s": round(time.perf_counter() - t0, 1),
             "machine": f"{platform.processor() or platform.machine()}, torch {torch.__version__}",
             "validation": {

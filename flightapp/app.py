@@ -57,7 +57,10 @@ def build_controller(cfg: AppConfig) -> Controller | TargetTracker:
 
 def build_parts(cfg: AppConfig) -> tuple[Controller | TargetTracker, BoatDetector, SafetyConfig]:
     """Everything that can be checked before touching the vehicle."""
-    detector = BoatDetector(cfg.detector_params())  # both checked when the config was loaded
+    try:  # the parameters were checked when the config was loaded; a model file can still fail
+        detector = BoatDetector(cfg.detector_params())
+    except ModelError as e:
+        raise ConfigError(f"config: detector.kind: {e}") from e
     safety = cfg.safety_config()
     controller = build_controller(cfg)
     log.info("controller: %s", controller.name)

@@ -8,6 +8,7 @@ trained on seeds 3000000-3011999 and 3100000-3102999 and selected on 3900000-390
 
 from __future__ import annotations
 
+import hashlib
 import importlib.util
 import json
 import shutil
@@ -21,7 +22,9 @@ import cv2
 import numpy as np
 import pytest
 
+from flightapp import cli
 from flightapp.config import load_config
+from flightapp.errors import ModelError
 from flightapp.vision.detection import Detection
 from flightapp.vision.detector import BoatDetector, DetectorParams, make_detector
 from flightapp.vision.learned_detector import (
@@ -29,7 +32,6 @@ from flightapp.vision.learned_detector import (
     PACKAGED_MODEL,
     STRIDE_PX,
     LearnedDetector,
-    ModelError,
     decode,
 )
 from flightapp.vision.stages import BadFrame
@@ -151,6 +153,8 @@ def test_bad_frames_raise_bad_frame(net: LearnedDetector) -> None:
         np.zeros((480, 640, 3), np.float32),
         np.zeros((8, 8, 3), np.uint8),
         np.zeros((480, 640, 2), np.uint8),
+        np.zeros((0, 0), np.uint8),
+        np.zeros((1, 1, 4), np.uint8),
     ):
         with pytest.raises(BadFrame):
             net.detect(bad)  # type: ignore[arg-type]
@@ -178,7 +182,9 @@ def test_the_packaged_metadata_describes_the_packaged_model() -> None:
     assert min(lo for lo, _ in meta["training"]["train_seeds"]) >= 3_000_000
 
 
-@pytest.mark.parametrize("damage", ["bytes", "json", "format", "missing", "input"])
+@pytest.mark.parametrize(
+    "damage", ["bytes", "json", "format", "missing", "input", "threshold", "graph"]
+)
 def test_a_damaged_model_is_refused_with_the_file_named(tmp_path: Path, damage: str) -> None:
     model = tmp_path / "boatnet.onnx"
     meta_path = tmp_path / "boatnet.json"
@@ -190,6 +196,11 @@ def test_a_damaged_model_is_refused_with_the_file_named(tmp_path: Path, damage: 
         meta["format"] = "flightapp-actor/1"
     if damage == "input":
         meta["input_hw"] = [240, 320]
+    if damage == "threshold":
+        meta["min_confidence"] = "high"
+    if damage == "graph":  # a valid ONNX file with its own sha256, but another network
+        shutil.copy(Path(__file__).resolve().parents[1] / "models" / "actor.onnx", model)
+        meta["sha256"] = hashlib.sha256(model.read_bytes()).hexdigest()
     meta_path.write_text("{not json" if damage == "json" else json.dumps(meta))
     if damage == "missing":
         meta_path.unlink()
@@ -198,13 +209,21 @@ def test_a_damaged_model_is_refused_with_the_file_named(tmp_path: Path, damage: 
 
 
 def test_a_missing_packaged_model_stops_the_app_before_flight(
-    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
 ) -> None:
+    """``land`` exits 2 naming the key and the file, before it opens any link to a vehicle."""
     import flightapp.vision.learned_detector as ld
 
     monkeypatch.setattr(ld, "PACKAGED_MODEL", tmp_path / "boatnet.onnx")
     with pytest.raises(ModelError, match="not found"):
         BoatDetector(DetectorParams(kind="learned"))
+    url = "udpin://127.0.0.1:9"  # never reached: the detector is built first
+    config = Path(__file__).resolve().parents[1] / "configs" / "boat.yaml"
+    sets = ["detector.kind=learned", f"vehicle.url={url}", f"log.dir={tmp_path / 'log'}"]
+    argv = ["land", "--config", str(config)] + [x for kv in sets for x in ("--set", kv)]
+    assert cli.main(argv) == 2
+    err = capsys.readouterr().err
+    assert "detector.kind" in err and "boatnet.onnx" in err and "not found" in err
 
 
 # -- the training data and labels ------------------------------------------------------------------
@@ -228,7 +247,8 @@ def test_training_labels_put_the_deck_centre_on_the_hull_mask_after_any_flip() -
             r, c = divmod(int(index[k]), m.shape[2])
             near = m[k, max(r - 1, 0) : r + 2, max(c - 1, 0) : c + 2]
             assert near.any(), f"frame {k}: the centre's cell is off the hull mask"
-            assert heat[k, 0, r, c] == 1.0
+            u, v = lab[k, :2] / STRIDE_PX
+            assert (int(u), int(v)) == (c, r)  # the peak is the cell that holds the centre
 
 
 def test_the_training_script_writes_a_model_the_detector_loads(tmp_path: Path) -> None:

@@ -29,7 +29,7 @@ from typing import Any, cast
 import cv2
 import numpy as np
 
-from flightapp.errors import FlightappError
+from flightapp.errors import ModelError
 from flightapp.vision.detection import Detection
 from flightapp.vision.detector import DetectorTrace
 from flightapp.vision.stages import U8, BadFrame
@@ -41,7 +41,6 @@ __all__ = [
     "PACKAGED_MODEL",
     "STRIDE_PX",
     "LearnedDetector",
-    "ModelError",
     "decode",
 ]
 
@@ -55,10 +54,6 @@ LEARNED_STAGES = ("resize", "network", "decode")
 
 
 _SHARED: LearnedDetector | None = None
-
-
-class ModelError(FlightappError):
-    """The detector's model is missing, corrupt or not the one its metadata describes."""
 
 
 @dataclass(frozen=True)
@@ -102,14 +97,12 @@ class LearnedDetector:
     (``reset`` has nothing to forget). Not thread-safe."""
 
     def __init__(
-        self, session: Any, meta: dict[str, Any], path: Path, min_confidence: float | None = None
+        self, session: Any, meta: dict[str, Any], path: Path, min_confidence: float
     ) -> None:
         self.session = session
         self.meta = meta
         self.path = path
-        self.min_confidence = float(
-            meta["min_confidence"] if min_confidence is None else min_confidence
-        )
+        self.min_confidence = min_confidence
         self._input = session.get_inputs()[0].name
         self.last_trace = DetectorTrace()
         self.last_output: NetOutput | None = None
@@ -150,7 +143,21 @@ class LearnedDetector:
         names = [o.name for o in session.get_outputs()]
         if names != ["heat", "offset", "mask"]:
             raise ModelError(f"detector model: {model} gives {names}, not heat, offset, mask")
-        return cls(session, meta, model, min_confidence)
+        threshold = meta.get("min_confidence") if min_confidence is None else min_confidence
+        if not isinstance(threshold, int | float) or not 0.0 < float(threshold) < 1.0:
+            raise ModelError(
+                f"detector model: {meta_path}: min_confidence must be in (0, 1), got {threshold!r}"
+            )
+        detector = cls(session, meta, model, float(threshold))
+        try:  # one frame now, so that a graph that does not fit fails here, not in the air
+            heat, offset, mask = detector.infer(np.zeros((*INPUT_HW, 3), np.uint8))
+        except Exception as e:  # onnxruntime raises its own exception types
+            raise ModelError(f"detector model: {model} does not run on a frame: {e}") from e
+        grid = tuple(meta.get("grid_hw", ()))
+        shapes = (heat.shape, offset.shape, mask.shape)
+        if shapes != (grid, (2, *grid), grid) or grid != (480 // STRIDE_PX, 640 // STRIDE_PX):
+            raise ModelError(f"detector model: {model} gives {shapes}, not the grid {grid}")
+        return detector
 
     @classmethod
     def shared(cls) -> LearnedDetector:
@@ -188,13 +195,15 @@ class LearnedDetector:
         tr.scale = full_w / INPUT_HW[1]
         tr.grey = cast(U8, cv2.cvtColor(small, cv2.COLOR_BGR2GRAY))
         hull = (mask[0, 0] > 0).astype(np.uint8)
-        tr.mask = hull
+        tr.mask = hull * np.uint8(255)
         det = None
-        if out.prob < self.min_confidence:
+        if not np.isfinite([out.prob, out.u_px, out.v_px]).all():
+            tr.reason = "the network gave a non-finite answer"
+        elif out.prob < self.min_confidence:
             tr.reason = f"no boat (best cell {out.prob:.2f} < {self.min_confidence:.2f})"
         else:
             outline, area = _outline(hull, out.cell, full_w, full_h)
-            tr.centre_work_px = (out.u_px / tr.scale, out.v_px / tr.scale)
+            tr.centre_work_px = (out.u_px * INPUT_HW[1] / full_w, out.v_px * INPUT_HW[0] / full_h)
             det = Detection(
                 dx_px=out.u_px - full_w / 2,
                 dy_px=out.v_px - full_h / 2,
@@ -236,18 +245,19 @@ def _network_input(img: U8) -> tuple[U8, np.ndarray]:
 
 
 def _checked(image: object) -> U8:
+    """The frame as H×W×3 BGR (grey repeated, BGRA's alpha dropped); ``BadFrame`` otherwise."""
     if not isinstance(image, np.ndarray):
         raise BadFrame(f"expected a numpy image, got {type(image).__name__}")
     if image.dtype != np.uint8:
         raise BadFrame(f"expected uint8 pixels, got {image.dtype}")
     if image.ndim == 3 and image.shape[2] == 1:
         image = image[:, :, 0]
-    if image.ndim == 2:
-        return cast(U8, cv2.cvtColor(image, cv2.COLOR_GRAY2BGR))
-    if image.ndim == 3 and image.shape[2] == 4:
-        return cast(U8, cv2.cvtColor(image, cv2.COLOR_BGRA2BGR))
-    if image.ndim != 3 or image.shape[2] != 3:
+    if not (image.ndim == 2 or (image.ndim == 3 and image.shape[2] in (3, 4))):
         raise BadFrame(f"expected an H×W×3 BGR or H×W grey image, got shape {image.shape}")
     if image.shape[0] < 16 or image.shape[1] < 16:
         raise BadFrame(f"image too small: {image.shape[1]}×{image.shape[0]}")
+    if image.ndim == 2:
+        return cast(U8, cv2.cvtColor(image, cv2.COLOR_GRAY2BGR))
+    if image.shape[2] == 4:
+        return cast(U8, cv2.cvtColor(image, cv2.COLOR_BGRA2BGR))
     return cast(U8, image)
