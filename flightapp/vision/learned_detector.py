@@ -32,7 +32,7 @@ import numpy as np
 from flightapp.errors import ModelError
 from flightapp.vision.detection import Detection
 from flightapp.vision.detector import DetectorTrace
-from flightapp.vision.stages import U8, BadFrame
+from flightapp.vision.stages import U8, checked_frame
 
 __all__ = [
     "FORMAT",
@@ -246,18 +246,9 @@ def _network_input(img: U8) -> tuple[U8, np.ndarray]:
 
 def _checked(image: object) -> U8:
     """The frame as H×W×3 BGR (grey repeated, BGRA's alpha dropped); ``BadFrame`` otherwise."""
-    if not isinstance(image, np.ndarray):
-        raise BadFrame(f"expected a numpy image, got {type(image).__name__}")
-    if image.dtype != np.uint8:
-        raise BadFrame(f"expected uint8 pixels, got {image.dtype}")
-    if image.ndim == 3 and image.shape[2] == 1:
-        image = image[:, :, 0]
-    if not (image.ndim == 2 or (image.ndim == 3 and image.shape[2] in (3, 4))):
-        raise BadFrame(f"expected an H×W×3 BGR or H×W grey image, got shape {image.shape}")
-    if image.shape[0] < 16 or image.shape[1] < 16:
-        raise BadFrame(f"image too small: {image.shape[1]}×{image.shape[0]}")
-    if image.ndim == 2:
-        return cast(U8, cv2.cvtColor(image, cv2.COLOR_GRAY2BGR))
-    if image.shape[2] == 4:
-        return cast(U8, cv2.cvtColor(image, cv2.COLOR_BGRA2BGR))
-    return cast(U8, image)
+    img = checked_frame(image)
+    if img.ndim == 2:
+        return cast(U8, cv2.cvtColor(img, cv2.COLOR_GRAY2BGR))
+    if img.shape[2] == 4:
+        return cast(U8, cv2.cvtColor(img, cv2.COLOR_BGRA2BGR))
+    return img

@@ -34,9 +34,9 @@ class GreyFrame:
     full_h_px: int
 
 
-def to_grey(image: NDArray[np.generic], work_width_px: int) -> GreyFrame:
-    """Check a frame (H×W×3 BGR or H×W, uint8) and make it grey at ``work_width_px`` wide
-    (never upscaled). Raises ``BadFrame`` for the wrong type, shape or an empty frame."""
+def checked_frame(image: object) -> U8:
+    """A frame every detector accepts: uint8, H×W grey (H×W×1 is taken as grey), H×W×3 BGR or
+    H×W×4 BGRA, at least 16×16. Raises ``BadFrame`` naming what is wrong."""
     if not isinstance(image, np.ndarray):
         raise BadFrame(f"expected a numpy image, got {type(image).__name__}")
     if image.dtype != np.uint8:
@@ -48,7 +48,14 @@ def to_grey(image: NDArray[np.generic], work_width_px: int) -> GreyFrame:
     h, w = image.shape[:2]
     if h < 16 or w < 16:
         raise BadFrame(f"image too small: {w}×{h}")
-    pixels = cast(U8, image)
+    return cast(U8, image)
+
+
+def to_grey(image: NDArray[np.generic], work_width_px: int) -> GreyFrame:
+    """Check a frame (``checked_frame``) and make it grey at ``work_width_px`` wide (never
+    upscaled). Raises ``BadFrame`` for the wrong type, shape or an empty frame."""
+    pixels = checked_frame(image)
+    h, w = pixels.shape[:2]
     if pixels.ndim == 3:
         code = cv2.COLOR_BGR2GRAY if pixels.shape[2] == 3 else cv2.COLOR_BGRA2GRAY
         grey = cast(U8, cv2.cvtColor(pixels, code))

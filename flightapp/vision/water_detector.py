@@ -34,7 +34,7 @@ import numpy as np
 
 from flightapp.vision.detection import Detection
 from flightapp.vision.detector import ClassicDetector, DetectorLike, DetectorParams, DetectorTrace
-from flightapp.vision.stages import U8, BadFrame, Candidate
+from flightapp.vision.stages import U8, Candidate, checked_frame
 from flightapp.vision.water_candidates import Planes, Region, candidates
 from flightapp.vision.water_model import (
     Departures,
@@ -141,20 +141,6 @@ def score(features: dict[str, float]) -> float:
     return SCORE_WEIGHTS["bias"] + sum(w * t[k] for k, w in SCORE_WEIGHTS.items() if k != "bias")
 
 
-def _checked(image: object) -> U8:
-    if not isinstance(image, np.ndarray):
-        raise BadFrame(f"expected a numpy image, got {type(image).__name__}")
-    if image.dtype != np.uint8:
-        raise BadFrame(f"expected uint8 pixels, got {image.dtype}")
-    if image.ndim == 3 and image.shape[2] == 1:
-        image = image[:, :, 0]
-    if not (image.ndim == 2 or (image.ndim == 3 and image.shape[2] in (3, 4))):
-        raise BadFrame(f"expected an H×W×3 BGR or H×W grey image, got shape {image.shape}")
-    if image.shape[0] < 16 or image.shape[1] < 16:
-        raise BadFrame(f"image too small: {image.shape[1]}×{image.shape[0]}")
-    return cast(U8, image)
-
-
 def _as_candidate(r: Region) -> Candidate:
     f = r.features
     return Candidate(
@@ -205,7 +191,7 @@ class WaterModelDetector:
         self.last_trace = tr
         clock = time.perf_counter
         t = [clock()]
-        img = _checked(image)
+        img = checked_frame(image)
         if img.ndim == 2:
             img = cast(U8, cv2.cvtColor(img, cv2.COLOR_GRAY2BGR))
         elif img.shape[2] == 4:
