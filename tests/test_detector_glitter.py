@@ -13,33 +13,17 @@ time when the test was written (3 of 3); at least 2 must be.
 
 from __future__ import annotations
 
-import importlib.util
-import sys
 from dataclasses import replace
-from pathlib import Path
-from types import ModuleType
 from typing import Any
+
+from benchmods import bench_module
 
 from flightapp.vision.detection import Detection
 from flightapp.vision.detector import BoatDetector, DetectorParams
 from flightapp.vision.water_detector import BEFORE_REFUSALS, HybridDetector, WaterModelDetector
 
-BENCH = Path(__file__).resolve().parents[1] / "benchmarks"
-
-
-def _module(name: str) -> ModuleType:
-    if name in sys.modules:
-        return sys.modules[name]
-    spec = importlib.util.spec_from_file_location(name, BENCH / f"{name}.py")
-    assert spec is not None and spec.loader is not None
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[name] = module
-    spec.loader.exec_module(module)
-    return module
-
-
-ds = _module("detector_dataset")
-gd = _module("glitter_dataset")
+ds = bench_module("detector_dataset")
+gd = bench_module("glitter_dataset")
 SEED = 800_000
 FREE_SEED = 800_028
 
@@ -79,6 +63,6 @@ def test_a_boat_in_the_same_light_is_still_found() -> None:
         assert sample.truth.visible_fraction >= 0.999
         det = run(BoatDetector(DetectorParams()), sample)
         if det is not None:
-            res = _module("detector_scoring").score(det, sample, 0.0, {})
+            res = bench_module("detector_scoring").score(det, sample, 0.0, {})
             found += bool(res.hit)
     assert found >= 2

@@ -9,18 +9,16 @@ trained on seeds 3000000-3011999 and 3100000-3102999 and selected on 3900000-390
 from __future__ import annotations
 
 import hashlib
-import importlib.util
 import json
 import shutil
-import sys
 from dataclasses import replace
 from pathlib import Path
-from types import ModuleType
 from typing import Any
 
 import cv2
 import numpy as np
 import pytest
+from benchmods import bench_module
 
 from flightapp import cli
 from flightapp.config import load_config
@@ -38,21 +36,7 @@ from flightapp.vision.stages import BadFrame
 from flightapp.vision.water_detector import HybridDetector
 from sitl_stub.render_appearance import Family, sample_appearance
 
-BENCH = Path(__file__).resolve().parents[1] / "benchmarks"
-
-
-def _module(name: str) -> ModuleType:
-    if name in sys.modules:
-        return sys.modules[name]
-    spec = importlib.util.spec_from_file_location(name, BENCH / f"{name}.py")
-    assert spec is not None and spec.loader is not None
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[name] = module
-    spec.loader.exec_module(module)
-    return module
-
-
-ds = _module("detector_dataset")
+ds = bench_module("detector_dataset")
 SEED = 710_000
 N = 10
 
@@ -229,8 +213,8 @@ def test_a_missing_packaged_model_stops_the_app_before_flight(
 # -- the training data and labels ------------------------------------------------------------------
 def test_training_labels_put_the_deck_centre_on_the_hull_mask_after_any_flip() -> None:
     pytest.importorskip("torch")
-    data = _module("boatnet_data")
-    train = _module("train_boatnet")
+    data = bench_module("boatnet_data")
+    train = bench_module("train_boatnet")
     items = [data.render_one(s) for s in range(3_950_000, 3_950_024)]
     images = np.stack([i[0] for i in items])
     labels = np.stack([i[1] for i in items])
@@ -253,8 +237,8 @@ def test_training_labels_put_the_deck_centre_on_the_hull_mask_after_any_flip() -
 
 def test_the_training_script_writes_a_model_the_detector_loads(tmp_path: Path) -> None:
     pytest.importorskip("torch")
-    data = _module("boatnet_data")
-    train = _module("train_boatnet")
+    data = bench_module("boatnet_data")
+    train = bench_module("train_boatnet")
     frames, out = tmp_path / "d.npz", tmp_path / "run"
     assert data.main(f"--out {frames} --frames 40 --seed 3950100 --workers 1".split()) == 0
     args = f"--train {frames} --val {frames} --out {out} --epochs 1 --batch 16 --threads 1"
@@ -271,8 +255,8 @@ def test_the_training_script_writes_a_model_the_detector_loads(tmp_path: Path) -
 def test_a_deck_that_fills_the_frame_is_labelled_without_a_centre(tmp_path: Path) -> None:
     """The last metre: the hull covers every cell, so there is no centre to find (the other
     detectors say nothing there and the mission holds its last command)."""
-    train = _module("train_boatnet")
-    data = _module("boatnet_data")
+    train = bench_module("train_boatnet")
+    data = bench_module("boatnet_data")
     grid = (480 // STRIDE_PX, 640 // STRIDE_PX)
     masks = np.zeros((3, *grid), np.uint8)
     masks[0] = 1  # fills the frame
