@@ -22,6 +22,7 @@ from typing import Any
 import cv2
 import numpy as np
 import pytest
+from benchmods import boat_free_scenes
 
 from flightapp.config import load_config
 from flightapp.errors import ConfigError
@@ -29,7 +30,7 @@ from flightapp.vision.detection import Detection
 from flightapp.vision.detector import BoatDetector, ClassicDetector, DetectorParams, make_detector
 from flightapp.vision.detector_params import DetectorParamsError
 from flightapp.vision.water_detector import HybridDetector, WaterModelDetector
-from sitl_stub.render_appearance import Family, sample_appearance
+from sitl_stub.render_appearance import Family
 
 
 def _dataset() -> ModuleType:
@@ -85,18 +86,7 @@ def test_finds_the_boat_of_every_family_on_randomised_scenes(family: Family) -> 
 def test_refuses_boat_free_water_of_any_look() -> None:
     """Randomised water (colour, brightness, exposure, sea state 0-5, glitter, whitecaps), no
     distractors: measured 1 false detection in 10; at most 2 allowed."""
-    rng = np.random.default_rng(SEED + 8000)
-    found = 0
-    for k in range(N):
-        look = sample_appearance(
-            SEED + 8000 + k, shoreline=False, dock=False, buoys=0, second_boat=False
-        )
-        scene = replace(
-            ds.random_scene(rng, SEED + 8000 + k, boat=False),
-            appearance=look,
-            sea_state=int(rng.integers(0, 6)),
-        )
-        found += detect(scene)[1] is not None
+    found = sum(detect(scene)[1] is not None for scene in boat_free_scenes(ds, SEED + 8000, N))
     assert found <= 2
 
 

@@ -11,14 +11,13 @@ from __future__ import annotations
 import hashlib
 import json
 import shutil
-from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
 import cv2
 import numpy as np
 import pytest
-from benchmods import bench_module
+from benchmods import bench_module, boat_free_scenes
 
 from flightapp import cli
 from flightapp.config import load_config
@@ -34,7 +33,7 @@ from flightapp.vision.learned_detector import (
 )
 from flightapp.vision.stages import BadFrame
 from flightapp.vision.water_detector import HybridDetector
-from sitl_stub.render_appearance import Family, sample_appearance
+from sitl_stub.render_appearance import Family
 
 ds = bench_module("detector_dataset")
 SEED = 710_000
@@ -100,18 +99,12 @@ def test_the_original_look_is_found_close_to_the_deck_centre(net: LearnedDetecto
 
 
 def test_refuses_boat_free_water_of_any_look(net: LearnedDetector) -> None:
-    rng = np.random.default_rng(SEED + 8000)
-    found = 0
-    for k in range(N):
-        look = sample_appearance(
-            SEED + 8000 + k, shoreline=False, dock=False, buoys=0, second_boat=False
-        )
-        scene = replace(
-            ds.random_scene(rng, SEED + 8000 + k, boat=False),
-            appearance=look,
-            sea_state=int(rng.integers(0, 6)),
-        )
-        found += net.detect(ds.render_scene(scene).frames[-1]) is not None
+    """The water-model test's kind of scene on seeds of its own: measured 0 false detections in
+    10; at most 1 allowed."""
+    found = sum(
+        net.detect(ds.render_scene(scene).frames[-1]) is not None
+        for scene in boat_free_scenes(ds, SEED + 8000, N)
+    )
     assert found <= 1
 
 
@@ -220,8 +213,8 @@ def test_training_labels_put_the_deck_centre_on_the_hull_mask_after_any_flip() -
     labels = np.stack([i[1] for i in items])
     masks = np.stack([i[2] for i in items])
     assert images.shape[1:3] == INPUT_HW
-    for _ in range(3):
-        x, lab, m = train.augment(images, labels, masks, np.random.default_rng(_))
+    for draw in range(3):
+        x, lab, m = train.augment(images, labels, masks, np.random.default_rng(draw))
         assert x.shape == (len(images), 3, *INPUT_HW) and x.dtype == np.float32
         heat, _off, index = train.targets(lab)
         for k in range(len(lab)):
