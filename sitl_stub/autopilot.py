@@ -14,6 +14,11 @@ Modes (arrows are what moves the autopilot between them by itself)::
     AUTO_RTL: CLIMB ─► RETURN ─► DESCEND ─► LAND (one mode, four phases)
     armed, landed ──COM_DISARM_LAND (after a flight) / COM_DISARM_PRFLT (before)──► disarmed
 
+"Landed" is the land detector's: ground contact held for ``land_detect_s`` (drawn per world seed
+from ``LAND_DETECT_S``). Until then the landed state stays LANDING/IN_AIR, a disarm command is
+refused and COM_DISARM_LAND does not count (docs/FACTS.md §7: ≈ 14 s from a land command at
+5–6 m to "landed" on PX4 SIH).
+
 POSCTL/ALTCTL/MANUAL/ACRO/STABILIZED are RC modes. With a pilot on the sticks (an RC mode chosen by
 the pilot's switch, the PILOT_MODE fault) they behave as centred sticks in POSCTL: hold the
 position where they were entered. Without RC (an offboard-loss failsafe with ``COM_OBL_RC_ACT``
@@ -53,6 +58,13 @@ MIN_ARM_BATTERY_FRAC = 0.10
 """PX4 refuses to arm below its critical battery level."""
 BLIND_DESCENT_M_S = 0.6
 """An RC mode without RC: PX4 descended at about 0.6 m/s with no position hold (PX4 SIH)."""
+LAND_DETECT_S = (1.0, 6.0)
+"""Ground contact → PX4's "landed", drawn per world seed in this range. PX4's land detector needs
+its three stages (ground contact, maybe landed, landed) to hold for LNDMC_TRIG_TIME, 1 s by
+default; on PX4 SIH a land command at 5–6 m gave "landed" after ≈ 14 s (docs/FACTS.md §7), of
+which the stub's own descent at PX4's default land speeds takes 7.2–8.4 s: ≈ 6 s from contact.
+Which part of the 14 s was PX4's descent and which its detector was not measured; the range
+spans the documented 1 s and the measured ≈ 6 s."""
 
 
 class Severity(enum.IntEnum):
@@ -128,6 +140,10 @@ class Autopilot:
         self._landed_t_s: float | None = None
         self.failsafes = FailsafeMonitor(params)
         self.relative_alt_error = RelativeAltitudeError(world.params.seed)
+        rng = np.random.default_rng([world.params.seed, 0x1A4D])
+        self.land_detect_s = float(rng.uniform(*LAND_DETECT_S))
+        self._contact_since_s: float | None = -math.inf
+        """Since when the vehicle has been on a surface (None: in the air)."""
         self._cmd = np.zeros(3)
         self.rc_present = False
         """A pilot with sticks: set once an RC mode switch has come from the pilot."""
@@ -179,7 +195,9 @@ class Autopilot:
         return self.t_s - self.setpoint_t_s <= float(self.params.get("COM_OF_LOSS_T"))
 
     def landed(self) -> bool:
-        return self.world.contact != Contact.AIR
+        """PX4's land detector: on a surface for ``land_detect_s``."""
+        since = self._contact_since_s
+        return since is not None and self.t_s - since >= self.land_detect_s
 
     def landed_state(self) -> LandedState:
         if not self.armed or (self.landed() and self._cmd[2] > -LIFTOFF_CLIMB_M_S):
@@ -333,9 +351,13 @@ class Autopilot:
         self._check_failsafes()
         cmd, yaw = self._command(dt_s)
         self._cmd = cmd
-        was_air = self.world.contact == Contact.AIR
+        was_landed = self.landed()
         self.world.step(dt_s, cmd, yaw, motors_on=self.armed)
-        self._after_step(was_air)
+        if self.world.contact == Contact.AIR:
+            self._contact_since_s = None
+        elif self._contact_since_s is None:
+            self._contact_since_s = self.t_s
+        self._after_step(was_landed)
 
     def _command(self, dt_s: float) -> tuple[FloatArray, float | None]:
         pos = self.world.vehicle.pos_m
@@ -370,13 +392,13 @@ class Autopilot:
         return guidance.hold(pos, self._target, lim, blind=blind), None
 
     # -- progress and failsafes ----------------------------------------------------------------
-    def _after_step(self, was_air: bool) -> None:
-        if self.armed and was_air and self.landed():
+    def _after_step(self, was_landed: bool) -> None:
+        if self.armed and not was_landed and self.landed():
             self._landed_t_s = self.t_s
             where = self.world.contact.value
             sev = Severity.CRITICAL if self.world.contact == Contact.WATER else Severity.INFO
             self._emit("landed", f"Landing detected ({where})", sev)
-        elif self.armed and not was_air and not self.landed():
+        elif self.armed and was_landed and not self.landed():
             self._took_off, self._landed_t_s = True, None
             self._emit("takeoff", "Takeoff detected", Severity.INFO)
         self._advance_mode()

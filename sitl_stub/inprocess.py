@@ -142,7 +142,7 @@ class InProcessVehicle(PrecisionLandingMixin):
             Attitude(*np.degrees([float(v.roll_rad), float(v.pitch_rad), float(v.yaw_rad)])), t
         )
         c.landed_state = Stamped(LANDED_NAMES[int(ap.landed_state())], t)
-        c.in_air = Stamped(not ap.landed(), t)
+        c.in_air = Stamped(c.landed_state.value != "ON_GROUND", t)  # as MAVSDK derives it
         c.armed = Stamped(ap.armed, t)
         c.flight_mode = Stamped(self._mode_name(), t)
         ok = ap.position_ok()

@@ -147,6 +147,8 @@ def test_offboard_loss_with_disarm_action_stops_the_motors() -> None:
 
 
 def test_land_touches_down_then_auto_disarms_after_com_disarm_land() -> None:
+    """Contact, then PX4's land detector after ``land_detect_s`` ("landed" ≈ 14 s after a land
+    command at 5–6 m on PX4 SIH, docs/FACTS.md §7), then COM_DISARM_LAND counted from there."""
     ap = airborne(MIS_TAKEOFF_ALT=3.0, COM_DISARM_LAND=2.0)
     assert ap.request_land().ok
     run(ap, 0.5)
@@ -157,10 +159,34 @@ def test_land_touches_down_then_auto_disarms_after_com_disarm_land() -> None:
     touchdown_s = ap.t_s
     assert ap.world.contact == Contact.PAD and ap.armed
     assert ap.world.touchdowns[-1].impact_speed_m_s == pytest.approx(0.7, abs=0.15)
-    run(ap, 1.9)
-    assert ap.armed and ap.landed_state() == LandedState.ON_GROUND
+    detect_s = ap.land_detect_s
+    assert 1.0 <= detect_s <= 6.0
+    run(ap, detect_s - 0.2)
+    assert ap.landed_state() == LandedState.LANDING and not ap.landed()
+    assert not any(e.kind == "landed" for e in ap.take_events())
+    run(ap, 0.3)
+    assert ap.landed_state() == LandedState.ON_GROUND
+    assert [e.kind for e in ap.take_events()] == ["landed"]
+    run(ap, 1.8)
+    assert ap.armed
     run(ap, 0.2)
-    assert not ap.armed and ap.t_s - touchdown_s >= 2.0
+    assert not ap.armed and ap.t_s - touchdown_s >= detect_s + 2.0
+
+
+def test_disarm_on_contact_is_refused_until_the_land_detector_says_landed() -> None:
+    ap = airborne(MIS_TAKEOFF_ALT=3.0, COM_DISARM_LAND=-1.0)
+    assert ap.request_land().ok
+    while ap.world.contact == Contact.AIR:
+        ap.step(DT_S)
+    assert not ap.request_disarm().ok
+    run(ap, ap.land_detect_s + 0.1)
+    assert ap.request_disarm().ok and not ap.armed
+
+
+def test_the_land_detector_delay_is_drawn_per_world_seed() -> None:
+    worlds = (build_world(Scenario(seed=seed)) for seed in range(8))
+    delays = {round(Autopilot(w, ParamTable()).land_detect_s, 3) for w in worlds}
+    assert len(delays) == 8 and min(delays) >= 1.0 and max(delays) <= 6.0
 
 
 def test_land_does_not_follow_a_drift() -> None:
@@ -297,7 +323,9 @@ def test_after_a_disarm_in_offboard_the_vehicle_stays_in_offboard_and_cannot_arm
     while ap.world.contact == Contact.AIR and ap.t_s < t0 + 20.0:
         ap.offboard_setpoint(velocity(0, 0, 0.8))
         run(ap, 0.05)
-    assert ap.world.contact != Contact.AIR and ap.request_disarm().ok
+    assert ap.world.contact != Contact.AIR
+    run(ap, ap.land_detect_s, velocity(0, 0, 0.8))  # PX4's land detector first
+    assert ap.request_disarm().ok
     run(ap, 2.0)  # the setpoint stream has stopped
     assert ap.mode == FlightMode.OFFBOARD
     refusal = ap.request_arm()
@@ -350,7 +378,7 @@ def test_a_mode_request_during_a_failsafe_becomes_the_users_intention() -> None:
     run(ap, 1.5)
     assert ap.mode == FlightMode.AUTO_RTL
     assert ap.request_mode(FlightMode.AUTO_RTL).ok
-    run(ap, 40.0)
+    run(ap, 40.0 + ap.land_detect_s)
     assert not ap.armed and ap.mode != FlightMode.OFFBOARD
 
 
