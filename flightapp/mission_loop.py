@@ -19,6 +19,7 @@ from flightapp.mission_io import TickInputs, snapshot_of
 from flightapp.mission_precland import DescentGate
 from flightapp.mission_preflight import disarmed, leave_offboard_after_landing
 from flightapp.mission_types import SAFETY_PHASE, Outcome, Phase
+from flightapp.safety.jump_gate import JumpGate
 from flightapp.safety.types import (
     HANDOVER_MODES,
     SafetyAction,
@@ -29,6 +30,7 @@ from flightapp.safety.types import (
 from flightapp.steering import Steering
 from flightapp.telemetry import TelemetryCache
 from flightapp.ticklog import TickLog
+from flightapp.vision.detection import Detection
 from flightapp.vision.sources import FrameSource
 
 if TYPE_CHECKING:
@@ -65,6 +67,8 @@ class ControlLoop:
         self.intake = FrameIntake(m.camera, m.detector, offload, m.event)
         self.steering = Steering(m.cfg, m.safety, m.controller, lambda: m.home_ned)
         self._deck = DeckAltitude()
+        self._jump = JumpGate(m.safety.final_jump_max_m, m.cfg.camera.hfov_deg)
+        self._jump_seq: int | None = None
         self._ticks = TickLog(m.flog, m.t0)
         self._expected_mode = "OFFBOARD"
         self._attempt = 0
@@ -197,7 +201,10 @@ class ControlLoop:
         seen = fresh and intake.detection_seq is not None and intake.detection_seq > self._first_seq
         if seen and self.m.phase == Phase.ACQUIRE:
             self.m.enter(Phase.TRACK, "boat in view")
-        inputs = TickInputs(intake.detection if fresh else None, snap, self.cfg, self.safety)
+        det = intake.detection if fresh else None
+        if det is not None and not self._admitted(det, snap.height_m):
+            det = None  # a jump in the final descent: as if this frame showed no boat
+        inputs = TickInputs(det, snap, self.cfg, self.safety)
         proposal = None
         steering = self.steering
         if self._handover.action is None:
@@ -225,6 +232,24 @@ class ControlLoop:
             self.m.event("attempt", number=self._attempt)
         self._record(now, inputs, proposal, decision)
         return decision
+
+    def _admitted(self, det: Detection, height_m: float | None) -> bool:
+        """The final descent's jump gate (``flightapp/safety/jump_gate.py``); a rejection is
+        logged once per frame."""
+        seq = self.intake.detection_seq
+        assert seq is not None
+        first = seq != self._jump_seq
+        self._jump_seq = seq
+        verdict = self._jump.judge(det, seq, height_m, self.supervisor.over_deck)
+        if not verdict.admitted and first:
+            jump = verdict.jump_m
+            self.m.event(
+                "detection_rejected",
+                seq=seq,
+                jump_m=None if jump is None else round(jump, 2),
+                why="the deck would have moved further than safety.final_jump_max_m",
+            )
+        return verdict.admitted
 
     def _restart(
         self, snap: VehicleSnapshot, now: float, why: str, keep_a_good_track: bool = True

@@ -6,6 +6,7 @@ test_flights.py."""
 from __future__ import annotations
 
 import asyncio
+import dataclasses
 import math
 from collections.abc import Callable
 from pathlib import Path
@@ -56,9 +57,11 @@ def fly(
     fix_params: bool = False,
     fps: float = 15.0,
     camera_wrap: Callable[[InProcessCamera, InProcessVehicle], Any] | None = None,
+    detector_wrap: Callable[[Any, InProcessVehicle], Any] | None = None,
 ) -> tuple[MissionResult, World, InProcessVehicle, Path]:
     """An in-process landing on the vehicle's virtual clock; ``camera_wrap`` gives the mission
-    another view of the camera (the camera itself still goes to ``during``)."""
+    another view of the camera (the camera itself still goes to ``during``), ``detector_wrap``
+    another detector around the configured one."""
     if vehicle is None:
         world = build_world(
             load_scenario(None, {"boat.north_m": 3.0, "boat.east_m": 2.0, **(scenario or {})})
@@ -80,6 +83,8 @@ def fly(
         },
     )
     built, detector, safety = build_parts(cfg)
+    if detector_wrap is not None:
+        detector = detector_wrap(detector, vehicle)
     flog = FlightLog(tmp_path / "flight")
     supervisor = Supervisor(safety, vehicle.clock.now)
     mission = Mission(
@@ -522,3 +527,55 @@ def test_a_frozen_camera_with_fresh_stamps_is_not_flown_on(tmp_path: Path) -> No
     events = read_jsonl(logdir / "events.jsonl")
     assert any("frozen" in str(e.get("text", "")) for e in events)
     assert classify(world) != "ditched"
+
+
+class _JumpsNearTheDeck:
+    """The detector, except that below ``below_m`` (true height) it answers on every frame
+    with its last answer from above moved 250 px to the side: the learned detector's run of
+    false answers at 1 m, where the deck fills the frame (docs/SAFETY.md, "The final descent's
+    jump gate")."""
+
+    def __init__(self, inner: Any, vehicle: InProcessVehicle, below_m: float = 1.2) -> None:
+        self.inner, self.vehicle, self.below_m = inner, vehicle, below_m
+        self.moved = 0
+        self._last: Any = None
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self.inner, name)
+
+    def detect(self, image: Any) -> Any:
+        det = self.inner.detect(image)
+        if self.vehicle.world.height_above_surface_m() > self.below_m:
+            self._last = det or self._last
+            return det
+        if self._last is None:
+            return None
+        self.moved += 1
+        return dataclasses.replace(self._last, dx_px=self._last.dx_px + 250.0)
+
+
+@pytest.mark.parametrize(("limit_m", "gated"), [(0.3, True), (1000.0, False)])
+def test_a_false_jump_in_the_final_descent_is_not_flown(
+    tmp_path: Path, limit_m: float, gated: bool
+) -> None:
+    """With the gate (0.3 m, the default) the run of false answers is rejected and the vehicle
+    lands on the deck's centre; without it (a limit no jump reaches) it is flown off-centre."""
+    wraps: list[_JumpsNearTheDeck] = []
+
+    def wrap(det: Any, vehicle: InProcessVehicle) -> _JumpsNearTheDeck:
+        wraps.append(_JumpsNearTheDeck(det, vehicle))
+        return wraps[-1]
+
+    config = {"controller.kind": "p", "safety.final_jump_max_m": limit_m}
+    result, world, _, log_dir = fly(tmp_path, config=config, detector_wrap=wrap)
+    assert wraps[0].moved > 10, "no run of false answers below 1.2 m"
+    td = world.touchdowns[-1]
+    events = list(read_jsonl(log_dir / "events.jsonl"))
+    rejected = [e for e in events if e["kind"] == "detection_rejected"]
+    if gated:
+        assert result.outcome == Outcome.LANDED, result.reason
+        assert td.on_deck and td.error_m < 0.15, td
+        assert rejected and all(e["jump_m"] > 0.3 for e in rejected)
+    else:
+        assert not rejected
+        assert td.error_m > 0.2, td

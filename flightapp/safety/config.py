@@ -110,6 +110,11 @@ class SafetyConfig:
     final_blind_descent_m_s: float = field(default=0.5, metadata=_POSITIVE)
     """Descent in the final descent when nothing is proposed (the boat out of view): under PX4's
     MPC_LAND_SPEED (0.7 m/s), so the touchdown stays soft; the last horizontal velocity is kept."""
+    final_jump_max_m: float = field(default=0.3, metadata=_POSITIVE)
+    """In the final descent a detection that puts the deck further than this (m, on the deck's
+    plane) from the last admitted one is not flown (``flightapp/safety/jump_gate.py``): one
+    false answer of the learned detector at 1 m, 0.8 m off, was flown to a touchdown 0.60 m
+    from the deck centre (docs/SAFETY.md, "The final descent's jump gate")."""
     descent_cone_frac: float = field(default=0.35, metadata=_FRACTION)
     """Descent pauses while the boat is further off-centre than this fraction of the image's
     shorter half-axis: ≈2.5 m at 10 m with a 90° camera (ArduPilot PLND_XY_DIST_MAX); the paper's

@@ -140,6 +140,11 @@ class Supervisor:
         self._deadline = self._clock() + timeout_s
 
     @property
+    def over_deck(self) -> bool:
+        """The final descent (FINAL) after the last tick."""
+        return self._target.over_deck
+
+    @property
     def attempt(self) -> int:
         """The current landing attempt (1-based; 0 before the first descent)."""
         return self._target.attempt

@@ -1,0 +1,78 @@
+"""The final descent's jump gate (flightapp/safety/jump_gate.py): in FINAL a detection that puts
+the deck further from the last admitted one than ``max_jump_m`` is not flown."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from flightapp.safety.jump_gate import JumpGate
+from flightapp.vision.detection import Detection
+
+
+def det(dx: float, dy: float, w: int = 640) -> Detection:
+    return Detection(dx, dy, 1000.0, 0.9, w, w * 3 // 4)
+
+
+def test_offsets_are_metres_on_the_deck_plane() -> None:
+    gate = JumpGate(0.3, 90.0)  # f = 320 px at 640 px
+    assert gate.offset_m(det(320, -160), 2.0) == pytest.approx((2.0, -1.0))
+    assert gate.offset_m(det(160, 0, w=320), 1.0) == pytest.approx((1.0, 0.0))
+
+
+def test_the_learned_detectors_jump_at_one_metre_is_rejected_in_the_final_descent() -> None:
+    """The flight of the module's docstring: (-7, 10) px then (199, -131) px at 1.03 m."""
+    gate = JumpGate(0.3, 90.0)
+    assert gate.judge(det(-7, 10), 1, 1.05, final=True).admitted
+    verdict = gate.judge(det(199, -131), 2, 1.03, final=True)
+    assert not verdict.admitted and verdict.jump_m == pytest.approx(0.80, abs=0.02)
+    # what followed agreed with it, but never with the last admitted answer: all rejected
+    for seq, (dx, dy, h) in enumerate([(296, -169, 0.98), (296, -153, 0.88), (265, -152, 0.86)]):
+        assert not gate.judge(det(dx, dy), 3 + seq, h, final=True).admitted
+    assert gate.judge(det(-5, 12), 9, 0.8, final=True).admitted  # the deck again
+
+
+def test_above_the_final_descent_every_detection_is_admitted_and_becomes_the_reference() -> None:
+    gate = JumpGate(0.3, 90.0)
+    assert gate.judge(det(0, 0), 1, 3.0, final=False).admitted
+    jumped = gate.judge(det(200, 0), 2, 3.0, final=False)
+    assert jumped.admitted and jumped.jump_m == pytest.approx(1.875)
+    # the same place seen lower: 1.875 m is 429 px at 1.4 m (the vehicle came straight down)
+    assert gate.judge(det(428, 0), 3, 1.4, final=True).admitted
+    assert not gate.judge(det(200, 0), 4, 1.4, final=True).admitted  # the old pixels: 1 m off
+
+
+def test_small_steps_in_the_final_descent_move_the_reference() -> None:
+    """A deck drifting across the view frame by frame stays admitted, however far it goes."""
+    gate = JumpGate(0.3, 90.0)
+    for i in range(40):
+        assert gate.judge(det(10.0 * i, 0), i, 1.0, final=True).admitted
+
+
+def test_each_frame_is_judged_once() -> None:
+    gate = JumpGate(0.3, 90.0)
+    gate.judge(det(0, 0), 1, 1.0, final=True)
+    first = gate.judge(det(300, 0), 2, 1.0, final=True)
+    assert not first.admitted
+    assert gate.judge(det(300, 0), 2, 1.0, final=True) == first  # same frame, same answer
+
+
+def test_without_a_height_there_is_no_scale_and_nothing_is_rejected() -> None:
+    gate = JumpGate(0.3, 90.0)
+    gate.judge(det(0, 0), 1, 1.0, final=True)
+    assert gate.judge(det(300, 0), 2, None, final=True).admitted
+    assert gate.judge(det(300, 0), 3, math.nan, final=True).admitted
+
+
+def test_reset_forgets_the_reference() -> None:
+    gate = JumpGate(0.3, 90.0)
+    gate.judge(det(0, 0), 1, 1.0, final=True)
+    gate.reset()
+    assert gate.judge(det(300, 0), 2, 1.0, final=True).admitted
+
+
+@pytest.mark.parametrize("bad", [0.0, -1.0, math.inf, math.nan])
+def test_a_bad_limit_is_refused(bad: float) -> None:
+    with pytest.raises(ValueError, match="max_jump_m"):
+        JumpGate(bad, 90.0)
