@@ -1,5 +1,5 @@
 """``python -m flightapp`` is the ``flightapp`` command."""
 
-from flightapp.cli import main
+from flightapp.cli import entry
 
-raise SystemExit(main())
+entry()

@@ -16,6 +16,7 @@ import signal
 import sys
 from collections.abc import Callable, Sequence
 from pathlib import Path
+from typing import NoReturn
 
 from flightapp import __version__
 from flightapp.errors import ConfigError
@@ -39,12 +40,34 @@ def _sim(rest: Sequence[str]) -> int:
     return stub_main(list(rest))
 
 
+_flight_over = False
+"""Set by ``hold_late_signals``: a flight (``land``, ``check``) has ended in this process."""
+
+
+def entry() -> NoReturn:
+    """The ``flightapp`` command (and ``python -m flightapp``). After a flight the process ends
+    with ``os._exit`` once the summary is printed and the logs are flushed: Python's own
+    finalisation restores the default signal actions and then runs native teardown (MAVSDK's
+    threads), and a SIGTERM in that window killed the app with -15 after its summary (fault
+    campaign of 2026-12-24, flight 92: a second SIGTERM 1.6 s after the first,
+    docs/RELIABILITY.md). By then nothing is left to do: the flight log is closed."""
+    code = main()
+    if _flight_over:
+        sys.stdout.flush()
+        sys.stderr.flush()
+        logging.shutdown()
+        os._exit(code)
+    sys.exit(code)
+
+
 def hold_late_signals(code: int, exit_now: Callable[[int], object] = os._exit) -> None:
     """After the flight: the event loop is closed and with it the app's signal handlers (asyncio
     restores the default action, which kills). A SIGTERM/SIGINT now (``timeout`` and systemd send
     a second one) must not turn the flight's exit code into -15 (fault campaign: 1 of 12 double
     SIGTERMs, after the safe state and the summary): the first is noted, a second exits at once
     with the flight's code, for a teardown that hangs."""
+    global _flight_over
+    _flight_over = True
     late = 0
 
     def on_late(signum: int, _frame: object) -> None:

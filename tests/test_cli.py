@@ -91,3 +91,38 @@ def test_a_signal_after_the_flight_does_not_replace_its_exit_code() -> None:
     assert proc.returncode == 3, (proc.returncode, err)
     assert out.splitlines() == ["alive after the first"]
     assert err.count("after the flight: exiting (3)") == 2
+
+
+def test_after_a_flight_the_command_ends_at_once_with_the_flights_code() -> None:
+    """``flightapp`` (``cli.entry``) ends the process with ``os._exit`` after a flight: no
+    finalisation, in which the default signal actions are back and a SIGTERM gave -15 after the
+    summary (fault campaign 2026-12-24, flight 92). A thread still running at the end (as
+    MAVSDK's native ones) would otherwise hold the exit for its 30 s."""
+    script = (
+        "import threading, time\n"
+        "from flightapp import cli\n"
+        "def flight(argv=None):\n"
+        "    threading.Thread(target=time.sleep, args=(30,)).start()\n"
+        "    cli.hold_late_signals(3)\n"
+        "    print('summary', flush=False)\n"
+        "    return 3\n"
+        "cli.main = flight\n"
+        "cli.entry()\n"
+    )
+    proc = subprocess.Popen(
+        [sys.executable, "-c", script], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
+    )
+    try:
+        out, err = proc.communicate(timeout=20)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert proc.returncode == 3, (proc.returncode, err)
+    assert out.splitlines() == ["summary"], "stdout is flushed before the exit"
+
+
+def test_without_a_flight_the_command_exits_normally() -> None:
+    code = "from flightapp import cli\ncli.main = lambda argv=None: 2\ncli.entry()\n"
+    proc = subprocess.run([sys.executable, "-c", code], timeout=60, capture_output=True)
+    assert proc.returncode == 2
