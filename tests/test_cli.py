@@ -65,6 +65,20 @@ def test_land_with_a_bad_config_exits_2_naming_the_key(
     assert "mission.control_rate_hz" in capsys.readouterr().err
 
 
+def run_script(script: str, timeout_s: float) -> tuple[subprocess.Popen[str], str, str]:
+    """``python -c script``, ended by its handle if it outlives ``timeout_s``."""
+    proc = subprocess.Popen(
+        [sys.executable, "-c", script], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
+    )
+    try:
+        out, err = proc.communicate(timeout=timeout_s)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    return proc, out, err
+
+
 def test_a_signal_after_the_flight_does_not_replace_its_exit_code() -> None:
     """After ``asyncio.run`` the loop's signal handlers are gone; a late SIGTERM is noted and
     a second one exits at once with the flight's own code, never -15 (flightapp/cli.py)."""
@@ -79,15 +93,7 @@ def test_a_signal_after_the_flight_does_not_replace_its_exit_code() -> None:
         "time.sleep(5)\n"
         "print('not reached', flush=True)\n"
     )
-    proc = subprocess.Popen(
-        [sys.executable, "-c", script], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
-    )
-    try:
-        out, err = proc.communicate(timeout=60)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait()
+    proc, out, err = run_script(script, timeout_s=60)
     assert proc.returncode == 3, (proc.returncode, err)
     assert out.splitlines() == ["alive after the first"]
     assert err.count("after the flight: exiting (3)") == 2
@@ -109,15 +115,7 @@ def test_after_a_flight_the_command_ends_at_once_with_the_flights_code() -> None
         "cli.main = flight\n"
         "cli.entry()\n"
     )
-    proc = subprocess.Popen(
-        [sys.executable, "-c", script], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
-    )
-    try:
-        out, err = proc.communicate(timeout=20)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait()
+    proc, out, err = run_script(script, timeout_s=20)
     assert proc.returncode == 3, (proc.returncode, err)
     assert out.splitlines() == ["summary"], "stdout is flushed before the exit"
 
