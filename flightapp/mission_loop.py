@@ -202,7 +202,7 @@ class ControlLoop:
         if seen and self.m.phase == Phase.ACQUIRE:
             self.m.enter(Phase.TRACK, "boat in view")
         det = intake.detection if fresh else None
-        if det is not None and not self._admitted(det, snap.height_m):
+        if det is not None and not self._admitted(det, snap):
             det = None  # a jump in the final descent: as if this frame showed no boat
         inputs = TickInputs(det, snap, self.cfg, self.safety)
         proposal = None
@@ -233,14 +233,16 @@ class ControlLoop:
         self._record(now, inputs, proposal, decision)
         return decision
 
-    def _admitted(self, det: Detection, height_m: float | None) -> bool:
+    def _admitted(self, det: Detection, snap: VehicleSnapshot) -> bool:
         """The final descent's jump gate (``flightapp/safety/jump_gate.py``); a rejection is
         logged once per frame."""
         seq = self.intake.detection_seq
         assert seq is not None
         first = seq != self._jump_seq
         self._jump_seq = seq
-        verdict = self._jump.judge(det, seq, height_m, self.supervisor.over_deck)
+        north, east, _ = snap.position_ned_m
+        pose = None if snap.heading_deg is None else (north, east, snap.heading_deg)
+        verdict = self._jump.judge(det, seq, snap.height_m, self.supervisor.over_deck, pose)
         if not verdict.admitted and first:
             jump = verdict.jump_m
             self.m.event(

@@ -50,6 +50,30 @@ def test_small_steps_in_the_final_descent_move_the_reference() -> None:
         assert gate.judge(det(10.0 * i, 0), i, 1.0, final=True).admitted
 
 
+def test_a_gust_that_moved_the_vehicle_off_a_deck_it_could_not_see_is_taken_out() -> None:
+    """Fault campaign 2026-12-24, seed 2415, flight 35: a 6.7 m/s gust in a 0.9 s gap pushed
+    the vehicle 0.3 m; the deck came back 0.31-0.33 m off in the image. In the local frame,
+    the vehicle's own motion taken out, it had not moved."""
+    for heading in (0.0, 90.0, 217.0):
+        gate = JumpGate(0.3, 90.0)
+        assert gate.judge(det(0, 0), 1, 1.0, final=True, pose=(3.0, 2.0, heading)).admitted
+        # 0.5 m to the vehicle's right: the deck now shows 0.5 m to the left (160 px at 1 m)
+        c, s = math.cos(math.radians(heading)), math.sin(math.radians(heading))
+        moved = (3.0 - 0.5 * s, 2.0 + 0.5 * c, heading)
+        assert not gate.judge(det(-160, 0), 2, 1.0, final=True).admitted  # no pose: rejected
+        assert gate.judge(det(-160, 0), 3, 1.0, final=True, pose=moved).admitted
+        # a false answer is still one, with the pose: 0.8 m away in both frames
+        assert not gate.judge(det(96, 0), 4, 1.0, final=True, pose=moved).admitted
+
+
+def test_a_deck_the_vehicle_follows_keeps_its_offset_and_is_admitted() -> None:
+    """A moving boat: the vehicle moved 1 m north with it between two frames, the offset did
+    not change: admitted (the offset test), though the place moved 1 m."""
+    gate = JumpGate(0.3, 90.0)
+    assert gate.judge(det(20, 10), 1, 1.0, final=True, pose=(0.0, 0.0, 0.0)).admitted
+    assert gate.judge(det(20, 10), 2, 1.0, final=True, pose=(1.0, 0.0, 0.0)).admitted
+
+
 def test_each_frame_is_judged_once() -> None:
     gate = JumpGate(0.3, 90.0)
     gate.judge(det(0, 0), 1, 1.0, final=True)
