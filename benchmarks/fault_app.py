@@ -100,9 +100,9 @@ def main() -> int:
     else:
         _patch_steering()
     signal.signal(signal.SIGUSR2, _arm)
-    from flightapp.cli import main as flightapp_main
+    from flightapp.cli import entry
 
-    return flightapp_main(sys.argv[1:])
+    entry()  # the flightapp command's own exit (after a flight: os._exit with its code)
 
 
 if __name__ == "__main__":

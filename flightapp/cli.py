@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import asyncio
+import contextlib
 import importlib.util
 import logging
 import os
@@ -53,8 +54,9 @@ def entry() -> NoReturn:
     docs/RELIABILITY.md). By then nothing is left to do: the flight log is closed."""
     code = main()
     if _flight_over:
-        sys.stdout.flush()
-        sys.stderr.flush()
+        for stream in (sys.stdout, sys.stderr):
+            with contextlib.suppress(OSError, ValueError):  # a closed pipe: the code stands
+                stream.flush()
         logging.shutdown()
         os._exit(code)
     sys.exit(code)

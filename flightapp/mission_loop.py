@@ -19,7 +19,7 @@ from flightapp.mission_io import TickInputs, snapshot_of
 from flightapp.mission_precland import DescentGate
 from flightapp.mission_preflight import disarmed, leave_offboard_after_landing
 from flightapp.mission_types import SAFETY_PHASE, Outcome, Phase
-from flightapp.safety.jump_gate import JumpGate
+from flightapp.safety.jump_gate import GatePose, JumpGate
 from flightapp.safety.types import (
     HANDOVER_MODES,
     SafetyAction,
@@ -240,9 +240,14 @@ class ControlLoop:
         assert seq is not None
         first = seq != self._jump_seq
         self._jump_seq = seq
+        att = self.vehicle.cache.attitude
         north, east, _ = snap.position_ned_m
-        pose = None if snap.heading_deg is None else (north, east, snap.heading_deg)
-        verdict = self._jump.judge(det, seq, snap.height_m, self.supervisor.over_deck, pose)
+        pose = None
+        if att is not None:
+            a = att.value
+            pose = GatePose(north, east, a.roll_deg, a.pitch_deg, a.yaw_deg)
+        over_deck = self.supervisor.over_deck
+        verdict = self._jump.judge(det, seq, snap.height_m, over_deck, pose)
         if not verdict.admitted and first:
             jump = verdict.jump_m
             self.m.event(

@@ -121,6 +121,14 @@ def test_after_a_flight_the_command_ends_at_once_with_the_flights_code() -> None
 
 
 def test_without_a_flight_the_command_exits_normally() -> None:
-    code = "from flightapp import cli\ncli.main = lambda argv=None: 2\ncli.entry()\n"
-    proc = subprocess.run([sys.executable, "-c", code], timeout=60, capture_output=True)
+    """``train``, ``replay``, a refused config: Python's own exit, atexit handlers included."""
+    script = (
+        "import atexit\n"
+        "from flightapp import cli\n"
+        "atexit.register(print, 'atexit ran')\n"
+        "cli.main = lambda argv=None: 2\n"
+        "cli.entry()\n"
+    )
+    proc, out, _ = run_script(script, timeout_s=60)
     assert proc.returncode == 2
+    assert out.splitlines() == ["atexit ran"]

@@ -7,7 +7,7 @@ import math
 
 import pytest
 
-from flightapp.safety.jump_gate import JumpGate
+from flightapp.safety.jump_gate import GatePose, JumpGate
 from flightapp.vision.detection import Detection
 
 
@@ -56,11 +56,16 @@ def test_a_gust_that_moved_the_vehicle_off_a_deck_it_could_not_see_is_taken_out(
     the vehicle's own motion taken out, it had not moved."""
     for heading in (0.0, 90.0, 217.0):
         gate = JumpGate(0.3, 90.0)
-        assert gate.judge(det(0, 0), 1, 1.0, final=True, pose=(3.0, 2.0, heading)).admitted
+        here = GatePose(3.0, 2.0, 0.0, 0.0, heading)
+        assert gate.judge(det(0, 0), 1, 1.0, final=True, pose=here).admitted
         # 0.5 m to the vehicle's right: the deck now shows 0.5 m to the left (160 px at 1 m)
         c, s = math.cos(math.radians(heading)), math.sin(math.radians(heading))
-        moved = (3.0 - 0.5 * s, 2.0 + 0.5 * c, heading)
-        assert not gate.judge(det(-160, 0), 2, 1.0, final=True).admitted  # no pose: rejected
+        moved = GatePose(3.0 - 0.5 * s, 2.0 + 0.5 * c, 0.0, 0.0, heading)
+        # the same without a pose: rejected (a reference with a pose is not compared with
+        # one without, so a fresh gate)
+        blind = JumpGate(0.3, 90.0)
+        blind.judge(det(0, 0), 1, 1.0, final=True)
+        assert not blind.judge(det(-160, 0), 2, 1.0, final=True).admitted
         assert gate.judge(det(-160, 0), 3, 1.0, final=True, pose=moved).admitted
         # a false answer is still one, with the pose: 0.8 m away in both frames
         assert not gate.judge(det(96, 0), 4, 1.0, final=True, pose=moved).admitted
@@ -70,8 +75,8 @@ def test_a_deck_the_vehicle_follows_keeps_its_offset_and_is_admitted() -> None:
     """A moving boat: the vehicle moved 1 m north with it between two frames, the offset did
     not change: admitted (the offset test), though the place moved 1 m."""
     gate = JumpGate(0.3, 90.0)
-    assert gate.judge(det(20, 10), 1, 1.0, final=True, pose=(0.0, 0.0, 0.0)).admitted
-    assert gate.judge(det(20, 10), 2, 1.0, final=True, pose=(1.0, 0.0, 0.0)).admitted
+    assert gate.judge(det(20, 10), 1, 1.0, final=True, pose=GatePose(0, 0, 0, 0, 0)).admitted
+    assert gate.judge(det(20, 10), 2, 1.0, final=True, pose=GatePose(1, 0, 0, 0, 0)).admitted
 
 
 def test_each_frame_is_judged_once() -> None:
@@ -89,11 +94,37 @@ def test_without_a_height_there_is_no_scale_and_nothing_is_rejected() -> None:
     assert gate.judge(det(300, 0), 3, math.nan, final=True).admitted
 
 
-def test_reset_forgets_the_reference() -> None:
+def test_the_image_down_is_behind_the_vehicle_in_the_local_frame() -> None:
+    """Heading east: a deck that shows 160 px below the centre at 1 m is 0.5 m west of the
+    vehicle. The vehicle then moves 0.5 m west and sees it below itself: the same place."""
+    gate = JumpGate(0.3, 90.0)
+    assert gate.judge(det(0, 160), 1, 1.0, final=True, pose=GatePose(0, 0, 0, 0, 90)).admitted
+    assert gate.judge(det(0, 0), 2, 1.0, final=True, pose=GatePose(0, -0.5, 0, 0, 90)).admitted
+    wrong_way = JumpGate(0.3, 90.0)
+    wrong_way.judge(det(0, 160), 1, 1.0, final=True, pose=GatePose(0, 0, 0, 0, 90))
+    assert not wrong_way.judge(
+        det(0, 0), 2, 1.0, final=True, pose=GatePose(0, 0.5, 0, 0, 90)
+    ).admitted
+
+
+def test_the_cameras_tilt_is_taken_out() -> None:
+    """A gust rolls the vehicle 20° over a deck that has not moved: at 1 m the deck's image
+    moves by tan(20°) ≈ 0.36 m (116 px), which a level camera model would reject."""
+    gate = JumpGate(0.3, 90.0)
+    assert gate.judge(det(0, 0), 1, 1.0, final=True, pose=GatePose(0, 0, 0, 0, 0)).admitted
+    # rolled right, the camera's axis swings to the left: the deck below shows to the right
+    dx = 320 * math.tan(math.radians(20))
+    assert gate.judge(det(dx, 0), 2, 1.0, final=True, pose=GatePose(0, 0, 20, 0, 0)).admitted
+    level = JumpGate(0.3, 90.0)
+    level.judge(det(0, 0), 1, 1.0, final=True)
+    assert not level.judge(det(dx, 0), 2, 1.0, final=True).admitted
+
+
+def test_the_reference_stays_however_long_ago_it_was() -> None:
+    """No re-anchoring in FINAL: a false answer that persists stays rejected."""
     gate = JumpGate(0.3, 90.0)
     gate.judge(det(0, 0), 1, 1.0, final=True)
-    gate.reset()
-    assert gate.judge(det(300, 0), 2, 1.0, final=True).admitted
+    assert not any(gate.judge(det(128, 0), seq, 1.0, final=True).admitted for seq in range(2, 60))
 
 
 @pytest.mark.parametrize("bad", [0.0, -1.0, math.inf, math.nan])

@@ -112,7 +112,8 @@ class SafetyConfig:
     MPC_LAND_SPEED (0.7 m/s), so the touchdown stays soft; the last horizontal velocity is kept."""
     final_jump_max_m: float = field(default=0.3, metadata=_POSITIVE)
     """In the final descent a detection that puts the deck further than this (m, on the deck's
-    plane) from the last admitted one is not flown (``flightapp/safety/jump_gate.py``): one
+    plane) from the last admitted one is not flown by the pixel controllers
+    (``flightapp/safety/jump_gate.py``; the tracker's estimator has its own gate): one
     false answer of the learned detector at 1 m, 0.8 m off, was flown to a touchdown 0.60 m
     from the deck centre (docs/SAFETY.md, "The final descent's jump gate")."""
     descent_cone_frac: float = field(default=0.35, metadata=_FRACTION)
