@@ -64,7 +64,8 @@ safety:                           # supervisor thresholds: every key and its rea
                                   # view (the detector loses the boat at ~1.2 m; DETECTOR.md);
                                   # default 0.6 (near ArduPilot's PLND_ALT_MIN 0.75 m)
   final_jump_max_m: 0.3           # in the final descent a detection this far (m) from the last
-                                  # one is not flown (a false answer near the deck)
+                                  # admitted one is not flown by p/actor (a false answer near
+                                  # the deck; track's estimator has its own gate)
   fence_radius_m: 30.0            # from home; checked on the predicted stopping point
   fence_max_alt_m: 40.0
   battery_warn_frac: 0.30         # return

@@ -77,7 +77,8 @@ def hold_late_signals(code: int, exit_now: Callable[[int], object] = os._exit) -
         late += 1
         print(f"flightapp: signal {signum} after the flight: exiting ({code})", file=sys.stderr)
         if late > 1:
-            sys.stdout.flush()  # os._exit skips it: the summary lines must not be lost
+            with contextlib.suppress(OSError, ValueError):  # a closed pipe: the code stands
+                sys.stdout.flush()  # os._exit skips it: the summary lines must not be lost
             exit_now(code)
 
     for sig in (signal.SIGINT, signal.SIGTERM):

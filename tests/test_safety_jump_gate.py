@@ -127,6 +127,23 @@ def test_the_reference_stays_however_long_ago_it_was() -> None:
     assert not any(gate.judge(det(128, 0), seq, 1.0, final=True).admitted for seq in range(2, 60))
 
 
+def test_a_pose_that_comes_or_goes_still_compares_with_the_level_model() -> None:
+    """A false answer must not slip in at the tick the attitude appears or goes (NaN)."""
+    gate = JumpGate(0.3, 90.0)
+    gate.judge(det(0, 0), 1, 1.0, final=True)
+    nan_pose = GatePose(0, 0, math.nan, 0, 0)
+    assert not gate.judge(det(300, 0), 2, 1.0, final=True, pose=GatePose(0, 0, 0, 0, 0)).admitted
+    assert gate.judge(det(20, 0), 3, 1.0, final=True, pose=GatePose(0, 0, 0, 0, 0)).admitted
+    assert not gate.judge(det(300, 0), 4, 1.0, final=True, pose=nan_pose).admitted
+
+
+def test_a_ray_above_the_horizon_is_not_flown_in_the_final_descent() -> None:
+    gate = JumpGate(0.3, 90.0)
+    over = GatePose(0, 0, 80.0, 0, 0)  # rolled 80°: the image's left edge looks up
+    assert not gate.judge(det(-320, 0), 1, 1.0, final=True, pose=over).admitted
+    assert gate.judge(det(-320, 0), 2, 1.0, final=False, pose=over).admitted
+
+
 @pytest.mark.parametrize("bad", [0.0, -1.0, math.inf, math.nan])
 def test_a_bad_limit_is_refused(bad: float) -> None:
     with pytest.raises(ValueError, match="max_jump_m"):

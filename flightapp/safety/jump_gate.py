@@ -74,6 +74,9 @@ class GatePose:
 
 @dataclass(frozen=True)
 class _Ref:
+    level: tuple[float, float]
+    """The offset as a level camera sees it (image right, down) m: compared when one of the
+    two has no pose."""
     rel: tuple[float, float]
     """The deck from the camera: (north, east) m with a pose, else (image right, down) m."""
     place: tuple[float, float] | None
@@ -122,13 +125,14 @@ class JumpGate:
         if height_m is None or not math.isfinite(height_m):
             return GateVerdict(True, None)  # no scale: nothing to compare in metres
         here = self._reference(det, height_m, pose)
+        if here is None:  # a ray above the horizon: no deck below; not flown in FINAL
+            return GateVerdict(not final, None)
         ref, jump = self._ref, None
-        if here is None:
-            return GateVerdict(True, None)  # a ray above the horizon: not a deck to compare
-        if ref is not None and (ref.place is None) == (here.place is None):
-            jump = _dist(here.rel, ref.rel)
+        if ref is not None:
             if here.place is not None and ref.place is not None:
-                jump = min(jump, _dist(here.place, ref.place))
+                jump = min(_dist(here.rel, ref.rel), _dist(here.place, ref.place))
+            else:  # the pose came or went: the level camera model on both
+                jump = _dist(here.level, ref.level)
         if final and jump is not None and not jump <= self.max_jump_m:
             return GateVerdict(False, jump)
         self._ref = here
@@ -136,8 +140,9 @@ class JumpGate:
 
     def _reference(self, det: Detection, height_m: float, pose: GatePose | None) -> _Ref | None:
         h = max(height_m, MIN_HEIGHT_M)
+        level = self.offset_m(det, h)
         if pose is None or not pose.is_finite():
-            return _Ref(self.offset_m(det, h), None)
+            return _Ref(level, level, None)
         focal = (det.image_w_px / 2) / self._tan_half
         r = math.radians
         try:
@@ -146,7 +151,7 @@ class JumpGate:
             )
         except ValueError:
             return None
-        return _Ref(rel, (pose.north_m + rel[0], pose.east_m + rel[1]))
+        return _Ref(level, rel, (pose.north_m + rel[0], pose.east_m + rel[1]))
 
 
 def _dist(a: tuple[float, float], b: tuple[float, float]) -> float:
