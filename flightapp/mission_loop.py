@@ -68,7 +68,6 @@ class ControlLoop:
         self.steering = Steering(m.cfg, m.safety, m.controller, lambda: m.home_ned)
         self._deck = DeckAltitude()
         self._jump = JumpGate(m.safety.final_jump_max_m, m.cfg.camera.hfov_deg)
-        self._jump_seq: int | None = None
         self._ticks = TickLog(m.flog, m.t0)
         self._expected_mode = "OFFBOARD"
         self._attempt = 0
@@ -238,8 +237,7 @@ class ControlLoop:
         logged once per frame."""
         seq = self.intake.detection_seq
         assert seq is not None
-        first = seq != self._jump_seq
-        self._jump_seq = seq
+        first = seq != self._jump.judged_seq
         att = self.vehicle.cache.attitude
         north, east, _ = snap.position_ned_m
         pose = None

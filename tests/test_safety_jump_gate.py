@@ -85,6 +85,7 @@ def test_each_frame_is_judged_once() -> None:
     first = gate.judge(det(300, 0), 2, 1.0, final=True)
     assert not first.admitted
     assert gate.judge(det(300, 0), 2, 1.0, final=True) == first  # same frame, same answer
+    assert gate.judged_seq == 2
 
 
 def test_without_a_height_there_is_no_scale_and_nothing_is_rejected() -> None:

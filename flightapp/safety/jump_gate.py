@@ -99,6 +99,11 @@ class JumpGate:
         scale = self._tan_half * max(height_m, MIN_HEIGHT_M) / (det.image_w_px / 2)
         return det.dx_px * scale, det.dy_px * scale
 
+    @property
+    def judged_seq(self) -> int | None:
+        """The frame sequence of the last detection judged (None before any)."""
+        return self._seq
+
     def judge(
         self,
         det: Detection,
