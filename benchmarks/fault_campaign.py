@@ -179,6 +179,8 @@ KINDS: dict[str, str] = {
     "no fault",
     "boat_turn": "the moving boat's helmsman turns 45-150 deg at 15-30 deg/s, either way "
     "(stub boat_turn)",
+    "uplink_cut": "nothing reaches the vehicle for 2-8 s, its telemetry still arrives: the "
+    "app's setpoints are lost and it sees no gap (stub uplink_cut)",
 }
 MOVING_KINDS = frozenset({"boat_moving", "boat_turn"})
 """Flown on a moving boat with ``track`` (``MOVING_STUB_SETS``, ``MOVING_APP_SETS``); every
@@ -186,12 +188,14 @@ other kind on the static boat with the flight default, the P-controller."""
 KIND_SETS: dict[str, tuple[str, ...]] = {
     "v1": tuple(KINDS)[: list(KINDS).index("app_double_sigterm") + 1],
     "v2": tuple(KINDS)[: list(KINDS).index("mavlink_fuzz") + 1],
+    "v3": tuple(KINDS)[: list(KINDS).index("boat_turn") + 1],
 }
 """Named kind lists for ``--kinds``: a flight's kind depends on the list it was drawn from, so
 re-flying a flight of an older campaign needs that campaign's list (saved in its JSON as
 ``kinds``). ``v1``: the 18 kinds of the campaigns of 2026-12-23 (``--seed 2027``, ``2028``);
 ``v2``: the 21 of the 63-flight campaign of 2026-12-24 (``--seed 2031``), with the app and fuzz
-kinds; the two moving-boat kinds came after it."""
+kinds; the two moving-boat kinds came after it; ``v3``: the 23 of the 207-flight campaign of
+2026-12-24 (``--seed 2414``), before ``uplink_cut``."""
 APP_FAULTS = frozenset({"detector_exception", "nan_model"})
 """Faults inside the app: it runs under ``benchmarks/fault_app.py``, which arms them on SIGUSR2."""
 FAULT_APP_PATH = "benchmarks/fault_app.py"
@@ -255,6 +259,8 @@ def draw_params(kind: str, rng: random.Random) -> dict[str, Any]:
         return {"duration_s": 5.0}
     if kind == "link_cut_permanent":
         return {"duration_s": 1.0e6}
+    if kind == "uplink_cut":
+        return {"duration_s": round(u(2.0, 8.0), 1)}
     if kind == "pilot_posctl":
         return {"mode": "POSCTL"}
     if kind == "battery_low":
@@ -977,6 +983,8 @@ class Flight:
             self._post({"kind": "link_latency", **{key: prm[key] for key in keys}})
         elif k in ("link_cut_5s", "link_cut_permanent"):
             self._post({"kind": "link_cut", "duration_s": prm["duration_s"]})
+        elif k == "uplink_cut":
+            self._post({"kind": "uplink_cut", "duration_s": prm["duration_s"]})
         elif k == "pilot_posctl":
             self._post({"kind": "pilot_mode", "mode": prm["mode"]})
         elif k in ("battery_low", "battery_critical"):
@@ -1560,7 +1568,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         "--kinds",
         default=",".join(KINDS),
         help="comma-separated fault kinds to draw from, or a named list (v1: those of the "
-        "campaigns before 2026-12-24; v2: the 21 of the 63-flight campaign of 2026-12-24) "
+        "campaigns before 2026-12-24; v2: the 21 of the 63-flight campaign of 2026-12-24; "
+        "v3: the 23 of the 207-flight campaign of 2026-12-24) "
         "[all: %(default)s]",
     )
     ap.add_argument("--only", type=parse_indices, help="fly only these indices: 3,7,10-12")

@@ -18,6 +18,7 @@ from flightapp.errors import ModelOutputError
 from flightapp.landing_target import DeckFix
 from flightapp.policy.interface import Controller
 from flightapp.safety.config import SafetyConfig
+from flightapp.safety.pilot import announces_failsafe
 from flightapp.safety.types import VehicleSnapshot, VelocitySetpoint
 from flightapp.telemetry import TelemetryCache
 from flightapp.vision.detection import Detection
@@ -176,6 +177,9 @@ def snapshot_of(
         telemetry_age_s=math.inf if newest is None else now - newest,
         heartbeat_age_s=_heartbeat_age(cache, now),
         telemetry_conflict=cache.recent_conflict(now),
+        failsafe_said_t=max(
+            (s.t_s for s in cache.status_texts if announces_failsafe(s.value)), default=-math.inf
+        ),
     )
 
 

@@ -67,6 +67,13 @@ Which part of the 14 s was PX4's descent and which its detector was not measured
 spans the documented 1 s and the measured ≈ 6 s."""
 
 
+FAILSAFE_TEXT = "Failsafe activated"
+"""How PX4 begins the CRITICAL STATUSTEXT of a failsafe of its own (commander's failsafe
+framework, ``notifyUser``: "Failsafe activated", or "Failsafe activated: entering Hold for N
+seconds"; the cause and action go in an EVENT, which the stub adds to the text instead).
+docs/FACTS.md §7; the app tells the autopilot's failsafe from a pilot by it."""
+
+
 class Severity(enum.IntEnum):
     """MAV_SEVERITY of the STATUSTEXT an event becomes."""
 
@@ -447,11 +454,11 @@ class Autopilot:
         if action == FailsafeAction.NONE:
             self._emit("warning", why, Severity.WARNING)
         elif action in (FailsafeAction.TERMINATE, FailsafeAction.DISARM):
-            self._emit("failsafe", f"Failsafe: {why}, {action.value}", Severity.CRITICAL)
+            self._emit("failsafe", f"{FAILSAFE_TEXT}: {why}, {action.value}", Severity.CRITICAL)
             self.request_disarm(force=True, reason=f"failsafe {action.value}")
         else:
             mode = ACTION_MODES[action]
-            text = f"Failsafe: {why}, switching to {mode.name}"
+            text = f"{FAILSAFE_TEXT}: {why}, switching to {mode.name}"
             interrupted = self.mode == FlightMode.OFFBOARD or self._offboard_interrupted
             self._emit("failsafe", text, Severity.CRITICAL, mode)
             self._enter(mode, f"failsafe: {why}")

@@ -67,6 +67,8 @@ class FaultInjector:
             link.set_latency(fault.value, _until(now, fault.duration_s), fault.jitter_s)
         elif k == FaultKind.LINK_CUT:
             link.cut(now + fault.duration_s)
+        elif k == FaultKind.UPLINK_CUT:
+            link.cut_uplink(now + fault.duration_s)
         elif k == FaultKind.PILOT_MODE:
             ap.request_pilot_mode(fault.mode)
         elif k == FaultKind.POSITION_LOSS:

@@ -122,7 +122,8 @@ class InProcessVehicle(PrecisionLandingMixin):
     def step(self, dt_s: float) -> None:
         self.autopilot.on_heartbeat(APP_SYSID, MAV_TYPE_ONBOARD_CONTROLLER)
         self.autopilot.step(dt_s)
-        self.autopilot.take_events()
+        for ev in self.autopilot.take_events():  # as MAVSDK's status_text: "TYPE: text"
+            self.cache.status_texts.append(Stamped(f"{ev.severity.name}: {ev.text}", ev.t_s))
         self._fill_cache()
         if self.camera is not None:
             self.camera.on_tick(self.world)

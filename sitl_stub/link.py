@@ -79,6 +79,8 @@ class LinkFaults:
     """Each packet's latency is ``latency_s`` plus a uniform draw in [0, this): packets reorder."""
     latency_until_s: float = 0.0
     cut_until_s: float = 0.0
+    uplink_cut_until_s: float = 0.0
+    """Nothing that arrives reaches the vehicle before this; what it sends still goes out."""
 
 
 class UdpLink:
@@ -130,6 +132,10 @@ class UdpLink:
     def cut(self, until_s: float) -> None:
         self.faults.cut_until_s = max(self.faults.cut_until_s, until_s)
 
+    def cut_uplink(self, until_s: float) -> None:
+        """A one-way failure: what arrives is lost, the vehicle's own datagrams still go out."""
+        self.faults.uplink_cut_until_s = max(self.faults.uplink_cut_until_s, until_s)
+
     def _passes(self, now_s: float) -> bool:
         f = self.faults
         if now_s < f.cut_until_s:
@@ -158,7 +164,7 @@ class UdpLink:
                 break
             if self.endpoint.kind == EndpointKind.UDPIN:
                 self._peer = addr
-            if not self._passes(now_s):
+            if now_s < self.faults.uplink_cut_until_s or not self._passes(now_s):
                 self.dropped += 1
                 continue
             delay = self._delay(now_s)

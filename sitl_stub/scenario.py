@@ -84,6 +84,9 @@ class FaultKind(enum.StrEnum):
     [0, ``jitter_s``) per packet (seeded; packets then reorder)."""
     LINK_CUT = "link_cut"
     """Nothing passes either way for ``duration_s``."""
+    UPLINK_CUT = "uplink_cut"
+    """Nothing reaches the vehicle for ``duration_s``; its telemetry still arrives (a one-way
+    radio failure: the app's setpoints are lost, the app sees no gap)."""
     PILOT_MODE = "pilot_mode"
     """The pilot switches the flight mode to ``mode`` (e.g. POSCTL) as if from the RC."""
     BATTERY_DRAIN = "battery_drain"

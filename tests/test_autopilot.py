@@ -8,7 +8,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from sitl_stub.autopilot import Autopilot
+from sitl_stub.autopilot import Autopilot, Severity
 from sitl_stub.guidance import OffboardTarget
 from sitl_stub.modes import FlightMode, LandedState
 from sitl_stub.params import ParamTable
@@ -135,7 +135,14 @@ def test_offboard_loss_triggers_com_obl_rc_act(action: int, mode: FlightMode) ->
     assert ap.mode == FlightMode.OFFBOARD
     run(ap, 0.2)
     assert ap.mode == mode
-    assert any(e.kind == "failsafe" for e in ap.take_events())
+    # PX4 announces a failsafe of its own as CRITICAL "Failsafe activated", before the mode
+    # (docs/FACTS.md §7): the app tells it from a pilot by that (flightapp/safety/pilot.py).
+    events = ap.take_events()
+    said = [i for i, e in enumerate(events) if e.kind == "failsafe"]
+    moved = [i for i, e in enumerate(events) if e.kind == "mode"]
+    assert said and moved and said[0] < moved[0], events
+    assert events[said[0]].text.startswith("Failsafe activated")
+    assert events[said[0]].severity == Severity.CRITICAL
 
 
 def test_offboard_loss_with_disarm_action_stops_the_motors() -> None:

@@ -118,8 +118,17 @@ def test_a_named_kind_list_re_flies_the_flights_of_older_campaigns() -> None:
 
 def test_the_v2_list_is_the_kinds_before_the_moving_boat_ones() -> None:
     v2 = fc.KIND_SETS["v2"]
-    assert len(v2) == 21 and set(v2) | fc.MOVING_KINDS == set(fc.KINDS)
+    assert len(v2) == 21 and set(v2) | fc.MOVING_KINDS == set(fc.KIND_SETS["v3"])
     assert set(fc.KIND_SETS["v1"]) < set(v2)
+
+
+def test_the_v3_list_re_flies_the_207_flight_campaign() -> None:
+    """docs/RELIABILITY.md: flight 126 of ``--seed 2414``, a flood of cut frames from 1.62 m."""
+    v3 = fc.KIND_SETS["v3"]
+    assert len(v3) == 23 and set(v3) | {"uplink_cut"} == set(fc.KINDS)
+    old = fc.make_plan(2414, 126, v3)
+    assert (old.kind, old.trigger_height_m, old.stub_seed) == ("mavlink_fuzz", 1.62, 754860)
+    assert old.params["duration_s"] == 6.4
 
 
 def test_the_command_line_takes_a_named_kind_list(capsys: pytest.CaptureFixture[str]) -> None:

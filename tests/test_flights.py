@@ -664,6 +664,35 @@ def test_a_link_cut_in_the_final_descent_lands_on_the_deck_without_the_pilot(
     assert "AUTO_LOITER" in modes and modes.index("AUTO_LAND") > modes.index("AUTO_LOITER")
 
 
+@pytest.mark.timeout(180)
+def test_an_uplink_cut_in_the_final_descent_lands_on_the_deck_without_the_pilot(
+    tmp_path: Path, stub_factory: StubFactory
+) -> None:
+    """Fault campaign flight 126 (``--seed 2414 --kinds v3 --only 126``, ``mavlink_fuzz``): the
+    app's setpoints stopped reaching the vehicle while its telemetry came through (cut frames at
+    the autopilot's port splice into the next datagram). PX4's offboard-loss failsafe held at
+    0.74 m and the app, seeing no gap, took the HOLD for a pilot and released. A one-way cut
+    of 3 s at 1.3 m does the same, deterministically. Now PX4's "Failsafe activated" tells the
+    app the HOLD is the failsafe's (safety/pilot.py): over the deck it lands, resending its
+    LAND once commands get through."""
+    stub = stub_factory(camera=True, sets=STUB_SETS)
+    with fly(tmp_path, stub) as app:
+        app.wait_tick("the final descent", descending_below(1.3), 90)
+        stub.post_fault({"kind": "uplink_cut", "duration_s": 3.0})
+        code = app.wait_exit(90)
+        snap = wait_stub(stub, "disarmed", disarmed, 60)
+    events = app.events()
+    assert code == 3, app.output()[-3000:]
+    assert_safe_end(snap)
+    assert snap["outcome"] == "touchdown_deck", mode_events(snap)
+    assert not any("pilot override" in str(e.get("reason", "")) for e in events), events[-5:]
+    modes = [e["mode"] for e in mode_events(snap)]
+    assert "AUTO_LOITER" in modes and modes.index("AUTO_LAND") > modes.index("AUTO_LOITER")
+    ticks = app.ticks()
+    assert any("announced" in str(t.get("reason", "")) for t in ticks), ticks[-3:]
+    print(f"uplink cut: exit {code}, {snap['outcome']}, modes {modes[-4:]}")
+
+
 # -- check, and a bad config -------------------------------------------------------------------
 @pytest.mark.timeout(60)
 def test_check_passes_against_a_healthy_stub(tmp_path: Path, stub_factory: StubFactory) -> None:

@@ -3,6 +3,7 @@ at once, and never again in this flight."""
 
 from __future__ import annotations
 
+from flightapp.safety.pilot import announces_failsafe
 from flightapp.safety.testing import SETTLE_S, Harness, centred_detection
 from flightapp.safety.touchdown import DISARM_CONFIRM_S
 from flightapp.safety.types import Phase, Rule, SafetyAction, SafetyDecision
@@ -207,3 +208,91 @@ def test_a_stronger_failsafe_mode_than_our_handover_is_taken_up() -> None:
     d = h.tick()
     assert d.action == A.RETURN and "failsafe switched to RETURN_TO_LAUNCH" in d.reason
     assert h.supervisor.handover_undelivered is None
+
+
+# ── the autopilot's announced failsafe: an uplink fault shows no gap (campaign flight 126) ─────
+
+
+def test_announcing_a_failsafe_is_read_from_px4s_statustext() -> None:
+    assert announces_failsafe("CRITICAL: Failsafe activated")
+    assert announces_failsafe("CRITICAL: Failsafe activated\t")  # PX4's events marker
+    assert announces_failsafe("CRITICAL: Failsafe activated: entering Hold for 5 seconds")
+    assert announces_failsafe("Failsafe activated: offboard control lost, switching to HOLD")
+    assert not announces_failsafe("INFO: Mode AUTO_LOITER (failsafe: offboard control lost)")
+    assert not announces_failsafe("WARNING: Failsafe warning: low battery")
+    assert not announces_failsafe("CRITICAL: the pilot said Failsafe activated")
+
+
+def test_an_announced_hold_over_the_deck_is_the_failsafes_and_lands() -> None:
+    """Our setpoints stopped reaching PX4 (uplink only: telemetry never stale), its offboard-
+    loss failsafe held at 0.5 m over the deck and said so: not a pilot. Over the deck in the
+    final descent the handover becomes LAND, as for a HOLD of ours."""
+    h = Harness(detection=centred_detection())
+    h.vehicle(position_ned_m=(0.0, 0.0, -0.5), height_m=0.5)
+    h.run(SETTLE_S)
+    h.vehicle(failsafe_said_t=h.clock())
+    h.tick()
+    h.vehicle(flight_mode="HOLD")
+    d = h.tick()
+    assert d.action == A.LAND and d.rule == Rule.LINK, d
+    assert "failsafe (announced: not a pilot) switched to HOLD" in d.reason
+    h.vehicle(flight_mode="LAND")
+    h.run(2.0)
+    assert all(d.action == A.LAND for d in h.decisions[-40:])
+
+
+def test_an_announced_hold_away_from_the_deck_returns_after_the_give_up_time() -> None:
+    h = Harness()
+    h.tick()
+    said = h.clock()
+    h.vehicle(failsafe_said_t=said, flight_mode="HOLD")
+    d = h.tick()
+    assert d.action == A.HOLD and d.rule == Rule.LINK, d
+    d = h.run_until(lambda d: d.action != A.HOLD, timeout_s=h.config.give_up_hold_s + 0.2)
+    assert d.action == A.RETURN and "it was announced" in d.reason
+    assert h.clock() - said >= h.config.give_up_hold_s
+
+
+def test_an_unannounced_or_stale_announcement_is_still_a_pilot() -> None:
+    h = Harness()
+    h.tick()
+    h.vehicle(failsafe_said_t=h.clock())  # e.g. a failsafe long before that cleared
+    h.run(h.config.mode_change_grace_s + 0.1)
+    h.vehicle(flight_mode="HOLD")
+    d = h.tick()
+    assert d.action == A.RELEASE and "HOLD is not ours" in d.reason
+
+
+def test_an_announced_failsafe_does_not_excuse_a_mode_no_failsafe_picks() -> None:
+    h = Harness()
+    h.tick()
+    h.vehicle(failsafe_said_t=h.clock(), flight_mode="POSCTL")
+    assert h.tick().action == A.RELEASE
+
+
+def test_one_announcement_explains_one_mode_change_and_the_pilots_answer_is_a_pilot() -> None:
+    """PX4's battery failsafe returns and says so; the pilot answers with HOLD a second later:
+    that HOLD is the pilot's (released), not the failsafe's to be overridden with a RETURN."""
+    h = Harness()
+    h.tick()
+    h.vehicle(failsafe_said_t=h.clock(), flight_mode="RETURN_TO_LAUNCH")
+    assert h.tick().action == A.RETURN
+    h.run(1.0)
+    h.vehicle(flight_mode="HOLD")
+    d = h.tick()
+    assert d.action == A.RELEASE and "HOLD is not ours" in d.reason
+    assert h.supervisor.handover_undelivered is None
+
+
+def test_an_escalation_announced_again_is_the_failsafes() -> None:
+    """A delayed failsafe: PX4 holds ("entering Hold for N seconds"), then announces its
+    action (RETURN): both the failsafe's."""
+    h = Harness()
+    h.tick()
+    h.vehicle(failsafe_said_t=h.clock(), flight_mode="HOLD")
+    assert h.tick().action == A.HOLD
+    h.run(1.0)
+    h.vehicle(failsafe_said_t=h.clock(), flight_mode="RETURN_TO_LAUNCH")
+    assert h.tick().action == A.RETURN
+    h.run(2.0)
+    assert all(d.action == A.RETURN for d in h.decisions[-40:])

@@ -105,6 +105,26 @@ def test_endpoints_parse_and_udpin_replies_to_the_last_sender() -> None:
     link.close()
 
 
+def test_an_uplink_cut_loses_what_arrives_and_still_sends() -> None:
+    """A one-way radio failure: the app's datagrams are lost, the vehicle's telemetry goes on."""
+    link = UdpLink(parse_endpoint("udpin:127.0.0.1:0"))
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as app:
+        app.settimeout(2.0)
+        app.sendto(b"first", ("127.0.0.1", link.local_port))
+        select.select([link], [], [], 2.0)
+        assert link.receive(0.0) == [b"first"]
+        link.cut_uplink(until_s=5.0)
+        app.sendto(b"lost", ("127.0.0.1", link.local_port))
+        select.select([link], [], [], 2.0)
+        assert link.receive(1.0) == [] and link.dropped == 1
+        link.send(b"telemetry", 1.0)
+        assert app.recvfrom(100)[0] == b"telemetry"
+        app.sendto(b"back", ("127.0.0.1", link.local_port))
+        select.select([link], [], [], 2.0)
+        assert link.receive(5.0) == [b"back"]
+    link.close()
+
+
 def test_runner_on_a_fake_clock_applies_faults_and_stops_at_the_time_limit(tmp_path: Path) -> None:
     scenario = load_scenario(
         None,

@@ -18,9 +18,18 @@ treats it as a handover the autopilot made, which it may still escalate (fault c
 176: a LAND of ours was lost in a 5 s link cut at 1.4 m, PX4's failsafe held, and the app
 released a vehicle hovering over the deck). It is accepted while the vehicle stays in that
 mode. A pilot who picks one of these three modes during a link fault is taken for the failsafe
-too: nothing in the telemetry tells them apart. A fault of the uplink alone (our setpoints
-lost, telemetry fine) shows no gap: the failsafe's HOLD is then taken for a pilot, and
-released.
+too: nothing in the telemetry tells them apart.
+
+A fault of the uplink alone (our setpoints lost, telemetry fine: a one-way radio failure, or a
+flood of malformed frames at the autopilot's port, whose MAVLink parser keeps its state from
+one datagram to the next, fault campaign flight 126) shows no gap. There PX4's own word tells:
+it announces each failsafe of its own in a CRITICAL STATUSTEXT beginning "Failsafe activated"
+(``FAILSAFE_TEXTS``, docs/FACTS.md §7), sent before the 1 Hz heartbeat shows the new mode. A
+HOLD, RETURN_TO_LAUNCH or LAND that shows within ``mode_change_grace_s`` of that announcement
+is the failsafe's too, once: the next change of mode needs an announcement of its own (PX4
+announces each escalation), so a pilot who answers the failsafe, even with HOLD, is a pilot. A
+failsafe that is not announced before its mode shows (ArduPilot's, or an announcement lost) is
+taken for a pilot, and released.
 
 Checked only while armed: before arming, modes change as part of arming (MAVSDK switches some
 modes itself) and nothing is commanded.
@@ -40,6 +49,19 @@ failsafe act: PX4's ``COM_OF_LOSS_T`` default, 1 s without a setpoint (docs/FACT
 shorter gap cannot have, so a HOLD after it is a pilot's."""
 
 
+FAILSAFE_TEXTS = ("Failsafe activated",)
+"""How PX4 begins the STATUSTEXT of a failsafe of its own (commander's failsafe framework,
+``notifyUser``: "Failsafe activated" on every action but a warning, "Failsafe activated:
+entering Hold for N seconds" on a delayed one; docs/FACTS.md §7)."""
+
+
+def announces_failsafe(text: str) -> bool:
+    """``text``: a STATUSTEXT as the telemetry cache keeps it (``"CRITICAL: Failsafe activated"``)
+    or bare."""
+    bodies = (text, text.partition(": ")[2])
+    return any(body.lstrip().startswith(FAILSAFE_TEXTS) for body in bodies)
+
+
 class PilotState(StrEnum):
     WATCHING = "watching"
     OVERRIDDEN = "overridden"
@@ -54,7 +76,12 @@ class PilotOverride:
         self._changed_t = 0.0
         self._why = ""
         self.failsafe_mode: str | None = None
-        """The mode the autopilot's link-loss failsafe switched to, while the vehicle shows it."""
+        """The mode the autopilot's failsafe switched to, while the vehicle shows it."""
+        self.failsafe_announced = False
+        """``failsafe_mode`` was told by the autopilot's announcement, not by a link fault."""
+        self._said_used = -math.inf
+        """The announcement that explained a mode change already: a later change (the pilot
+        answering the failsafe, say with HOLD) needs an announcement of its own."""
 
     def update(
         self,
@@ -63,9 +90,11 @@ class PilotOverride:
         expected: frozenset[str],
         check: bool,
         link_fault_t: float = -math.inf,
+        failsafe_said_t: float = -math.inf,
     ) -> None:
         """``expected``: upper-case mode names; ``check``: armed and past the ground phase;
-        ``link_fault_t``: the last tick of a link fault (``FAILSAFE_GAP_S``)."""
+        ``link_fault_t``: the last tick of a link fault (``FAILSAFE_GAP_S``);
+        ``failsafe_said_t``: when the autopilot last announced a failsafe (``FAILSAFE_TEXTS``)."""
         if expected != self._expected:
             self._previous, self._expected, self._changed_t = self._expected, expected, now
         if self.state == PilotState.OVERRIDDEN or not check:
@@ -81,9 +110,14 @@ class PilotOverride:
             return
         if mode == self.failsafe_mode:
             return
-        if mode in MODE_ACTIONS and now - link_fault_t <= grace:
-            self.failsafe_mode = mode
-            return
+        if mode in MODE_ACTIONS:
+            linked = now - link_fault_t <= grace
+            said = failsafe_said_t > self._said_used and now - failsafe_said_t <= grace
+            if linked or said:
+                self.failsafe_mode, self.failsafe_announced = mode, not linked
+                if not linked:
+                    self._said_used = failsafe_said_t  # one announcement, one mode change
+                return
         wanted = "/".join(sorted(self._expected)) or "nothing"
         self.state = PilotState.OVERRIDDEN
         self._why = f"flight mode {mode or '?'} is not ours (expected {wanted})"

@@ -9,7 +9,8 @@ then the first rule with an opinion decides::
      2 touchdown   DISARM / RELEASE / HOLD  on the deck; disarmed by someone else; landed elsewhere
      - timeout     RETURN                   the flight timer ran out (never over RELEASE/DISARM)
      3 link        HOLD / STOP / RETURN     lost / telemetry stale / back after a loss;
-                   HOLD|RETURN|LAND         the autopilot's own link-loss failsafe (pilot.py)
+                   HOLD|RETURN|LAND         the autopilot's own failsafe: in a link fault, or
+                                            announced (pilot.py)
      4 nan_guard   STOP / HOLD → RETURN     NaN/inf in the proposal this tick / repeatedly
      5 estimator   HOLD|RETURN / STOP       unhealthy for the grace period / within it
      6 battery     RETURN / LAND            low or critical; critical over the deck lands
@@ -131,7 +132,9 @@ class Supervisor:
         self._link_fault_t = -math.inf
         """The last tick of a link fault the autopilot's failsafe may have seen (pilot.py)."""
         self._failsafe: SafetyAction | None = None
-        """The strongest handover the autopilot's own link-loss failsafe has made (pilot.py)."""
+        """The strongest handover the autopilot's own failsafe has made (pilot.py)."""
+        self._failsafe_said_t = -math.inf
+        """The autopilot's last announcement of a failsafe (``VehicleSnapshot``)."""
 
     def start_flight_timer(self, timeout_s: float) -> None:
         """The whole flight must end within ``timeout_s`` from now; then RETURN (a rule like
@@ -259,7 +262,10 @@ class Supervisor:
         if self._link.state == LinkState.LOST or inp.telemetry_age_s >= FAILSAFE_GAP_S:
             self._link_fault_t = now
         check = snap.armed and self._airborne(phase)
-        self._pilot.update(now, snap.flight_mode, expected, check, self._link_fault_t)
+        self._failsafe_said_t = max(self._failsafe_said_t, snap.failsafe_said_t)
+        self._pilot.update(
+            now, snap.flight_mode, expected, check, self._link_fault_t, self._failsafe_said_t
+        )
         found, known = self._pilot.failsafe_action, self._failsafe
         if found is not None and (known is None or found.severity > known.severity):
             self._failsafe = found
@@ -346,26 +352,31 @@ class Supervisor:
         )
 
     def _failsafe_verdict(self, now: float) -> Verdict | None:
-        """The autopilot's link-loss failsafe has the vehicle: its mode is a handover like one
-        of ours (latched, escalated as ours are). A HOLD of its own becomes RETURN once the
-        link has been back ``give_up_hold_s``, as after a link loss of ours: the landing was
-        abandoned, and nothing else would end the hover but the pilot or the battery."""
+        """The autopilot's own failsafe has the vehicle: its mode is a handover like one of
+        ours (latched, escalated as ours are). A HOLD of its own becomes RETURN once the link
+        has been back (or the failsafe announced) ``give_up_hold_s``, as after a link loss of
+        ours: the landing was abandoned, and nothing else would end the hover but the pilot or
+        the battery."""
         action = self._failsafe
         if action is None:
             return None
-        back_s = now - self._link_fault_t
+        announced = self._pilot.failsafe_announced
+        kind = "failsafe (announced: not a pilot)" if announced else "link-loss failsafe"
+        back_s = now - max(self._link_fault_t, self._failsafe_said_t)
         if action == A.HOLD and back_s >= self.config.give_up_hold_s:
+            since = "it was announced" if announced else "the link has been back"
+            ago = " ago" if announced else ""
             return Verdict(
                 Rule.LINK,
                 A.RETURN,
-                f"the autopilot's link-loss failsafe holds and the link has been back "
-                f"{back_s:.1f} s: the landing was abandoned; returning while commands arrive",
+                f"the autopilot's {kind} holds and {since} {back_s:.1f} s{ago}: the landing "
+                "was abandoned; returning while commands arrive",
             )
+        why = "" if announced else " (a link fault, not a pilot)"
         return Verdict(
             Rule.LINK,
             action,
-            f"the autopilot's link-loss failsafe switched to {HANDOVER_MODES[action]} (a link "
-            "fault, not a pilot): its handover",
+            f"the autopilot's {kind} switched to {HANDOVER_MODES[action]}{why}: its handover",
         )
 
     @property

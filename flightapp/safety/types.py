@@ -168,6 +168,9 @@ class VehicleSnapshot:
     telemetry_conflict: str | None = None
     """Recent telemetry no single vehicle could have sent (positions that jump, armed or mode
     flip-flopping): two vehicles with one system id. None: none seen lately."""
+    failsafe_said_t: float = -math.inf
+    """When (same clock as ``t_s``) the autopilot last announced a failsafe of its own in a
+    STATUSTEXT (``safety.pilot.FAILSAFE_TEXTS``); -inf: never."""
 
     @property
     def altitude_m(self) -> float:
