@@ -13,13 +13,13 @@ from collections.abc import Callable
 from typing import TYPE_CHECKING
 
 from flightapp.deck_check import DeckAltitude, is_centred
+from flightapp.detection_gate import DetectionGate
 from flightapp.errors import CameraError, FlightappError, WaitTimeout
 from flightapp.frame_intake import FrameIntake, Offload
 from flightapp.mission_io import TickInputs, snapshot_of
 from flightapp.mission_precland import DescentGate
 from flightapp.mission_preflight import disarmed, leave_offboard_after_landing
 from flightapp.mission_types import SAFETY_PHASE, Outcome, Phase
-from flightapp.safety.jump_gate import GatePose, JumpGate
 from flightapp.safety.types import (
     HANDOVER_MODES,
     SafetyAction,
@@ -67,7 +67,7 @@ class ControlLoop:
         self.intake = FrameIntake(m.camera, m.detector, offload, m.event)
         self.steering = Steering(m.cfg, m.safety, m.controller, lambda: m.home_ned)
         self._deck = DeckAltitude()
-        self._jump = JumpGate(m.safety.final_jump_max_m, m.cfg.camera.hfov_deg)
+        self._gate = DetectionGate(m.safety.final_jump_max_m, m.cfg.camera.hfov_deg, m.event)
         self._ticks = TickLog(m.flog, m.t0)
         self._expected_mode = "OFFBOARD"
         self._attempt = 0
@@ -201,6 +201,7 @@ class ControlLoop:
         if seen and self.m.phase == Phase.ACQUIRE:
             self.m.enter(Phase.TRACK, "boat in view")
         det = intake.detection if fresh else None
+        self._gate.observe(cache)
         if det is not None and not self._admitted(det, snap):
             det = None  # a jump in the final descent: as if this frame showed no boat
         inputs = TickInputs(det, snap, self.cfg, self.safety)
@@ -233,28 +234,13 @@ class ControlLoop:
         return decision
 
     def _admitted(self, det: Detection, snap: VehicleSnapshot) -> bool:
-        """The final descent's jump gate (``flightapp/safety/jump_gate.py``); a rejection is
-        logged once per frame."""
-        seq = self.intake.detection_seq
+        """The final descent's jump gate, with the pose at the frame's capture
+        (``flightapp/detection_gate.py``)."""
+        intake = self.intake
+        seq = intake.detection_seq
         assert seq is not None
-        first = seq != self._jump.judged_seq
-        att = self.vehicle.cache.attitude
-        north, east, _ = snap.position_ned_m
-        pose = None
-        if att is not None:
-            a = att.value
-            pose = GatePose(north, east, a.roll_deg, a.pitch_deg, a.yaw_deg)
         over_deck = self.supervisor.over_deck
-        verdict = self._jump.judge(det, seq, snap.height_m, over_deck, pose)
-        if not verdict.admitted and first:
-            jump = verdict.jump_m
-            self.m.event(
-                "detection_rejected",
-                seq=seq,
-                jump_m=None if jump is None else round(jump, 2),
-                why="the deck would have moved further than safety.final_jump_max_m",
-            )
-        return verdict.admitted
+        return self._gate.admitted(det, seq, intake.detection_t, snap.height_m, over_deck)
 
     def _restart(
         self, snap: VehicleSnapshot, now: float, why: str, keep_a_good_track: bool = True

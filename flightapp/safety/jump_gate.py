@@ -113,7 +113,8 @@ class JumpGate:
         pose: GatePose | None = None,
     ) -> GateVerdict:
         """Each detection is judged once (by frame sequence); later ticks get the same answer.
-        ``pose``: the vehicle at this tick, if known (its tilt is taken out of the offset)."""
+        ``pose``: the vehicle at the frame's capture, if known (its tilt is taken out of the
+        offset; ``flightapp/detection_gate.py`` finds it)."""
         if seq == self._seq:
             return self._verdict
         self._seq = seq
