@@ -6,8 +6,8 @@ The pose comes from a history of the telemetry (``flightapp/estimation/pose_buff
 the estimator's does, not from the tick's snapshot: the frame was captured tens of milliseconds
 before the tick that judges it (median 18–51 ms, docs/BENCHMARKS.md, "capture → the tick that
 uses it begins"), and in a gust the attitude changes by degrees in that time, about 2 cm of
-the deck's place per degree at 1 m. Where the history cannot say (a telemetry gap, no attitude yet), the gate has no pose
-and uses its level camera model.
+the deck's place per degree at 1 m. Where the history cannot say (a telemetry gap, no attitude
+yet), the gate has no pose and uses its level camera model.
 """
 
 from __future__ import annotations

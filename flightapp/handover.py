@@ -5,7 +5,10 @@ error. The supervisor decides; this carries it out and remembers what was handed
 - A refused RETURN or LAND falls back to HOLD, but not while the link is lost: then the command
   was not refused but undelivered, and a HOLD sent into the same link would arrive, if ever,
   after the autopilot's own link-loss failsafe has acted, and override its RETURN with a hover
-  (seen against the stub: RTL → HOLD, then the app exited).
+  (seen against the stub: RTL → HOLD, then the app exited). Nor when the vehicle already shows
+  HOLD, RETURN or LAND: the autopilot's own failsafe has it (an uplink fault shows no link loss).
+- A handover whose mode the vehicle already shows sends no mode command, only the zero
+  setpoint.
 - A handover lost in a link fault, replaced by a weaker one of the autopilot's own failsafe
   (our LAND, its HOLD), is sent again once the link is back, every ``RESEND_S`` while the
   vehicle still shows the failsafe's mode (``Supervisor.handover_undelivered``), at most
@@ -28,7 +31,13 @@ from flightapp.errors import FlightappError, WaitTimeout
 from flightapp.mission_io import Clock, VehicleLike
 from flightapp.mission_preflight import EventLog, disarmed
 from flightapp.safety.supervisor import Supervisor
-from flightapp.safety.types import HANDOVER_MODES, SafetyAction, SafetyDecision, VelocitySetpoint
+from flightapp.safety.types import (
+    HANDOVER_MODES,
+    MODE_ACTIONS,
+    SafetyAction,
+    SafetyDecision,
+    VelocitySetpoint,
+)
 
 log = logging.getLogger("flightapp.mission")
 
@@ -63,14 +72,29 @@ class Handover:
         self._resent = 0
 
     async def give(self, action: SafetyAction, reason: str, now: float) -> None:
-        """A first handover, or an escalation (HOLD → RETURN → LAND); the same again is a no-op."""
+        """A first handover, or an escalation (HOLD → RETURN → LAND); the same again is a no-op.
+        A vehicle that already shows the handover's mode (the autopilot's own failsafe put it
+        there) is sent only the zero setpoint: a mode command would wait for an answer that a
+        failed uplink never brings (fault campaign 2026-12-25, ``uplink_cut``: the HOLD timed
+        out and ended the mission with the vehicle hovering)."""
         if action == self.action:
             return
         if self.action is None:
             self.since_t = now
+        shown = self._shown()
+        if shown == HANDOVER_MODES[action]:
+            self.event("handover", action=action.value, reason=reason, already_shown=True)
+            self.action, self.reason, self._sent_t = action, reason, now
+            with contextlib.suppress(FlightappError, ValueError):
+                await self.vehicle.send_velocity(VelocitySetpoint.zero())
+            return
         self.event("handover", action=action.value, reason=reason)
         self.action, self.reason, self._sent_t = action, reason, now
         await self._command(action)
+
+    def _shown(self) -> str | None:
+        mode = self.vehicle.cache.flight_mode
+        return None if mode is None else mode.value
 
     async def resend(self, mode: str | None, now: float) -> None:
         """The handover again: the vehicle shows ``mode``, a weaker one its own failsafe picked
@@ -104,6 +128,14 @@ class Handover:
                     "handover_fallback_skipped",
                     action=action.value,
                     reason="link lost: the autopilot's own failsafe has the vehicle",
+                )
+                return
+            shown = self._shown()
+            if shown in MODE_ACTIONS:  # a HOLD now would add nothing, or weaken its RETURN
+                self.event(
+                    "handover_fallback_skipped",
+                    action=action.value,
+                    reason=f"the vehicle shows {shown}: the autopilot's own handover has it",
                 )
                 return
             await v.stop_offboard()

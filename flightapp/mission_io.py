@@ -18,7 +18,7 @@ from flightapp.errors import ModelOutputError
 from flightapp.landing_target import DeckFix
 from flightapp.policy.interface import Controller
 from flightapp.safety.config import SafetyConfig
-from flightapp.safety.pilot import announces_failsafe
+from flightapp.safety.pilot import announced_hold_s, announces_failsafe
 from flightapp.safety.types import VehicleSnapshot, VelocitySetpoint
 from flightapp.telemetry import TelemetryCache
 from flightapp.vision.detection import Detection
@@ -177,10 +177,16 @@ def snapshot_of(
         telemetry_age_s=math.inf if newest is None else now - newest,
         heartbeat_age_s=_heartbeat_age(cache, now),
         telemetry_conflict=cache.recent_conflict(now),
-        failsafe_said_t=max(
-            (s.t_s for s in cache.status_texts if announces_failsafe(s.value)), default=-math.inf
-        ),
+        **_announcement(cache),
     )
+
+
+def _announcement(cache: TelemetryCache) -> dict[str, float]:
+    """The autopilot's newest failsafe announcement: when, and the hold it said comes first."""
+    for s in reversed(cache.status_texts):
+        if announces_failsafe(s.value):
+            return {"failsafe_said_t": s.t_s, "failsafe_hold_s": announced_hold_s(s.value)}
+    return {}
 
 
 def _heartbeat_age(cache: TelemetryCache, now: float) -> float:

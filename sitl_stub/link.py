@@ -162,9 +162,12 @@ class UdpLink:
             except OSError as e:  # e.g. ICMP port unreachable reported on a later call
                 log.debug("recv: %s", e)
                 break
+            if now_s < self.faults.uplink_cut_until_s:  # never arrived: nothing learnt of it
+                self.dropped += 1
+                continue
             if self.endpoint.kind == EndpointKind.UDPIN:
                 self._peer = addr
-            if now_s < self.faults.uplink_cut_until_s or not self._passes(now_s):
+            if not self._passes(now_s):
                 self.dropped += 1
                 continue
             delay = self._delay(now_s)
@@ -172,7 +175,11 @@ class UdpLink:
                 heapq.heappush(self._delayed_in, (now_s + delay, next(self._seq), data))
             else:
                 out.append(data)
-        out.extend(self._due(self._delayed_in, now_s))
+        late = self._due(self._delayed_in, now_s)
+        if now_s < self.faults.uplink_cut_until_s:
+            self.dropped += len(late)  # in flight when the uplink failed: lost with it
+        else:
+            out.extend(late)
         self.received += len(out)
         return out
 

@@ -77,6 +77,8 @@ def test_parameters_are_in_the_ranges_the_docs_give() -> None:
             assert all(5.0 <= g["value"] <= 8.0 for g in prm["gusts"])
         elif p.kind == "link_cut_5s":
             assert prm["duration_s"] == 5.0
+        elif p.kind == "uplink_cut":
+            assert 2.0 <= prm["duration_s"] <= 8.0
         elif p.kind == "frame_delay":
             assert prm["value"] == 0.3
         elif p.kind == "mavlink_fuzz":

@@ -165,6 +165,43 @@ def test_a_return_that_cannot_be_delivered_does_not_fall_back_to_hold(
     assert vehicle.calls == calls
 
 
+def _handover_calls(tmp_path: Path, mode: str, action: SafetyAction) -> list[str]:
+    """The commands a handover sends to a vehicle that shows ``mode`` (RETURN times out)."""
+    cfg = load_config(None)
+    controller, detector, safety = build_parts(cfg)
+    clock = MonotonicClock()
+    vehicle = _LinkDown(True, clock.now())
+    vehicle.cache.flight_mode = Stamped(mode, clock.now())
+    with FlightLog(tmp_path / "flight") as flog:
+        supervisor = Supervisor(safety, clock.now)
+        camera: Any = None
+        mission = Mission(cfg, vehicle, camera, detector, controller, supervisor, flog, clock)
+        asyncio.run(mission.handover.give(action, "test", clock.now()))
+        assert mission.handover.action == action
+    return vehicle.calls
+
+
+def test_a_handover_the_vehicle_already_shows_sends_no_mode_command(tmp_path: Path) -> None:
+    """Fault campaign 2026-12-25 (``uplink_cut``, flight 16 of ``--seed 2501``): PX4's failsafe
+    held and said so; our HOLD, its handover, waited for an answer the cut uplink never sent,
+    timed out and ended the mission with the vehicle hovering. The vehicle is in HOLD already:
+    only the zero setpoint goes."""
+    assert _handover_calls(tmp_path, "HOLD", SafetyAction.HOLD) == ["velocity"]
+
+
+def test_an_unanswered_return_does_not_fall_back_to_a_hold_the_failsafe_already_has(
+    tmp_path: Path,
+) -> None:
+    """The escalation RETURN times out with the vehicle in the failsafe's HOLD: a HOLD fallback
+    adds nothing (and would weaken a RETURN of its own); the RETURN is resent instead."""
+    assert _handover_calls(tmp_path, "HOLD", SafetyAction.RETURN) == ["velocity", "return"]
+    assert _handover_calls(tmp_path / "2", "OFFBOARD", SafetyAction.RETURN) == [
+        "velocity",
+        "return",
+        "hold",
+    ]
+
+
 class _Refusing(_LinkDown):
     """A working link to an autopilot that refuses LAND (ACK DENIED)."""
 

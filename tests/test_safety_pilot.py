@@ -3,7 +3,7 @@ at once, and never again in this flight."""
 
 from __future__ import annotations
 
-from flightapp.safety.pilot import announces_failsafe
+from flightapp.safety.pilot import FAILSAFE_TEXT_WAIT_S, announced_hold_s, announces_failsafe
 from flightapp.safety.testing import SETTLE_S, Harness, centred_detection
 from flightapp.safety.touchdown import DISARM_CONFIRM_S
 from flightapp.safety.types import Phase, Rule, SafetyAction, SafetyDecision
@@ -63,8 +63,22 @@ def test_the_autopilot_ending_its_takeoff_in_hold_is_expected_if_the_mission_say
 
 
 def test_an_autopilot_failsafe_is_someone_else_too() -> None:
+    """A LAND nothing explains (no link fault, no announcement: ArduPilot's own failsafe, say):
+    a stop while an announcement may still be on its way, then released."""
     h = Harness()
-    h.vehicle(flight_mode="LAND")  # e.g. PX4's own offboard-loss or battery failsafe
+    h.vehicle(flight_mode="LAND")
+    d = h.tick()
+    assert d.action == A.STOP and d.rule == Rule.PILOT and "waiting up to 0.3 s" in d.reason
+    d = h.run_until(lambda d: d.action != A.STOP, timeout_s=FAILSAFE_TEXT_WAIT_S + 0.1)
+    assert d.action == A.RELEASE and "LAND is not ours" in d.reason
+    stops = [d for d in h.decisions if d.action == A.STOP]
+    assert stops and all(d.setpoint is not None and d.setpoint.north_m_s == 0 for d in stops)
+
+
+def test_a_pilots_posctl_is_released_at_once_no_failsafe_picks_it() -> None:
+    h = Harness()
+    h.tick()
+    h.vehicle(flight_mode="POSCTL")
     assert h.tick().action == A.RELEASE
 
 
@@ -155,7 +169,10 @@ def test_a_hold_of_the_failsafe_after_a_short_gap_is_a_handover_that_returns() -
 def test_a_hold_after_a_gap_too_short_for_the_failsafe_is_a_pilot() -> None:
     """0.8 s without telemetry: our rule stops (degraded), but PX4's offboard-loss failsafe
     needs ``COM_OF_LOSS_T`` (1 s) without a setpoint: the HOLD is someone else's."""
-    d = _gap_then(Harness(), 0.8, "HOLD")
+    h = Harness()
+    d = _gap_then(h, 0.8, "HOLD")
+    assert d.action == A.STOP
+    d = h.run_until(lambda d: d.action != A.STOP, timeout_s=FAILSAFE_TEXT_WAIT_S + 0.1)
     assert d.action == A.RELEASE and "HOLD is not ours" in d.reason
 
 
@@ -167,7 +184,7 @@ def test_a_failsafe_mode_long_after_the_link_was_last_bad_is_a_pilot() -> None:
     h.vehicle(telemetry_age_s=0.05)
     h.run(h.config.mode_change_grace_s + 0.1)
     h.vehicle(flight_mode="HOLD")
-    d = h.tick()
+    d = h.run_until(lambda d: d.action != A.STOP, timeout_s=FAILSAFE_TEXT_WAIT_S + 0.1)
     assert d.action == A.RELEASE and "HOLD is not ours" in d.reason
 
 
@@ -221,6 +238,8 @@ def test_announcing_a_failsafe_is_read_from_px4s_statustext() -> None:
     assert not announces_failsafe("INFO: Mode AUTO_LOITER (failsafe: offboard control lost)")
     assert not announces_failsafe("WARNING: Failsafe warning: low battery")
     assert not announces_failsafe("CRITICAL: the pilot said Failsafe activated")
+    assert announced_hold_s("CRITICAL: Failsafe activated: entering Hold for 5 seconds") == 5.0
+    assert announced_hold_s("CRITICAL: Failsafe activated") == 0.0
 
 
 def test_an_announced_hold_over_the_deck_is_the_failsafes_and_lands() -> None:
@@ -249,8 +268,21 @@ def test_an_announced_hold_away_from_the_deck_returns_after_the_give_up_time() -
     d = h.tick()
     assert d.action == A.HOLD and d.rule == Rule.LINK, d
     d = h.run_until(lambda d: d.action != A.HOLD, timeout_s=h.config.give_up_hold_s + 0.2)
-    assert d.action == A.RETURN and "it was announced" in d.reason
+    assert d.action == A.RETURN and "has held 2.0 s" in d.reason
     assert h.clock() - said >= h.config.give_up_hold_s
+
+
+def test_an_announced_delayed_hold_is_not_given_up_before_the_autopilots_own_action() -> None:
+    """PX4 with ``COM_FAIL_ACT_T`` 5: "entering Hold for 5 seconds", then its own action. Our
+    RETURN within those 5 s would be a takeover that cancels it (a LAND, say): we wait."""
+    h = Harness()
+    h.tick()
+    said = h.clock()
+    h.vehicle(failsafe_said_t=said, failsafe_hold_s=5.0, flight_mode="HOLD")
+    h.tick()
+    d = h.run_until(lambda d: d.action != A.HOLD, timeout_s=5.0 + h.config.give_up_hold_s + 0.2)
+    assert d.action == A.RETURN
+    assert h.clock() - said >= 5.0 + h.config.give_up_hold_s
 
 
 def test_an_unannounced_or_stale_announcement_is_still_a_pilot() -> None:
@@ -259,8 +291,20 @@ def test_an_unannounced_or_stale_announcement_is_still_a_pilot() -> None:
     h.vehicle(failsafe_said_t=h.clock())  # e.g. a failsafe long before that cleared
     h.run(h.config.mode_change_grace_s + 0.1)
     h.vehicle(flight_mode="HOLD")
-    d = h.tick()
+    d = h.run_until(lambda d: d.action != A.STOP, timeout_s=FAILSAFE_TEXT_WAIT_S + 0.1)
     assert d.action == A.RELEASE and "HOLD is not ours" in d.reason
+
+
+def test_an_announcement_just_after_its_mode_shows_is_still_the_failsafes() -> None:
+    """MAVSDK's status text and flight mode come on streams of their own: the mode first."""
+    h = Harness()
+    h.tick()
+    h.vehicle(flight_mode="HOLD")
+    assert h.tick().action == A.STOP
+    h.vehicle(failsafe_said_t=h.clock())
+    d = h.tick()
+    assert d.action == A.HOLD and d.rule == Rule.LINK, d
+    assert all(d.action != A.RELEASE for d in h.decisions)
 
 
 def test_an_announced_failsafe_does_not_excuse_a_mode_no_failsafe_picks() -> None:
@@ -279,9 +323,9 @@ def test_one_announcement_explains_one_mode_change_and_the_pilots_answer_is_a_pi
     assert h.tick().action == A.RETURN
     h.run(1.0)
     h.vehicle(flight_mode="HOLD")
-    d = h.tick()
-    assert d.action == A.RELEASE and "HOLD is not ours" in d.reason
     assert h.supervisor.handover_undelivered is None
+    d = h.run_until(lambda d: d.action == A.RELEASE, timeout_s=FAILSAFE_TEXT_WAIT_S + 0.1)
+    assert "HOLD is not ours" in d.reason
 
 
 def test_an_escalation_announced_again_is_the_failsafes() -> None:
@@ -296,3 +340,22 @@ def test_an_escalation_announced_again_is_the_failsafes() -> None:
     assert h.tick().action == A.RETURN
     h.run(2.0)
     assert all(d.action == A.RETURN for d in h.decisions[-40:])
+
+
+def test_a_weaker_failsafe_after_our_handover_showed_is_not_fought() -> None:
+    """Our RETURN (the battery) was delivered: the vehicle showed it. Then PX4's own failsafe
+    announced a HOLD. That is the autopilot's choice, not our RETURN lost: not sent again.
+    (Flight 176's LAND, lost in a link cut before it ever showed, is: the test above.)"""
+    h = Harness()
+    h.tick()
+    h.vehicle(battery_frac=0.2)
+    d = h.run_until(lambda d: d.action == A.RETURN, timeout_s=5.0)
+    h.vehicle(flight_mode="RETURN_TO_LAUNCH")
+    h.run(1.0)
+    h.vehicle(failsafe_said_t=h.clock(), flight_mode="HOLD")
+    d = h.tick()
+    assert d.action == A.RETURN, d  # latched: never weakened
+    assert h.supervisor.handover_undelivered is None
+    h.run(3.0)
+    assert all(d.action != A.RELEASE for d in h.decisions)
+    assert h.supervisor.handover_undelivered is None

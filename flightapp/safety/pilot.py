@@ -1,6 +1,6 @@
 """Pilot override: a flight mode we did not ask for means someone else has the vehicle (the pilot
-on the RC or a ground station, or the autopilot's own failsafe). We stop commanding at once and
-never command again in this flight.
+on the RC or a ground station, or the autopilot's own failsafe). We stop commanding and never
+command again in this flight.
 
 The mission says which mode(s) it expects each tick. When that changes, the vehicle still shows
 the old mode for up to a heartbeat period (1 Hz), so the previous expectation is accepted for
@@ -27,9 +27,14 @@ it announces each failsafe of its own in a CRITICAL STATUSTEXT beginning "Failsa
 (``FAILSAFE_TEXTS``, docs/FACTS.md §7), sent before the 1 Hz heartbeat shows the new mode. A
 HOLD, RETURN_TO_LAUNCH or LAND that shows within ``mode_change_grace_s`` of that announcement
 is the failsafe's too, once: the next change of mode needs an announcement of its own (PX4
-announces each escalation), so a pilot who answers the failsafe, even with HOLD, is a pilot. A
-failsafe that is not announced before its mode shows (ArduPilot's, or an announcement lost) is
-taken for a pilot, and released.
+announces each escalation), so a pilot who answers the failsafe, even with HOLD, is a pilot.
+MAVSDK delivers the text and the mode on streams of their own, so a HOLD, RETURN_TO_LAUNCH or
+LAND that nothing explains waits ``FAILSAFE_TEXT_WAIT_S`` (0.3 s, a stop meanwhile) for the
+announcement before it is released; any other mode is released at once. This takes every
+announced PX4 failsafe (battery, geofence, data link, offboard loss) for the autopilot's
+handover, which the supervisor latches and may escalate: over the deck in the final descent,
+LAND. A failsafe that is not announced (ArduPilot's, or an announcement lost) is taken for a
+pilot, and released.
 
 Checked only while armed: before arming, modes change as part of arming (MAVSDK switches some
 modes itself) and nothing is commanded.
@@ -38,6 +43,7 @@ modes itself) and nothing is commanded.
 from __future__ import annotations
 
 import math
+import re
 from enum import StrEnum
 
 from flightapp.safety.config import SafetyConfig
@@ -53,6 +59,22 @@ FAILSAFE_TEXTS = ("Failsafe activated",)
 """How PX4 begins the STATUSTEXT of a failsafe of its own (commander's failsafe framework,
 ``notifyUser``: "Failsafe activated" on every action but a warning, "Failsafe activated:
 entering Hold for N seconds" on a delayed one; docs/FACTS.md §7)."""
+
+
+FAILSAFE_TEXT_WAIT_S = 0.3
+"""A HOLD, RETURN_TO_LAUNCH or LAND that nothing explains is released this long after it shows,
+not at once: MAVSDK delivers the STATUSTEXT and the mode (the HEARTBEAT) on streams of their
+own, in no promised order, and the stub sends both in the same instant. Meanwhile the verdict
+is a stop (zero velocity, which the vehicle ignores outside OFFBOARD); no other rule acts."""
+
+HOLD_DELAY = re.compile(r"entering Hold for (\d+(?:\.\d+)?) seconds")
+"""PX4's delayed failsafe (``COM_FAIL_ACT_T`` > 0): it holds this long, then acts."""
+
+
+def announced_hold_s(text: str) -> float:
+    """The hold a failsafe announcement says comes before its action (0: none said)."""
+    m = HOLD_DELAY.search(text)
+    return float(m.group(1)) if m else 0.0
 
 
 def announces_failsafe(text: str) -> bool:
@@ -79,9 +101,15 @@ class PilotOverride:
         """The mode the autopilot's failsafe switched to, while the vehicle shows it."""
         self.failsafe_announced = False
         """``failsafe_mode`` was told by the autopilot's announcement, not by a link fault."""
+        self.failsafe_since_t = -math.inf
+        """When the vehicle was first seen in ``failsafe_mode``."""
         self._said_used = -math.inf
         """The announcement that explained a mode change already: a later change (the pilot
         answering the failsafe, say with HOLD) needs an announcement of its own."""
+        self._suspect_mode: str | None = None
+        self._suspect_t = math.inf
+        """A HOLD/RETURN/LAND that nothing explains yet, and since when
+        (``FAILSAFE_TEXT_WAIT_S``)."""
 
     def update(
         self,
@@ -102,6 +130,8 @@ class PilotOverride:
         mode = observed.strip().upper()
         if mode != self.failsafe_mode:
             self.failsafe_mode = None
+        if mode != self._suspect_mode:
+            self._suspect_mode, self._suspect_t = None, math.inf
         if mode in self._expected:
             self._previous = frozenset()  # the change we asked for has shown: grace over
             return
@@ -115,9 +145,15 @@ class PilotOverride:
             said = failsafe_said_t > self._said_used and now - failsafe_said_t <= grace
             if linked or said:
                 self.failsafe_mode, self.failsafe_announced = mode, not linked
-                if not linked:
+                self.failsafe_since_t = now
+                self._suspect_mode, self._suspect_t = None, math.inf
+                if said:
                     self._said_used = failsafe_said_t  # one announcement, one mode change
                 return
+            if self._suspect_mode is None:
+                self._suspect_mode, self._suspect_t = mode, now
+            if now - self._suspect_t < FAILSAFE_TEXT_WAIT_S:
+                return  # the announcement may be on its way (``verdict``: a stop meanwhile)
         wanted = "/".join(sorted(self._expected)) or "nothing"
         self.state = PilotState.OVERRIDDEN
         self._why = f"flight mode {mode or '?'} is not ours (expected {wanted})"
@@ -129,7 +165,14 @@ class PilotOverride:
 
     def verdict(self) -> Verdict | None:
         if self.state != PilotState.OVERRIDDEN:
-            return None
+            if self._suspect_mode is None:
+                return None
+            return Verdict(
+                Rule.PILOT,
+                SafetyAction.STOP,
+                f"flight mode {self._suspect_mode} is not ours: waiting up to "
+                f"{FAILSAFE_TEXT_WAIT_S:g} s for the autopilot to say it is its failsafe",
+            )
         return Verdict(
             Rule.PILOT,
             SafetyAction.RELEASE,

@@ -135,6 +135,12 @@ class Supervisor:
         """The strongest handover the autopilot's own failsafe has made (pilot.py)."""
         self._failsafe_said_t = -math.inf
         """The autopilot's last announcement of a failsafe (``VehicleSnapshot``)."""
+        self._failsafe_announced = False
+        """``_failsafe`` came from an announcement, not a link fault."""
+        self._failsafe_hold_t = -math.inf
+        """An announced failsafe's HOLD: when the give-up clock starts."""
+        self._handover_shown: SafetyAction | None = None
+        """Our latched handover, once the vehicle has shown its mode: it was delivered."""
 
     def start_flight_timer(self, timeout_s: float) -> None:
         """The whole flight must end within ``timeout_s`` from now; then RETURN (a rule like
@@ -269,6 +275,15 @@ class Supervisor:
         found, known = self._pilot.failsafe_action, self._failsafe
         if found is not None and (known is None or found.severity > known.severity):
             self._failsafe = found
+            self._failsafe_announced = self._pilot.failsafe_announced
+            # an announced hold: from when it showed, or after the hold PX4 said comes first
+            delayed = self._failsafe_said_t + snap.failsafe_hold_s
+            self._failsafe_hold_t = max(self._pilot.failsafe_since_t, delayed)
+        latched = self._latched
+        if latched is not None and snap.flight_mode.strip().upper() == HANDOVER_MODES.get(
+            latched.action
+        ):
+            self._handover_shown = latched.action
         in_cone = inp.offset_frac is None or inp.offset_frac <= self.config.descent_cone_frac
         sp = inp.proposed if phase.landing else None
         st = self._steadiness
@@ -360,18 +375,17 @@ class Supervisor:
         action = self._failsafe
         if action is None:
             return None
-        announced = self._pilot.failsafe_announced
+        announced = self._failsafe_announced
         kind = "failsafe (announced: not a pilot)" if announced else "link-loss failsafe"
-        back_s = now - max(self._link_fault_t, self._failsafe_said_t)
+        back_s = now - (self._failsafe_hold_t if announced else self._link_fault_t)
         if action == A.HOLD and back_s >= self.config.give_up_hold_s:
-            since = "it was announced" if announced else "the link has been back"
-            ago = " ago" if announced else ""
-            return Verdict(
-                Rule.LINK,
-                A.RETURN,
-                f"the autopilot's {kind} holds and {since} {back_s:.1f} s{ago}: the landing "
-                "was abandoned; returning while commands arrive",
-            )
+            if announced:
+                why = f"has held {back_s:.1f} s (after any hold it announced): the landing "
+                why += "was abandoned; returning"
+            else:
+                why = f"holds and the link has been back {back_s:.1f} s: the landing was "
+                why += "abandoned; returning while commands arrive"
+            return Verdict(Rule.LINK, A.RETURN, f"the autopilot's {kind} {why}")
         why = "" if announced else " (a link fault, not a pilot)"
         return Verdict(
             Rule.LINK,
@@ -381,10 +395,14 @@ class Supervisor:
 
     @property
     def handover_undelivered(self) -> SafetyAction | None:
-        """Our handover, while the vehicle shows a weaker one the autopilot's link-loss failsafe
-        made instead (ours was lost in the link fault) and the link is OK: send it again."""
+        """Our handover, while the vehicle shows a weaker one the autopilot's failsafe made
+        instead (ours was lost in a link fault) and the link is OK: send it again. Not once
+        the vehicle has shown ours: then the failsafe came after it, and is the autopilot's
+        own choice."""
         found, latched = self._pilot.failsafe_action, self._latched
         if found is None or latched is None or self._link.state != LinkState.OK:
+            return None
+        if self._handover_shown == latched.action:
             return None
         return latched.action if found.severity < latched.action.severity else None
 

@@ -171,6 +171,9 @@ class VehicleSnapshot:
     failsafe_said_t: float = -math.inf
     """When (same clock as ``t_s``) the autopilot last announced a failsafe of its own in a
     STATUSTEXT (``safety.pilot.FAILSAFE_TEXTS``); -inf: never."""
+    failsafe_hold_s: float = 0.0
+    """The hold that announcement said comes before the failsafe's action (PX4's "entering
+    Hold for N seconds"); 0: none said."""
 
     @property
     def altitude_m(self) -> float:
