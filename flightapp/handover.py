@@ -7,8 +7,8 @@ error. The supervisor decides; this carries it out and remembers what was handed
   after the autopilot's own link-loss failsafe has acted, and override its RETURN with a hover
   (seen against the stub: RTL → HOLD, then the app exited). Nor when the vehicle already shows
   HOLD, RETURN or LAND: the autopilot's own failsafe has it (an uplink fault shows no link loss).
-- A handover whose mode the vehicle already shows sends no mode command, only the zero
-  setpoint.
+- A handover whose mode the vehicle already shows still sends its command; no answer to it
+  is not an error (the vehicle is where the handover wants it).
 - A handover lost in a link fault, replaced by a weaker one of the autopilot's own failsafe
   (our LAND, its HOLD), is sent again once the link is back, every ``RESEND_S`` while the
   vehicle still shows the failsafe's mode (``Supervisor.handover_undelivered``), at most
@@ -73,24 +73,24 @@ class Handover:
 
     async def give(self, action: SafetyAction, reason: str, now: float) -> None:
         """A first handover, or an escalation (HOLD → RETURN → LAND); the same again is a no-op.
-        A vehicle that already shows the handover's mode (the autopilot's own failsafe put it
-        there) is sent only the zero setpoint: a mode command would wait for an answer that a
-        failed uplink never brings (fault campaign 2026-12-25, ``uplink_cut``: the HOLD timed
-        out and ended the mission with the vehicle hovering)."""
+        The mode command goes even when the vehicle already shows the handover's mode (the
+        autopilot's own failsafe put it there): PX4's offboard-loss mode is a fallback that
+        leaves OFFBOARD the intended mode (docs/FACTS.md §7), and the command also ends
+        MAVSDK's setpoint stream. If that command finds no answer, the vehicle is where the
+        handover wants it and the mission goes on (fault campaign 2026-12-25, ``uplink_cut``:
+        the HOLD timed out over the cut uplink and ended the mission, the vehicle hovering)."""
         if action == self.action:
             return
         if self.action is None:
             self.since_t = now
-        shown = self._shown()
-        if shown == HANDOVER_MODES[action]:
-            self.event("handover", action=action.value, reason=reason, already_shown=True)
-            self.action, self.reason, self._sent_t = action, reason, now
-            with contextlib.suppress(FlightappError, ValueError):
-                await self.vehicle.send_velocity(VelocitySetpoint.zero())
-            return
         self.event("handover", action=action.value, reason=reason)
         self.action, self.reason, self._sent_t = action, reason, now
-        await self._command(action)
+        try:
+            await self._command(action)
+        except FlightappError as e:
+            if self._shown() != HANDOVER_MODES[action]:
+                raise
+            self.event("handover_unanswered", action=action.value, error=str(e))
 
     def _shown(self) -> str | None:
         mode = self.vehicle.cache.flight_mode

@@ -181,19 +181,49 @@ def _handover_calls(tmp_path: Path, mode: str, action: SafetyAction) -> list[str
     return vehicle.calls
 
 
-def test_a_handover_the_vehicle_already_shows_sends_no_mode_command(tmp_path: Path) -> None:
+class _HoldUnanswered(_LinkDown):
+    """A cut uplink: the HOLD command finds no answer either."""
+
+    async def stop_offboard(self) -> None:
+        self.calls.append("hold")
+        raise CommandFailed("stop offboard: TIMEOUT")
+
+
+def test_an_unanswered_hold_the_vehicle_already_shows_does_not_end_the_mission(
+    tmp_path: Path,
+) -> None:
     """Fault campaign 2026-12-25 (``uplink_cut``, flight 16 of ``--seed 2501``): PX4's failsafe
-    held and said so; our HOLD, its handover, waited for an answer the cut uplink never sent,
-    timed out and ended the mission with the vehicle hovering. The vehicle is in HOLD already:
-    only the zero setpoint goes."""
-    assert _handover_calls(tmp_path, "HOLD", SafetyAction.HOLD) == ["velocity"]
+    held and said so; our HOLD, its handover, found no answer over the cut uplink, and the
+    error ended the mission with the vehicle hovering. The vehicle shows HOLD already: the
+    command is still sent (PX4's fallback leaves OFFBOARD the intended mode), its timeout is
+    logged, and the mission goes on to escalate. Not in HOLD, the error still ends it."""
+    cfg = load_config(None)
+    controller, detector, safety = build_parts(cfg)
+    for mode, raises in (("HOLD", False), ("OFFBOARD", True)):
+        clock = MonotonicClock()
+        vehicle = _HoldUnanswered(True, clock.now())
+        vehicle.cache.flight_mode = Stamped(mode, clock.now())
+        with FlightLog(tmp_path / mode) as flog:
+            supervisor = Supervisor(safety, clock.now)
+            camera: Any = None
+            mission = Mission(cfg, vehicle, camera, detector, controller, supervisor, flog, clock)
+            give = mission.handover.give(SafetyAction.HOLD, "test", clock.now())
+            if raises:
+                with pytest.raises(CommandFailed):
+                    asyncio.run(give)
+            else:
+                asyncio.run(give)
+        assert vehicle.calls == ["velocity", "hold"]
+        kinds = [e["kind"] for e in read_jsonl(tmp_path / mode / "events.jsonl")]
+        assert ("handover_unanswered" in kinds) == (not raises), kinds
 
 
 def test_an_unanswered_return_does_not_fall_back_to_a_hold_the_failsafe_already_has(
     tmp_path: Path,
 ) -> None:
     """The escalation RETURN times out with the vehicle in the failsafe's HOLD: a HOLD fallback
-    adds nothing (and would weaken a RETURN of its own); the RETURN is resent instead."""
+    adds nothing (and would weaken a RETURN of its own). (Sending the RETURN again is the
+    supervisor's ``handover_undelivered``, tests/test_safety_pilot.py.)"""
     assert _handover_calls(tmp_path, "HOLD", SafetyAction.RETURN) == ["velocity", "return"]
     assert _handover_calls(tmp_path / "2", "OFFBOARD", SafetyAction.RETURN) == [
         "velocity",

@@ -3,7 +3,7 @@ at once, and never again in this flight."""
 
 from __future__ import annotations
 
-from flightapp.safety.pilot import FAILSAFE_TEXT_WAIT_S, announced_hold_s, announces_failsafe
+from flightapp.safety.pilot import announced_hold_s, announces_failsafe
 from flightapp.safety.testing import SETTLE_S, Harness, centred_detection
 from flightapp.safety.touchdown import DISARM_CONFIRM_S
 from flightapp.safety.types import Phase, Rule, SafetyAction, SafetyDecision
@@ -63,22 +63,8 @@ def test_the_autopilot_ending_its_takeoff_in_hold_is_expected_if_the_mission_say
 
 
 def test_an_autopilot_failsafe_is_someone_else_too() -> None:
-    """A LAND nothing explains (no link fault, no announcement: ArduPilot's own failsafe, say):
-    a stop while an announcement may still be on its way, then released."""
     h = Harness()
-    h.vehicle(flight_mode="LAND")
-    d = h.tick()
-    assert d.action == A.STOP and d.rule == Rule.PILOT and "waiting up to 0.3 s" in d.reason
-    d = h.run_until(lambda d: d.action != A.STOP, timeout_s=FAILSAFE_TEXT_WAIT_S + 0.1)
-    assert d.action == A.RELEASE and "LAND is not ours" in d.reason
-    stops = [d for d in h.decisions if d.action == A.STOP]
-    assert stops and all(d.setpoint is not None and d.setpoint.north_m_s == 0 for d in stops)
-
-
-def test_a_pilots_posctl_is_released_at_once_no_failsafe_picks_it() -> None:
-    h = Harness()
-    h.tick()
-    h.vehicle(flight_mode="POSCTL")
+    h.vehicle(flight_mode="LAND")  # e.g. ArduPilot's own failsafe: nothing announces it
     assert h.tick().action == A.RELEASE
 
 
@@ -169,10 +155,7 @@ def test_a_hold_of_the_failsafe_after_a_short_gap_is_a_handover_that_returns() -
 def test_a_hold_after_a_gap_too_short_for_the_failsafe_is_a_pilot() -> None:
     """0.8 s without telemetry: our rule stops (degraded), but PX4's offboard-loss failsafe
     needs ``COM_OF_LOSS_T`` (1 s) without a setpoint: the HOLD is someone else's."""
-    h = Harness()
-    d = _gap_then(h, 0.8, "HOLD")
-    assert d.action == A.STOP
-    d = h.run_until(lambda d: d.action != A.STOP, timeout_s=FAILSAFE_TEXT_WAIT_S + 0.1)
+    d = _gap_then(Harness(), 0.8, "HOLD")
     assert d.action == A.RELEASE and "HOLD is not ours" in d.reason
 
 
@@ -184,7 +167,7 @@ def test_a_failsafe_mode_long_after_the_link_was_last_bad_is_a_pilot() -> None:
     h.vehicle(telemetry_age_s=0.05)
     h.run(h.config.mode_change_grace_s + 0.1)
     h.vehicle(flight_mode="HOLD")
-    d = h.run_until(lambda d: d.action != A.STOP, timeout_s=FAILSAFE_TEXT_WAIT_S + 0.1)
+    d = h.tick()
     assert d.action == A.RELEASE and "HOLD is not ours" in d.reason
 
 
@@ -291,20 +274,8 @@ def test_an_unannounced_or_stale_announcement_is_still_a_pilot() -> None:
     h.vehicle(failsafe_said_t=h.clock())  # e.g. a failsafe long before that cleared
     h.run(h.config.mode_change_grace_s + 0.1)
     h.vehicle(flight_mode="HOLD")
-    d = h.run_until(lambda d: d.action != A.STOP, timeout_s=FAILSAFE_TEXT_WAIT_S + 0.1)
-    assert d.action == A.RELEASE and "HOLD is not ours" in d.reason
-
-
-def test_an_announcement_just_after_its_mode_shows_is_still_the_failsafes() -> None:
-    """MAVSDK's status text and flight mode come on streams of their own: the mode first."""
-    h = Harness()
-    h.tick()
-    h.vehicle(flight_mode="HOLD")
-    assert h.tick().action == A.STOP
-    h.vehicle(failsafe_said_t=h.clock())
     d = h.tick()
-    assert d.action == A.HOLD and d.rule == Rule.LINK, d
-    assert all(d.action != A.RELEASE for d in h.decisions)
+    assert d.action == A.RELEASE and "HOLD is not ours" in d.reason
 
 
 def test_an_announced_failsafe_does_not_excuse_a_mode_no_failsafe_picks() -> None:
@@ -323,9 +294,9 @@ def test_one_announcement_explains_one_mode_change_and_the_pilots_answer_is_a_pi
     assert h.tick().action == A.RETURN
     h.run(1.0)
     h.vehicle(flight_mode="HOLD")
+    d = h.tick()
+    assert d.action == A.RELEASE and "HOLD is not ours" in d.reason
     assert h.supervisor.handover_undelivered is None
-    d = h.run_until(lambda d: d.action == A.RELEASE, timeout_s=FAILSAFE_TEXT_WAIT_S + 0.1)
-    assert "HOLD is not ours" in d.reason
 
 
 def test_an_escalation_announced_again_is_the_failsafes() -> None:
@@ -342,10 +313,12 @@ def test_an_escalation_announced_again_is_the_failsafes() -> None:
     assert all(d.action == A.RETURN for d in h.decisions[-40:])
 
 
-def test_a_weaker_failsafe_after_our_handover_showed_is_not_fought() -> None:
+def test_a_weaker_failsafe_after_our_handover_showed_is_not_fought_until_it_gives_up() -> None:
     """Our RETURN (the battery) was delivered: the vehicle showed it. Then PX4's own failsafe
-    announced a HOLD. That is the autopilot's choice, not our RETURN lost: not sent again.
-    (Flight 176's LAND, lost in a link cut before it ever showed, is: the test above.)"""
+    announced a HOLD. That is the autopilot's choice, not our RETURN lost: not sent again while
+    the hold lasts ``give_up_hold_s``; then, as for a HOLD of its own, ours goes again (else
+    nothing would end the hover). (Flight 176's LAND, lost in a link cut before it ever
+    showed, is sent again at once: the test above.)"""
     h = Harness()
     h.tick()
     h.vehicle(battery_frac=0.2)
@@ -356,6 +329,8 @@ def test_a_weaker_failsafe_after_our_handover_showed_is_not_fought() -> None:
     d = h.tick()
     assert d.action == A.RETURN, d  # latched: never weakened
     assert h.supervisor.handover_undelivered is None
-    h.run(3.0)
-    assert all(d.action != A.RELEASE for d in h.decisions)
+    h.run(h.config.give_up_hold_s - 0.2)
     assert h.supervisor.handover_undelivered is None
+    h.run(0.4)
+    assert h.supervisor.handover_undelivered == A.RETURN
+    assert all(d.action != A.RELEASE for d in h.decisions)

@@ -1,6 +1,6 @@
 """Pilot override: a flight mode we did not ask for means someone else has the vehicle (the pilot
-on the RC or a ground station, or the autopilot's own failsafe). We stop commanding and never
-command again in this flight.
+on the RC or a ground station, or the autopilot's own failsafe). We stop commanding at once and
+never command again in this flight.
 
 The mission says which mode(s) it expects each tick. When that changes, the vehicle still shows
 the old mode for up to a heartbeat period (1 Hz), so the previous expectation is accepted for
@@ -28,9 +28,12 @@ it announces each failsafe of its own in a CRITICAL STATUSTEXT beginning "Failsa
 HOLD, RETURN_TO_LAUNCH or LAND that shows within ``mode_change_grace_s`` of that announcement
 is the failsafe's too, once: the next change of mode needs an announcement of its own (PX4
 announces each escalation), so a pilot who answers the failsafe, even with HOLD, is a pilot.
-MAVSDK delivers the text and the mode on streams of their own, so a HOLD, RETURN_TO_LAUNCH or
-LAND that nothing explains waits ``FAILSAFE_TEXT_WAIT_S`` (0.3 s, a stop meanwhile) for the
-announcement before it is released; any other mode is released at once. This takes every
+MAVSDK delivers the text and the mode on streams of their own, in no promised order: PX4 sends
+the text at once and the mode with its next 1 Hz heartbeat, so the text comes first, but the
+stub sends both in the same instant, and a mode that reaches the cache first is released as a
+pilot's (safe; the pilot is needed). (A wait for the text before releasing was tried and taken
+out: a stop verdict from this rule made precision landing take the vehicle back, and could
+stick.) This takes every
 announced PX4 failsafe (battery, geofence, data link, offboard loss) for the autopilot's
 handover, which the supervisor latches and may escalate: over the deck in the final descent,
 LAND. A failsafe that is not announced (ArduPilot's, or an announcement lost) is taken for a
@@ -60,12 +63,6 @@ FAILSAFE_TEXTS = ("Failsafe activated",)
 ``notifyUser``: "Failsafe activated" on every action but a warning, "Failsafe activated:
 entering Hold for N seconds" on a delayed one; docs/FACTS.md §7)."""
 
-
-FAILSAFE_TEXT_WAIT_S = 0.3
-"""A HOLD, RETURN_TO_LAUNCH or LAND that nothing explains is released this long after it shows,
-not at once: MAVSDK delivers the STATUSTEXT and the mode (the HEARTBEAT) on streams of their
-own, in no promised order, and the stub sends both in the same instant. Meanwhile the verdict
-is a stop (zero velocity, which the vehicle ignores outside OFFBOARD); no other rule acts."""
 
 HOLD_DELAY = re.compile(r"entering Hold for (\d+(?:\.\d+)?) seconds")
 """PX4's delayed failsafe (``COM_FAIL_ACT_T`` > 0): it holds this long, then acts."""
@@ -106,10 +103,6 @@ class PilotOverride:
         self._said_used = -math.inf
         """The announcement that explained a mode change already: a later change (the pilot
         answering the failsafe, say with HOLD) needs an announcement of its own."""
-        self._suspect_mode: str | None = None
-        self._suspect_t = math.inf
-        """A HOLD/RETURN/LAND that nothing explains yet, and since when
-        (``FAILSAFE_TEXT_WAIT_S``)."""
 
     def update(
         self,
@@ -130,8 +123,6 @@ class PilotOverride:
         mode = observed.strip().upper()
         if mode != self.failsafe_mode:
             self.failsafe_mode = None
-        if mode != self._suspect_mode:
-            self._suspect_mode, self._suspect_t = None, math.inf
         if mode in self._expected:
             self._previous = frozenset()  # the change we asked for has shown: grace over
             return
@@ -146,14 +137,9 @@ class PilotOverride:
             if linked or said:
                 self.failsafe_mode, self.failsafe_announced = mode, not linked
                 self.failsafe_since_t = now
-                self._suspect_mode, self._suspect_t = None, math.inf
                 if said:
                     self._said_used = failsafe_said_t  # one announcement, one mode change
                 return
-            if self._suspect_mode is None:
-                self._suspect_mode, self._suspect_t = mode, now
-            if now - self._suspect_t < FAILSAFE_TEXT_WAIT_S:
-                return  # the announcement may be on its way (``verdict``: a stop meanwhile)
         wanted = "/".join(sorted(self._expected)) or "nothing"
         self.state = PilotState.OVERRIDDEN
         self._why = f"flight mode {mode or '?'} is not ours (expected {wanted})"
@@ -165,14 +151,7 @@ class PilotOverride:
 
     def verdict(self) -> Verdict | None:
         if self.state != PilotState.OVERRIDDEN:
-            if self._suspect_mode is None:
-                return None
-            return Verdict(
-                Rule.PILOT,
-                SafetyAction.STOP,
-                f"flight mode {self._suspect_mode} is not ours: waiting up to "
-                f"{FAILSAFE_TEXT_WAIT_S:g} s for the autopilot to say it is its failsafe",
-            )
+            return None
         return Verdict(
             Rule.PILOT,
             SafetyAction.RELEASE,

@@ -377,7 +377,8 @@ class Supervisor:
             return None
         announced = self._failsafe_announced
         kind = "failsafe (announced: not a pilot)" if announced else "link-loss failsafe"
-        back_s = now - (self._failsafe_hold_t if announced else self._link_fault_t)
+        since = max(self._failsafe_hold_t, self._link_fault_t) if announced else self._link_fault_t
+        back_s = now - since
         if action == A.HOLD and back_s >= self.config.give_up_hold_s:
             if announced:
                 why = f"has held {back_s:.1f} s (after any hold it announced): the landing "
@@ -396,13 +397,15 @@ class Supervisor:
     @property
     def handover_undelivered(self) -> SafetyAction | None:
         """Our handover, while the vehicle shows a weaker one the autopilot's failsafe made
-        instead (ours was lost in a link fault) and the link is OK: send it again. Not once
-        the vehicle has shown ours: then the failsafe came after it, and is the autopilot's
-        own choice."""
+        instead (ours was lost in a link fault) and the link is OK: send it again. Once the
+        vehicle had shown ours, the failsafe came after it and is the autopilot's own choice:
+        ours goes again only when that hold has lasted ``give_up_hold_s``, as a HOLD of its own
+        would be given up (nothing else would end the hover)."""
         found, latched = self._pilot.failsafe_action, self._latched
         if found is None or latched is None or self._link.state != LinkState.OK:
             return None
-        if self._handover_shown == latched.action:
+        held_s = self._clock() - max(self._failsafe_hold_t, self._link_fault_t)
+        if self._handover_shown == latched.action and held_s < self.config.give_up_hold_s:
             return None
         return latched.action if found.severity < latched.action.severity else None
 
