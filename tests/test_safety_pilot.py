@@ -334,3 +334,21 @@ def test_a_weaker_failsafe_after_our_handover_showed_is_not_fought_until_it_give
     h.run(0.4)
     assert h.supervisor.handover_undelivered == A.RETURN
     assert all(d.action != A.RELEASE for d in h.decisions)
+
+
+def test_a_later_failsafe_episode_gets_its_own_hold_before_ours_goes_again() -> None:
+    """PX4's announced LAND first (taken up as our LAND, shown); 10 s later it announces a HOLD
+    (a weaker mode). Our LAND goes again after this hold's own ``give_up_hold_s``, not at once
+    on the clock of the first episode."""
+    h = Harness()
+    h.tick()
+    h.vehicle(failsafe_said_t=h.clock(), flight_mode="LAND")
+    assert h.tick().action == A.LAND
+    h.run(10.0)
+    h.vehicle(failsafe_said_t=h.clock(), flight_mode="HOLD")
+    h.tick()
+    assert h.supervisor.handover_undelivered is None, "the new hold has only begun"
+    h.run(h.config.give_up_hold_s - 0.2)
+    assert h.supervisor.handover_undelivered is None
+    h.run(0.4)
+    assert h.supervisor.handover_undelivered == A.LAND

@@ -139,6 +139,8 @@ class Supervisor:
         """``_failsafe`` came from an announcement, not a link fault."""
         self._failsafe_hold_t = -math.inf
         """An announced failsafe's HOLD: when the give-up clock starts."""
+        self._shown_hold_t = -math.inf
+        """The same for the failsafe mode the vehicle shows now (this episode's)."""
         self._handover_shown: SafetyAction | None = None
         """Our latched handover, once the vehicle has shown its mode: it was delivered."""
 
@@ -277,8 +279,8 @@ class Supervisor:
             self._failsafe = found
             self._failsafe_announced = self._pilot.failsafe_announced
             # an announced hold: from when it showed, or after the hold PX4 said comes first
-            delayed = self._failsafe_said_t + snap.failsafe_hold_s
-            self._failsafe_hold_t = max(self._pilot.failsafe_since_t, delayed)
+            self._failsafe_hold_t = self._hold_start(snap)
+        self._shown_hold_t = -math.inf if found is None else self._hold_start(snap)
         latched = self._latched
         if latched is not None and snap.flight_mode.strip().upper() == HANDOVER_MODES.get(
             latched.action
@@ -366,6 +368,13 @@ class Supervisor:
             "system id? holding; nothing it reports can be trusted",
         )
 
+    def _hold_start(self, snap: VehicleSnapshot) -> float:
+        """When the failsafe mode the vehicle shows began to hold (its announced delay after)."""
+        p = self._pilot
+        if not p.failsafe_announced:
+            return p.failsafe_since_t
+        return max(p.failsafe_since_t, self._failsafe_said_t + snap.failsafe_hold_s)
+
     def _failsafe_verdict(self, now: float) -> Verdict | None:
         """The autopilot's own failsafe has the vehicle: its mode is a handover like one of
         ours (latched, escalated as ours are). A HOLD of its own becomes RETURN once the link
@@ -404,7 +413,7 @@ class Supervisor:
         found, latched = self._pilot.failsafe_action, self._latched
         if found is None or latched is None or self._link.state != LinkState.OK:
             return None
-        held_s = self._clock() - max(self._failsafe_hold_t, self._link_fault_t)
+        held_s = self._clock() - max(self._shown_hold_t, self._link_fault_t)
         if self._handover_shown == latched.action and held_s < self.config.give_up_hold_s:
             return None
         return latched.action if found.severity < latched.action.severity else None
