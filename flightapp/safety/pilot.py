@@ -32,8 +32,8 @@ MAVSDK delivers the text and the mode on streams of their own, in no promised or
 the text at once and the mode with its next 1 Hz heartbeat, so the text comes first, but the
 stub sends both in the same instant, and a mode that reaches the cache first is released as a
 pilot's (safe; the pilot is needed). (A wait for the text before releasing was tried and taken
-out: a stop verdict from this rule made precision landing take the vehicle back, and could
-stick.) This takes every
+out before it was flown: its stop verdict from this rule would have made precision landing take
+the vehicle back, and could stick.) This takes every
 announced PX4 failsafe (battery, geofence, data link, offboard loss) for the autopilot's
 handover, which the supervisor latches and may escalate: over the deck in the final descent,
 LAND. A failsafe that is not announced (ArduPilot's, or an announcement lost) is taken for a
