@@ -20,12 +20,17 @@ from flightapp.safety.jump_gate import GatePose, JumpGate
 from flightapp.telemetry import TelemetryCache
 from flightapp.vision.detection import Detection
 
+POSE_EXTRAPOLATION_S = 0.1
+"""How far past the newest telemetry sample a capture may be and still get a pose: two 20 Hz
+position periods, so one late or lost position packet does not drop the gate to its level
+model (the estimator's history answers 0.05 s)."""
+
 
 class DetectionGate:
     def __init__(self, max_jump_m: float, hfov_deg: float, event: Callable[..., None]) -> None:
         """``event(kind, **fields)``: the mission's event log."""
         self._jump = JumpGate(max_jump_m, hfov_deg)
-        self._poses = PoseBuffer()
+        self._poses = PoseBuffer(max_extrapolation_s=POSE_EXTRAPOLATION_S)
         self._event = event
 
     def observe(self, cache: TelemetryCache) -> None:

@@ -61,6 +61,9 @@ def test_the_pose_between_samples_is_interpolated_and_none_where_unknown() -> No
     assert mid is not None and mid.roll_deg == pytest.approx(5.0)
     assert gate.pose_at(None) is None
     assert gate.pose_at(0.5) is None, "long before the history: the level model"
+    late = gate.pose_at(1.18)  # one 20 Hz position packet late or lost
+    assert late is not None and late.roll_deg == pytest.approx(10.0)
+    assert gate.pose_at(1.25) is None
     at(cache, 2.0, 0.0)  # a telemetry gap of 0.9 s
     gate.observe(cache)
     assert gate.pose_at(1.5) is None
