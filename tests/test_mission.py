@@ -6,9 +6,11 @@ test_flights.py."""
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import dataclasses
 import math
-from collections.abc import Callable
+import time
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
@@ -18,7 +20,7 @@ from flightapp.app import build_parts
 from flightapp.config import AppConfig, load_config
 from flightapp.errors import CommandFailed
 from flightapp.flightlog import FlightLog, read_jsonl
-from flightapp.handover import RESEND_MAX
+from flightapp.handover import RESEND_MAX, Handover
 from flightapp.mission import Mission, MissionResult, Outcome
 from flightapp.mission_io import MonotonicClock
 from flightapp.mission_loop import WATCH_MIN_HEIGHT_M
@@ -144,6 +146,19 @@ class _LinkDown:
         self.calls.append("hold")
 
 
+@contextlib.contextmanager
+def _handover_to(vehicle: Any, logdir: Path) -> Iterator[Handover]:
+    """A mission's handover to ``vehicle``, logging to ``logdir`` (no camera: a handover does
+    not look)."""
+    cfg = load_config(None)
+    controller, detector, safety = build_parts(cfg)
+    clock = MonotonicClock()
+    with FlightLog(logdir) as flog:
+        supervisor = Supervisor(safety, clock.now)
+        camera: Any = None
+        yield Mission(cfg, vehicle, camera, detector, controller, supervisor, flog, clock).handover
+
+
 @pytest.mark.parametrize(
     ("link_ok", "calls"), [(True, ["velocity", "return", "hold"]), (False, ["velocity", "return"])]
 )
@@ -153,31 +168,19 @@ def test_a_return_that_cannot_be_delivered_does_not_fall_back_to_hold(
     """A refused RETURN falls back to HOLD; an undelivered one (link lost) does not: that HOLD
     would arrive after the autopilot's own link-loss RTL and override it with a hover
     (test_flights.py::test_link_loss_mid_descent_ends_safe)."""
-    cfg = load_config(None)
-    controller, detector, safety = build_parts(cfg)
-    clock = MonotonicClock()
-    vehicle = _LinkDown(link_ok, clock.now())
-    with FlightLog(tmp_path / "flight") as flog:
-        supervisor = Supervisor(safety, clock.now)
-        camera: Any = None  # not used by a handover
-        mission = Mission(cfg, vehicle, camera, detector, controller, supervisor, flog, clock)
-        asyncio.run(mission.handover.give(SafetyAction.RETURN, "test", clock.now()))
+    vehicle = _LinkDown(link_ok, time.monotonic())
+    with _handover_to(vehicle, tmp_path / "flight") as h:
+        asyncio.run(h.give(SafetyAction.RETURN, "test", time.monotonic()))
     assert vehicle.calls == calls
 
 
 def _handover_calls(tmp_path: Path, mode: str, action: SafetyAction) -> list[str]:
     """The commands a handover sends to a vehicle that shows ``mode`` (RETURN times out)."""
-    cfg = load_config(None)
-    controller, detector, safety = build_parts(cfg)
-    clock = MonotonicClock()
-    vehicle = _LinkDown(True, clock.now())
-    vehicle.cache.flight_mode = Stamped(mode, clock.now())
-    with FlightLog(tmp_path / "flight") as flog:
-        supervisor = Supervisor(safety, clock.now)
-        camera: Any = None
-        mission = Mission(cfg, vehicle, camera, detector, controller, supervisor, flog, clock)
-        asyncio.run(mission.handover.give(action, "test", clock.now()))
-        assert mission.handover.action == action
+    vehicle = _LinkDown(True, time.monotonic())
+    vehicle.cache.flight_mode = Stamped(mode, time.monotonic())
+    with _handover_to(vehicle, tmp_path / "flight") as h:
+        asyncio.run(h.give(action, "test", time.monotonic()))
+        assert h.action == action
     return vehicle.calls
 
 
@@ -197,17 +200,11 @@ def test_an_unanswered_hold_the_vehicle_already_shows_does_not_end_the_mission(
     error ended the mission with the vehicle hovering. The vehicle shows HOLD already: the
     command is still sent (PX4's fallback leaves OFFBOARD the intended mode), its timeout is
     logged, and the mission goes on to escalate. Not in HOLD, the error still ends it."""
-    cfg = load_config(None)
-    controller, detector, safety = build_parts(cfg)
     for mode, raises in (("HOLD", False), ("OFFBOARD", True)):
-        clock = MonotonicClock()
-        vehicle = _HoldUnanswered(True, clock.now())
-        vehicle.cache.flight_mode = Stamped(mode, clock.now())
-        with FlightLog(tmp_path / mode) as flog:
-            supervisor = Supervisor(safety, clock.now)
-            camera: Any = None
-            mission = Mission(cfg, vehicle, camera, detector, controller, supervisor, flog, clock)
-            give = mission.handover.give(SafetyAction.HOLD, "test", clock.now())
+        vehicle = _HoldUnanswered(True, time.monotonic())
+        vehicle.cache.flight_mode = Stamped(mode, time.monotonic())
+        with _handover_to(vehicle, tmp_path / mode) as h:
+            give = h.give(SafetyAction.HOLD, "test", time.monotonic())
             if raises:
                 with pytest.raises(CommandFailed):
                     asyncio.run(give)
@@ -246,18 +243,11 @@ def test_an_undelivered_handover_is_resent_every_few_seconds_and_then_left(
     """The autopilot's failsafe held while our LAND was lost (safety/pilot.py): the mission
     sends it again every ``RESEND_S``, and after ``RESEND_MAX`` tries leaves the autopilot's
     own mode standing (each refused LAND falls back to a HOLD the vehicle is already in)."""
-    cfg = load_config(None)
-    controller, detector, safety = build_parts(cfg)
-    clock = MonotonicClock()
-    vehicle = _Refusing(True, clock.now())
-    with FlightLog(tmp_path / "flight") as flog:
-        supervisor = Supervisor(safety, clock.now)
-        camera: Any = None
-        mission = Mission(cfg, vehicle, camera, detector, controller, supervisor, flog, clock)
-        h = mission.handover
+    vehicle = _Refusing(True, time.monotonic())
+    with _handover_to(vehicle, tmp_path / "flight") as h:
 
         async def go() -> None:
-            t0 = clock.now()
+            t0 = time.monotonic()
             await h.give(SafetyAction.LAND, "test", t0)
             for i in range(1, 40):  # 20 s of ticks, every 0.5 s
                 await h.resend("HOLD", t0 + 0.5 * i)
