@@ -1,7 +1,10 @@
 """Giving the vehicle to the autopilot (HOLD, RETURN, LAND), and the safe state on a signal or an
 error. The supervisor decides; this carries it out and remembers what was handed over.
 
-- A zero setpoint goes first (MAVSDK would keep resending the last one).
+- A zero setpoint goes first (MAVSDK would keep resending the last one), but only while the
+  vehicle shows OFFBOARD (or nothing yet): in any other mode MAVSDK has stopped its stream, and
+  a setpoint would put PX4 back in OFFBOARD out of its own failsafe's mode (a mode fallback,
+  docs/FACTS.md §7).
 - A refused RETURN or LAND falls back to HOLD, but not while the link is lost: then the command
   was not refused but undelivered, and a HOLD sent into the same link would arrive, if ever,
   after the autopilot's own link-loss failsafe has acted, and override its RETURN with a hover
@@ -110,8 +113,9 @@ class Handover:
 
     async def _command(self, action: SafetyAction) -> None:
         v = self.vehicle
-        with contextlib.suppress(FlightappError, ValueError):
-            await v.send_velocity(VelocitySetpoint.zero())
+        if self._shown() in (None, "OFFBOARD"):
+            with contextlib.suppress(FlightappError, ValueError):
+                await v.send_velocity(VelocitySetpoint.zero())
         try:
             if action == SafetyAction.LAND:
                 await v.land()

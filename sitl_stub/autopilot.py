@@ -25,9 +25,14 @@ position where they were entered. Without RC (an offboard-loss failsafe with ``C
 0/1/2) PX4 cannot run them: it descends at ``BLIND_DESCENT_M_S`` without position hold, drifting
 with the wind (docs/FACTS.md §7).
 
-After a disarm in OFFBOARD, or after a failsafe that interrupted OFFBOARD, PX4 is back in OFFBOARD
-with the offboard signal lost, and refuses to arm until the mode changes (docs/FACTS.md §7,
-"after a landing in offboard").
+A failsafe keeps the user's mode (OFFBOARD, or Hold) as the intended one (PX4's
+``user_intended_mode``). Offboard and position loss are mode fallbacks: once their condition
+clears (a setpoint arrives again, the estimate is back) the vehicle returns to the intended mode
+by itself; a data-link action stays until a mode change or a disarm (docs/FACTS.md §7, "PX4's
+offboard-loss action is a mode fallback"). After a disarm the intended mode shows again: after a
+landing in OFFBOARD, or after a failsafe that interrupted it, PX4 is back in OFFBOARD with the
+offboard signal lost, and refuses to arm until the mode changes (docs/FACTS.md §7, "after a
+landing in offboard").
 """
 
 from __future__ import annotations
@@ -44,7 +49,14 @@ from sitl_stub import guidance
 from sitl_stub.baro import RelativeAltitudeError
 from sitl_stub.failsafes import FailsafeInputs, FailsafeMonitor, Trigger
 from sitl_stub.guidance import OffboardTarget
-from sitl_stub.modes import ACTION_MODES, PILOT_MODES, FailsafeAction, FlightMode, LandedState
+from sitl_stub.modes import (
+    ACTION_MODES,
+    OFFBOARD_LOSS_ACTIONS,
+    PILOT_MODES,
+    FailsafeAction,
+    FlightMode,
+    LandedState,
+)
 from sitl_stub.params import ParamTable
 from sitl_stub.precland import Px4PrecLand, px4_fix
 from sitl_stub.rtl import Rtl
@@ -58,6 +70,9 @@ MIN_ARM_BATTERY_FRAC = 0.10
 """PX4 refuses to arm below its critical battery level."""
 BLIND_DESCENT_M_S = 0.6
 """An RC mode without RC: PX4 descended at about 0.6 m/s with no position hold (PX4 SIH)."""
+RESUMABLE_MODES = frozenset({FlightMode.OFFBOARD, FlightMode.AUTO_LOITER})
+"""The user's modes a failsafe remembers and returns to (the app flies OFFBOARD and hands over
+HOLD); any other mode a failsafe interrupts is not resumed (PX4 would; not modelled)."""
 LAND_DETECT_S = (1.0, 6.0)
 """Ground contact → PX4's "landed", drawn per world seed in this range. PX4's land detector needs
 its three stages (ground contact, maybe landed, landed) to hold for LNDMC_TRIG_TIME, 1 s by
@@ -154,8 +169,10 @@ class Autopilot:
         self._cmd = np.zeros(3)
         self.rc_present = False
         """A pilot with sticks: set once an RC mode switch has come from the pilot."""
-        self._offboard_interrupted = False
-        """A failsafe left OFFBOARD: PX4 returns to it once disarmed."""
+        self._intended: FlightMode | None = None
+        """The user's mode while a failsafe shows another (None: the mode shown is the user's)."""
+        self._fallback = False
+        """The failsafe shown is a mode fallback: it ends when its condition clears."""
 
     # -- queries --------------------------------------------------------------------------
     @property
@@ -252,9 +269,10 @@ class Autopilot:
         self.armed = False
         self.revision += 1
         self._emit("disarmed", f"Disarmed ({reason})", Severity.INFO)
-        if self._offboard_interrupted and self.mode != FlightMode.OFFBOARD:
-            self._enter(FlightMode.OFFBOARD, "failsafe cleared: back to the user's mode")
-        self._offboard_interrupted = False
+        intended = self._intended
+        if intended is not None and self.mode != intended:
+            self._enter(intended, "failsafe cleared: back to the user's mode")
+        self._users_mode()
         return ACCEPTED
 
     def request_takeoff(self, alt_amsl_m: float = math.nan) -> Verdict:
@@ -277,6 +295,7 @@ class Autopilot:
                 f"Takeoff denied: altitude {alt_above_home:.1f} m not above the vehicle"
             )
         pos = self.world.vehicle.pos_m
+        self._users_mode()
         self._enter(FlightMode.AUTO_TAKEOFF, "takeoff command")
         self._target = np.array([pos[0], pos[1], self.home_ned_m[2] - alt_above_home])
         return ACCEPTED
@@ -284,14 +303,15 @@ class Autopilot:
     def request_land(self) -> Verdict:
         if not self.armed:
             return self._refuse("Land denied: disarmed")
+        self._users_mode()
         self._enter(FlightMode.AUTO_LAND, "land command")
         return ACCEPTED
 
     def request_mode(self, mode: FlightMode, source: str = "command") -> Verdict:
         """DO_SET_MODE (``source="command"``) or the pilot's RC switch (``source="rc"``). An
-        accepted request is the user's intention: a failsafe no longer returns to OFFBOARD."""
+        accepted request is the user's intention: no failsafe returns to the mode before it."""
         if mode == self.mode:
-            self._offboard_interrupted = False
+            self._users_mode()
             return ACCEPTED
         if mode == FlightMode.OFFBOARD:
             if self.t_s - self.setpoint_t_s > OFFBOARD_ENTRY_FRESH_S:
@@ -307,7 +327,7 @@ class Autopilot:
             return self._refuse(f"Switching to {mode.name} denied: disarmed")
         if source == "rc":
             self.rc_present = True
-        self._offboard_interrupted = False
+        self._users_mode()
         self._enter(mode, "pilot (RC)" if source == "rc" else "mode command")
         return ACCEPTED
 
@@ -317,6 +337,7 @@ class Autopilot:
             return self._refuse("Reposition denied: not flying")
         if not math.isfinite(down_m):
             down_m = float(self.world.vehicle.pos_m[2])
+        self._users_mode()
         self._enter(FlightMode.AUTO_LOITER, "reposition command")
         self._target = np.array([north_m, east_m, down_m])
         return ACCEPTED
@@ -446,8 +467,26 @@ class Autopilot:
             self.gcs_heartbeat_t_s,
             float(self.world.vehicle.battery_frac),
         )
+        self._end_fallback()
         for trigger in self.failsafes.check(inputs):
             self._failsafe(trigger)
+
+    def _end_fallback(self) -> None:
+        """A mode fallback whose condition has cleared gives the vehicle back to the user's mode
+        (PX4 re-evaluates it every cycle; no STATUSTEXT, the mode shows in the next HEARTBEAT). A
+        position fallback over OFFBOARD while setpoints are still missing becomes the offboard
+        loss's own mode instead, also without a new announcement (PX4 announces escalations)."""
+        intended = self._intended
+        if not (self.armed and self._fallback and intended is not None) or not self.position_ok():
+            return
+        if intended == FlightMode.OFFBOARD and not self._offboard_signal():
+            action = OFFBOARD_LOSS_ACTIONS[int(self.params.get("COM_OBL_RC_ACT"))]
+            mode = ACTION_MODES.get(action)
+            if mode is not None and mode != self.mode:
+                self._enter(mode, "failsafe: offboard control lost")
+            return
+        self._users_mode()
+        self._enter(intended, "failsafe cleared: back to the user's mode")
 
     def _failsafe(self, trigger: Trigger) -> None:
         action, why = trigger.action, trigger.why
@@ -459,12 +498,19 @@ class Autopilot:
         else:
             mode = ACTION_MODES[action]
             text = f"{FAILSAFE_TEXT}: {why}, switching to {mode.name}"
-            interrupted = self.mode == FlightMode.OFFBOARD or self._offboard_interrupted
+            first = self._intended is None
+            intended = self.mode if first else self._intended
+            fallback = trigger.clears and (first or self._fallback)  # a latched one stays latched
             self._emit("failsafe", text, Severity.CRITICAL, mode)
             self._enter(mode, f"failsafe: {why}")
-            self._offboard_interrupted = interrupted
+            self._intended = intended if intended in RESUMABLE_MODES else None
+            self._fallback = fallback and self._intended is not None
 
     # -- helpers -----------------------------------------------------------------------------
+    def _users_mode(self) -> None:
+        """A mode the user chose (a command, the pilot's switch): no failsafe returns from it."""
+        self._intended, self._fallback = None, False
+
     def _enter(self, mode: FlightMode, why: str) -> None:
         """Switch mode and set its targets from where the vehicle is now."""
         pos = self.world.vehicle.pos_m.copy()

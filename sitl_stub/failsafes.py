@@ -2,11 +2,16 @@
 
 The autopilot gives a ``FailsafeInputs`` snapshot every step and executes what comes back.
 
-    offboard loss   OFFBOARD, airborne, no setpoint for COM_OF_LOSS_T ─► COM_OBL_RC_ACT
-    position loss   OFFBOARD/AUTO_* (not LAND), airborne, no estimate ─► LAND (blind)
+    offboard loss   OFFBOARD, airborne, no setpoint for COM_OF_LOSS_T ─► COM_OBL_RC_ACT   (clears)
+    position loss   OFFBOARD/AUTO_* (not LAND), airborne, no estimate ─► LAND (blind)  (clears)
     data link loss  airborne, a GCS/companion was heard, silent for COM_DL_LOSS_T ─► NAV_DLL_ACT
                     fires once per outage:  OK ──silent──► TRIPPED ──heartbeat──► OK
     battery         below BAT_LOW_THR, then BAT_CRIT_THR ─► a warning each (COM_LOW_BAT_ACT 0)
+
+"(clears)": PX4 treats these as mode fallbacks (``Failsafe::checkModeFallback``): the user's mode
+stays the intended one and the vehicle returns to it once the condition clears; a data-link
+action stays until a mode change or a disarm (``ClearCondition::OnModeChangeOrDisarm``;
+docs/FACTS.md §7). The autopilot carries that out; a ``Trigger`` only says which kind it is.
 
 Not modelled: COM_FAIL_ACT_T (PX4 holds 5 s before most actions when an RC could take over; the
 stub has no RC), RC loss (no RC), geofence, low-battery actions other than the warning.
@@ -42,10 +47,12 @@ class FailsafeInputs:
 
 @dataclass(frozen=True)
 class Trigger:
-    """``action`` NONE is a warning only."""
+    """``action`` NONE is a warning only. ``clears``: a mode fallback that ends with its
+    condition (offboard or position loss), not a latched action (data link loss)."""
 
     action: FailsafeAction
     why: str
+    clears: bool = False
 
 
 class FailsafeMonitor:
@@ -66,10 +73,12 @@ class FailsafeMonitor:
         p = self.params
         if inp.mode == FlightMode.OFFBOARD and inp.t_s - inp.setpoint_t_s > p.get("COM_OF_LOSS_T"):
             action = OFFBOARD_LOSS_ACTIONS[int(p.get("COM_OBL_RC_ACT"))]
-            out.append(Trigger(action, "offboard control lost"))
+            out.append(Trigger(action, "offboard control lost", clears=True))
         autonomous = inp.mode == FlightMode.OFFBOARD or inp.mode.main == 4
         if not inp.position_ok and autonomous and inp.mode != FlightMode.AUTO_LAND:
-            out.append(Trigger(FailsafeAction.LAND, "no position estimate, blind land"))
+            out.append(
+                Trigger(FailsafeAction.LAND, "no position estimate, blind land", clears=True)
+            )
         dll = self._datalink(inp)
         if dll is not None:
             out.append(dll)

@@ -350,6 +350,67 @@ def test_after_an_offboard_loss_land_the_vehicle_returns_to_offboard_once_disarm
     assert ap.mode == FlightMode.OFFBOARD and ap.arm_refusal() is not None
 
 
+@pytest.mark.parametrize(
+    ("action", "mode"), [(5, FlightMode.AUTO_LOITER), (3, FlightMode.AUTO_RTL)]
+)
+def test_setpoints_that_arrive_again_end_the_offboard_loss_fallback(
+    action: int, mode: FlightMode
+) -> None:
+    """PX4's offboard loss is a mode fallback (``checkModeFallback``, docs/FACTS.md §7): OFFBOARD
+    stays the intended mode, and the first setpoint after the gap puts the vehicle back in it,
+    following that setpoint, with no new announcement."""
+    ap = offboard_airborne(COM_OBL_RC_ACT=action, MIS_TAKEOFF_ALT=5.0)
+    run(ap, 1.5)
+    assert ap.mode == mode
+    ap.take_events()
+    run(ap, 0.5, velocity(0.6, 0, 0))
+    assert ap.mode == FlightMode.OFFBOARD
+    events = ap.take_events()
+    assert [e.kind for e in events] == ["mode"] and "back to the user's mode" in events[0].text
+    run(ap, 1.0, velocity(0.6, 0, 0))
+    assert ap.world.vehicle.vel_m_s[0] == pytest.approx(0.6, abs=0.1)
+
+
+def test_a_mode_command_in_the_fallback_makes_its_mode_the_users() -> None:
+    """The app's own HOLD in the fallback: setpoints after it no longer return to OFFBOARD."""
+    ap = offboard_airborne(COM_OBL_RC_ACT=5, MIS_TAKEOFF_ALT=5.0)
+    run(ap, 1.5)
+    assert ap.mode == FlightMode.AUTO_LOITER
+    assert ap.request_mode(FlightMode.AUTO_LOITER).ok
+    run(ap, 1.0, velocity(0.6, 0, 0))
+    assert ap.mode == FlightMode.AUTO_LOITER
+
+
+def test_a_data_link_failsafe_stays_when_setpoints_and_heartbeats_return() -> None:
+    """NAV_DLL_ACT's action clears on a mode change or disarm only (ClearCondition::
+    OnModeChangeOrDisarm), not when the link is back."""
+    ap = offboard_airborne(NAV_DLL_ACT=2, COM_DL_LOSS_T=5, MIS_TAKEOFF_ALT=5.0)
+    ap.gcs_heartbeat()
+    run(ap, 5.2, velocity(0, 0, 0))
+    assert ap.mode == FlightMode.AUTO_RTL
+    ap.gcs_heartbeat()
+    run(ap, 1.0, velocity(0, 0, 0))
+    assert ap.mode == FlightMode.AUTO_RTL
+
+
+def test_position_back_ends_the_blind_land_into_the_users_mode_or_the_offboard_loss_mode() -> None:
+    """Position loss is a mode fallback too: back in OFFBOARD if setpoints still come, else in
+    the offboard loss's mode (COM_OBL_RC_ACT 5: Hold) without a second announcement."""
+    ap = offboard_airborne(COM_OBL_RC_ACT=5, MIS_TAKEOFF_ALT=6.0)
+    ap.lose_position(1.0)
+    run(ap, 0.5, velocity(0, 0, 0))
+    assert ap.mode == FlightMode.AUTO_LAND
+    run(ap, 0.7, velocity(0, 0, 0))
+    assert ap.mode == FlightMode.OFFBOARD
+    ap.lose_position(3.0)
+    run(ap, 0.5, velocity(0, 0, 0))
+    assert ap.mode == FlightMode.AUTO_LAND
+    ap.take_events()
+    run(ap, 3.0)  # no setpoints: the signal is lost at +1.5 s, the position back at +3 s
+    assert ap.mode == FlightMode.AUTO_LOITER
+    assert not any(e.kind == "failsafe" for e in ap.take_events())
+
+
 @pytest.mark.parametrize("alt_amsl_offset_m", [-641.0, -1.0])
 def test_takeoff_below_the_vehicle_or_in_the_air_is_refused(alt_amsl_offset_m: float) -> None:
     ap = airborne(MIS_TAKEOFF_ALT=5.0)

@@ -199,7 +199,8 @@ def test_an_unanswered_hold_the_vehicle_already_shows_does_not_end_the_mission(
     held and said so; our HOLD, its handover, found no answer over the cut uplink, and the
     error ended the mission with the vehicle hovering. The vehicle shows HOLD already: the
     command is still sent (PX4's fallback leaves OFFBOARD the intended mode), its timeout is
-    logged, and the mission goes on to escalate. Not in HOLD, the error still ends it."""
+    logged, and the mission goes on to escalate. Not in HOLD, the error still ends it. No zero
+    setpoint goes first in HOLD: it would put PX4 back in OFFBOARD (its intended mode)."""
     for mode, raises in (("HOLD", False), ("OFFBOARD", True)):
         vehicle = _HoldUnanswered(True, time.monotonic())
         vehicle.cache.flight_mode = Stamped(mode, time.monotonic())
@@ -210,7 +211,7 @@ def test_an_unanswered_hold_the_vehicle_already_shows_does_not_end_the_mission(
                     asyncio.run(give)
             else:
                 asyncio.run(give)
-        assert vehicle.calls == ["velocity", "hold"]
+        assert vehicle.calls == (["velocity", "hold"] if raises else ["hold"])
         kinds = [e["kind"] for e in read_jsonl(tmp_path / mode / "events.jsonl")]
         assert ("handover_unanswered" in kinds) == (not raises), kinds
 
@@ -221,7 +222,7 @@ def test_an_unanswered_return_does_not_fall_back_to_a_hold_the_failsafe_already_
     """The escalation RETURN times out with the vehicle in the failsafe's HOLD: a HOLD fallback
     adds nothing (and would weaken a RETURN of its own). (Sending the RETURN again is the
     supervisor's ``handover_undelivered``, tests/test_safety_pilot.py.)"""
-    assert _handover_calls(tmp_path, "HOLD", SafetyAction.RETURN) == ["velocity", "return"]
+    assert _handover_calls(tmp_path, "HOLD", SafetyAction.RETURN) == ["return"]
     assert _handover_calls(tmp_path / "2", "OFFBOARD", SafetyAction.RETURN) == [
         "velocity",
         "return",

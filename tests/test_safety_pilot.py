@@ -128,6 +128,34 @@ def test_a_hold_of_the_failsafe_after_a_link_cut_over_the_deck_is_not_a_pilot() 
     assert h.supervisor.handover_undelivered is None
 
 
+def test_offboard_again_after_a_lost_handover_is_ours_undelivered_not_a_pilot() -> None:
+    """A two-way cut: PX4 fell back to HOLD, MAVSDK (seeing no heartbeat) went on streaming our
+    zero setpoint, and when the link came back that setpoint put PX4 back in OFFBOARD, its
+    intended mode (docs/FACTS.md §7). Our LAND never arrived: it goes again, no release (it
+    used to release: "flight mode OFFBOARD is not ours (expected LAND)")."""
+    h = Harness(detection=centred_detection())
+    h.vehicle(position_ned_m=(0.0, 0.0, -0.5), height_m=0.5)
+    h.run(SETTLE_S)
+    h.vehicle(telemetry_age_s=3.0, heartbeat_age_s=3.0)
+    assert h.tick().action == A.LAND
+    h.vehicle(telemetry_age_s=0.05, heartbeat_age_s=0.1, flight_mode="OFFBOARD")
+    d = h.run(3.0)
+    assert d.action == A.LAND and all(d.action != A.RELEASE for d in h.decisions)
+    assert h.supervisor.handover_undelivered == A.LAND
+    h.vehicle(flight_mode="LAND")
+    assert h.tick().action == A.LAND
+    assert h.supervisor.handover_undelivered is None
+
+
+def test_offboard_when_we_expect_another_mode_without_a_handover_is_still_a_pilot() -> None:
+    """Only a handover of ours explains OFFBOARD coming back: in the take-off, say, it does not."""
+    h = Harness(phase=Phase.TAKEOFF, proposed=None, expected_mode={"TAKEOFF", "HOLD"})
+    h.vehicle(flight_mode="TAKEOFF")
+    h.run(1.0)
+    h.vehicle(flight_mode="OFFBOARD")
+    assert h.tick().action == A.RELEASE
+
+
 def _gap_then(h: Harness, gap_s: float, mode: str) -> SafetyDecision:
     """Telemetry ``gap_s`` old for a tick (under our 2 s link-loss rule: degraded, a STOP),
     then fresh again with the vehicle in ``mode``: the decision on that tick."""

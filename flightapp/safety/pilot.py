@@ -39,6 +39,14 @@ handover, which the supervisor latches and may escalate: over the deck in the fi
 LAND. A failsafe that is not announced (ArduPilot's, or an announcement lost) is taken for a
 pilot, and released.
 
+OFFBOARD after a handover of ours is not a pilot either. PX4's offboard and position loss are
+mode fallbacks that keep OFFBOARD the intended mode, and the first setpoint that arrives again
+puts the vehicle back in OFFBOARD (docs/FACTS.md §7); our handover's mode command would have
+made its mode the intended one. So OFFBOARD then means that command never took effect, and the
+setpoints that brought the vehicle back are ours: MAVSDK's stream of the last one (a zero
+setpoint, sent before every handover) went on through a two-way cut, which hides the
+failsafe's heartbeat from it (``offboard_again``; the supervisor sends the handover again).
+
 Checked only while armed: before arming, modes change as part of arming (MAVSDK switches some
 modes itself) and nothing is commanded.
 """
@@ -51,6 +59,8 @@ from enum import StrEnum
 
 from flightapp.safety.config import SafetyConfig
 from flightapp.safety.types import MODE_ACTIONS, Rule, SafetyAction, Verdict
+
+OFFBOARD = "OFFBOARD"
 
 FAILSAFE_GAP_S = 1.0
 """A telemetry gap at least this long (or a lost link) may have let the autopilot's offboard-loss
@@ -103,6 +113,8 @@ class PilotOverride:
         self._said_used = -math.inf
         """The announcement that explained a mode change already: a later change (the pilot
         answering the failsafe, say with HOLD) needs an announcement of its own."""
+        self.offboard_again = False
+        """The vehicle shows OFFBOARD after a handover of ours: that handover did not arrive."""
 
     def update(
         self,
@@ -112,15 +124,21 @@ class PilotOverride:
         check: bool,
         link_fault_t: float = -math.inf,
         failsafe_said_t: float = -math.inf,
+        handed_over: bool = False,
     ) -> None:
         """``expected``: upper-case mode names; ``check``: armed and past the ground phase;
         ``link_fault_t``: the last tick of a link fault (``FAILSAFE_GAP_S``);
-        ``failsafe_said_t``: when the autopilot last announced a failsafe (``FAILSAFE_TEXTS``)."""
+        ``failsafe_said_t``: when the autopilot last announced a failsafe (``FAILSAFE_TEXTS``);
+        ``handed_over``: we have given the vehicle to the autopilot."""
         if expected != self._expected:
             self._previous, self._expected, self._changed_t = self._expected, expected, now
+        self.offboard_again = False
         if self.state == PilotState.OVERRIDDEN or not check:
             return
         mode = observed.strip().upper()
+        if handed_over and mode == OFFBOARD:
+            self.failsafe_mode, self.offboard_again = None, True
+            return
         if mode != self.failsafe_mode:
             self.failsafe_mode = None
         if mode in self._expected:

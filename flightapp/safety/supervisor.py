@@ -271,8 +271,9 @@ class Supervisor:
             self._link_fault_t = now
         check = snap.armed and self._airborne(phase)
         self._failsafe_said_t = max(self._failsafe_said_t, snap.failsafe_said_t)
+        said_t, handed_over = self._failsafe_said_t, self._latched is not None
         self._pilot.update(
-            now, snap.flight_mode, expected, check, self._link_fault_t, self._failsafe_said_t
+            now, snap.flight_mode, expected, check, self._link_fault_t, said_t, handed_over
         )
         found, known = self._pilot.failsafe_action, self._failsafe
         if found is not None and (known is None or found.severity > known.severity):
@@ -409,9 +410,14 @@ class Supervisor:
         instead (ours was lost in a link fault) and the link is OK: send it again. Once the
         vehicle had shown ours, the failsafe came after it and is the autopilot's own choice:
         ours goes again only when that hold has lasted ``give_up_hold_s``, as a HOLD of its own
-        would be given up (nothing else would end the hover)."""
+        would be given up (nothing else would end the hover). A vehicle back in OFFBOARD after
+        our handover never got it (``PilotOverride.offboard_again``): it goes again at once."""
         found, latched = self._pilot.failsafe_action, self._latched
-        if found is None or latched is None or self._link.state != LinkState.OK:
+        if latched is None or self._link.state != LinkState.OK:
+            return None
+        if self._pilot.offboard_again:
+            return latched.action
+        if found is None:
             return None
         held_s = self._clock() - max(self._shown_hold_t, self._link_fault_t)
         if self._handover_shown == latched.action and held_s < self.config.give_up_hold_s:
