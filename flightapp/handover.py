@@ -101,12 +101,18 @@ class Handover:
 
     async def resend(self, mode: str | None, now: float) -> None:
         """The handover again: the vehicle shows ``mode``, a weaker one its own failsafe picked
-        while ours was lost in a link fault. At most every ``RESEND_S``, ``RESEND_MAX`` times."""
+        while ours was lost in a link fault, or OFFBOARD, back on MAVSDK's stream of our zero
+        setpoint. At most every ``RESEND_S``, ``RESEND_MAX`` times; then, in OFFBOARD, the
+        stream is stopped (HOLD), so that PX4's own offboard-loss failsafe takes over if even
+        that command is lost."""
         if self.action is None or now - self._sent_t < RESEND_S or self._resent > RESEND_MAX:
             return
         self._sent_t, self._resent = now, self._resent + 1
         if self._resent > RESEND_MAX:
             self.event("handover_resend_gave_up", action=self.action.value, mode=mode)
+            if mode == "OFFBOARD":  # held only by MAVSDK's stream of our zero: end it
+                with contextlib.suppress(FlightappError):
+                    await self.vehicle.stop_offboard()
             return
         self.event("handover_resent", action=self.action.value, mode=mode)
         await self._command(self.action)

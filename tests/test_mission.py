@@ -262,6 +262,32 @@ def test_an_undelivered_handover_is_resent_every_few_seconds_and_then_left(
     assert [e["kind"] for e in events].count("handover_resend_gave_up") == 1
 
 
+class _Ignoring(_LinkDown):
+    """An autopilot that ACKs LAND and stays where it is."""
+
+    async def land(self) -> None:
+        self.calls.append("land")
+
+
+def test_a_handover_given_up_in_offboard_stops_mavsdks_stream(tmp_path: Path) -> None:
+    """The vehicle back in OFFBOARD on MAVSDK's stream of our zero setpoint (safety/pilot.py,
+    ``offboard_again``), and no LAND takes effect: after the last try the stream is stopped
+    (HOLD), so the vehicle is not left in OFFBOARD with nothing steering it. (A LAND that fails
+    falls back to HOLD at once: tests above.)"""
+    vehicle = _Ignoring(True, time.monotonic())
+    vehicle.cache.flight_mode = Stamped("OFFBOARD", time.monotonic())
+    with _handover_to(vehicle, tmp_path / "flight") as h:
+
+        async def go() -> None:
+            t0 = time.monotonic()
+            await h.give(SafetyAction.LAND, "test", t0)
+            for i in range(1, 40):
+                await h.resend("OFFBOARD", t0 + 0.5 * i)
+
+        asyncio.run(go())
+    assert vehicle.calls == ["velocity", "land"] * (1 + RESEND_MAX) + ["hold"], vehicle.calls
+
+
 # -- preflight on a vehicle as real PX4 leaves it (docs/FACTS.md §7) ---------------------------
 
 
