@@ -51,6 +51,12 @@ RESEND_S = 2.0
 working link)."""
 RESEND_MAX = 5
 """Then the autopilot's own mode stands (a command it keeps refusing is not news)."""
+LINK_GONE_S = 30.0
+"""After a handover, a link lost this long ends the mission: whatever the vehicle does next (its
+own failsafe, a pilot, a disarm) the app cannot see, and a process that waits on for ever looks
+like one still in charge (fault campaign 2026-12-25, ``link_cut_permanent`` in the final descent:
+the app ran on until the runner's 30 s after the disarm). Three times PX4's ``COM_DL_LOSS_T``
+default (10 s), after which its own data-link failsafe has acted."""
 HANDOVER_CONFIRM_S = 5.0
 """Shutdown: how long to wait for the handover's mode to show in telemetry (within
 ``SAFE_STATE_TIMEOUT_S``)."""
@@ -73,6 +79,7 @@ class Handover:
         """When the first handover happened (mission clock)."""
         self._sent_t = -math.inf
         self._resent = 0
+        self._lost_since = math.inf
 
     async def give(self, action: SafetyAction, reason: str, now: float) -> None:
         """A first handover, or an escalation (HOLD → RETURN → LAND); the same again is a no-op.
@@ -94,6 +101,14 @@ class Handover:
             if self._shown() != HANDOVER_MODES[action]:
                 raise
             self.event("handover_unanswered", action=action.value, error=str(e))
+
+    def link_gone(self, now: float) -> bool:
+        """Handed over, and the link lost for ``LINK_GONE_S`` without a break (asked each tick)."""
+        if self.action is None or not self._link_lost():
+            self._lost_since = math.inf
+            return False
+        self._lost_since = min(self._lost_since, now)
+        return now - self._lost_since >= LINK_GONE_S
 
     def _shown(self) -> str | None:
         mode = self.vehicle.cache.flight_mode

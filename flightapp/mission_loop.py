@@ -16,6 +16,7 @@ from flightapp.deck_check import DeckAltitude, is_centred
 from flightapp.detection_gate import DetectionGate
 from flightapp.errors import CameraError, FlightappError, WaitTimeout
 from flightapp.frame_intake import FrameIntake, Offload
+from flightapp.handover import LINK_GONE_S
 from flightapp.mission_io import TickInputs, snapshot_of
 from flightapp.mission_precland import DescentGate
 from flightapp.mission_preflight import disarmed, leave_offboard_after_landing
@@ -158,6 +159,11 @@ class ControlLoop:
             h = self._handover
             if h.action is not None and disarmed(self.vehicle.cache):
                 self.m.finish(Outcome.ABORTED, h.reason)
+                return
+            if h.link_gone(now):
+                self.m.finish(
+                    Outcome.ERROR, f"{h.reason}; no link to the vehicle for {LINK_GONE_S:g} s"
+                )
                 return
             if now - h.since_t > ABORT_WAIT_S:
                 self.m.finish(

@@ -20,7 +20,7 @@ from flightapp.app import build_parts
 from flightapp.config import AppConfig, load_config
 from flightapp.errors import CommandFailed
 from flightapp.flightlog import FlightLog, read_jsonl
-from flightapp.handover import RESEND_MAX, Handover
+from flightapp.handover import LINK_GONE_S, RESEND_MAX, Handover
 from flightapp.mission import Mission, MissionResult, Outcome
 from flightapp.mission_io import MonotonicClock
 from flightapp.mission_loop import WATCH_MIN_HEIGHT_M
@@ -260,6 +260,23 @@ def test_an_undelivered_handover_is_resent_every_few_seconds_and_then_left(
     resent = [e for e in events if e["kind"] == "handover_resent"]
     assert len(resent) == RESEND_MAX and all(e["mode"] == "HOLD" for e in resent)
     assert [e["kind"] for e in events].count("handover_resend_gave_up") == 1
+
+
+def test_a_link_lost_for_good_after_a_handover_ends_the_watch(tmp_path: Path) -> None:
+    """Fault campaign 2026-12-25 flight 15 (``--kinds <link kinds> --seed 2601 --only 15``): a
+    permanent cut at 1.3 m, our LAND lost in it; the app watched on, blind, until the runner
+    called it hung. After ``LINK_GONE_S`` of lost link since the handover the watch ends; a link
+    back before that starts the count again."""
+    vehicle = _LinkDown(False, time.monotonic())
+    with _handover_to(vehicle, tmp_path / "flight") as h:
+        t0 = time.monotonic()
+        assert not h.link_gone(t0), "nothing handed over yet"
+        asyncio.run(h.give(SafetyAction.HOLD, "test", t0))
+        assert not h.link_gone(t0 + 1.0)
+        assert not h.link_gone(t0 + LINK_GONE_S)
+        assert h.link_gone(t0 + 1.0 + LINK_GONE_S)
+        vehicle.cache.connected = Stamped(True, time.monotonic())  # back for a moment
+        assert not h.link_gone(t0 + 2.0 + LINK_GONE_S)
 
 
 class _Ignoring(_LinkDown):
