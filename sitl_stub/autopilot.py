@@ -70,6 +70,21 @@ MIN_ARM_BATTERY_FRAC = 0.10
 """PX4 refuses to arm below its critical battery level."""
 BLIND_DESCENT_M_S = 0.6
 """An RC mode without RC: PX4 descended at about 0.6 m/s with no position hold (PX4 SIH)."""
+NEEDS_POSITION = frozenset(
+    {
+        FlightMode.AUTO_LOITER,
+        FlightMode.AUTO_RTL,
+        FlightMode.AUTO_LAND,
+        FlightMode.AUTO_PRECLAND,
+        FlightMode.AUTO_MISSION,
+        FlightMode.AUTO_TAKEOFF,
+        FlightMode.OFFBOARD,
+    }
+)
+"""Modes that cannot run without a position estimate (PX4 ``ModeUtil/mode_requirements.cpp``:
+local position, relaxed for Land; OFFBOARD velocity setpoints need the local velocity). Armed, a
+request for one is refused and the intended mode stays (``UserModeIntention::change`` checks
+``canRun``): in a position loss PX4 refuses Hold, Return and Land alike (docs/FACTS.md §7)."""
 RESUMABLE_MODES = frozenset({FlightMode.OFFBOARD, FlightMode.AUTO_LOITER})
 """The user's modes a failsafe remembers and returns to (the app flies OFFBOARD and hands over
 HOLD); any other mode a failsafe interrupts is not resumed (PX4 would; not modelled)."""
@@ -303,6 +318,8 @@ class Autopilot:
     def request_land(self) -> Verdict:
         if not self.armed:
             return self._refuse("Land denied: disarmed")
+        if not self.position_ok():
+            return self._refuse("Land denied: no valid position")
         self._users_mode()
         self._enter(FlightMode.AUTO_LAND, "land command")
         return ACCEPTED
@@ -310,6 +327,8 @@ class Autopilot:
     def request_mode(self, mode: FlightMode, source: str = "command") -> Verdict:
         """DO_SET_MODE (``source="command"``) or the pilot's RC switch (``source="rc"``). An
         accepted request is the user's intention: no failsafe returns to the mode before it."""
+        if self.armed and mode in NEEDS_POSITION and not self.position_ok():
+            return self._refuse(f"Switching to {mode.name} denied: no valid position")
         if mode == self.mode:
             self._users_mode()
             return ACCEPTED
@@ -335,6 +354,8 @@ class Autopilot:
         """DO_REPOSITION: Hold at a world NED point (NaN down keeps the current height)."""
         if not self.armed or self.landed():
             return self._refuse("Reposition denied: not flying")
+        if not self.position_ok():
+            return self._refuse("Reposition denied: no valid position")
         if not math.isfinite(down_m):
             down_m = float(self.world.vehicle.pos_m[2])
         self._users_mode()

@@ -411,6 +411,23 @@ def test_position_back_ends_the_blind_land_into_the_users_mode_or_the_offboard_l
     assert not any(e.kind == "failsafe" for e in ap.take_events())
 
 
+def test_in_a_position_loss_hold_return_and_land_are_refused_and_change_nothing() -> None:
+    """PX4 checks ``canRun`` on an armed mode change: without a position estimate Hold, Return
+    and Land cannot run, so the command is refused and OFFBOARD stays the intended mode; once
+    the estimate is back the fallback ends by itself (docs/FACTS.md §7)."""
+    ap = offboard_airborne(COM_OBL_RC_ACT=5, MIS_TAKEOFF_ALT=6.0)
+    ap.lose_position(2.0)
+    run(ap, 0.2)
+    assert ap.mode == FlightMode.AUTO_LAND
+    for mode in (FlightMode.AUTO_LOITER, FlightMode.AUTO_RTL, FlightMode.AUTO_LAND):
+        verdict = ap.request_mode(mode)
+        assert not verdict.ok and "no valid position" in verdict.reason, mode
+    assert not ap.request_land().ok and not ap.request_reposition(0.0, 0.0, -5.0).ok
+    run(ap, 2.0)  # the estimate back, no setpoints: the offboard loss's Hold, not our Land
+    assert ap.mode == FlightMode.AUTO_LOITER
+    assert ap.request_land().ok and ap.mode == FlightMode.AUTO_LAND
+
+
 @pytest.mark.parametrize("alt_amsl_offset_m", [-641.0, -1.0])
 def test_takeoff_below_the_vehicle_or_in_the_air_is_refused(alt_amsl_offset_m: float) -> None:
     ap = airborne(MIS_TAKEOFF_ALT=5.0)

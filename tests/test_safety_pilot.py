@@ -156,6 +156,59 @@ def test_offboard_when_we_expect_another_mode_without_a_handover_is_still_a_pilo
     assert h.tick().action == A.RELEASE
 
 
+# ── PX4's position fallback (docs/FACTS.md §7: blind Descend shown as LAND, then a silent HOLD) ──
+
+
+def _position_lost_then_back(h: Harness) -> None:
+    """The estimate lost: PX4 announces and descends blind (LAND shown); our commands are
+    refused meanwhile. Then it is back, and PX4 goes to the offboard loss's HOLD in silence."""
+    h.vehicle(position_ok=False, failsafe_said_t=h.clock())
+    h.tick()
+    h.vehicle(flight_mode="LAND")
+    h.run(3.5)
+    h.vehicle(position_ok=True, flight_mode="HOLD")
+
+
+def test_the_position_fallbacks_silent_hold_over_the_deck_is_not_a_pilot_and_gets_our_land() -> (
+    None
+):
+    h = Harness(detection=centred_detection())
+    h.vehicle(position_ned_m=(0.0, 0.0, -0.5), height_m=0.5)
+    h.run(SETTLE_S)
+    assert h.supervisor.over_deck
+    _position_lost_then_back(h)
+    d = h.run(1.0)
+    assert d.action == A.LAND and all(d.action != A.RELEASE for d in h.decisions), d
+    d = h.run(h.config.give_up_hold_s + 0.2)
+    assert h.supervisor.handover_undelivered == A.LAND  # PX4 takes it now it can run
+
+
+def test_px4s_blind_descent_away_from_the_deck_is_not_taken_up_as_a_landing() -> None:
+    """Off the deck, PX4's Descend is no choice to land (its Hold cannot run): our handover is
+    HOLD, then the give-up's RETURN, sent again once the position is back and PX4 holds. Taking
+    up its LAND would have landed the vehicle on the water once the estimate was back."""
+    h = Harness()
+    h.run(SETTLE_S)
+    _position_lost_then_back(h)
+    h.run(0.5)
+    actions = [d.action for d in h.decisions]
+    assert A.LAND not in actions and A.RELEASE not in actions, set(actions)
+    assert any("descends blind" in d.reason and d.action == A.HOLD for d in h.decisions)
+    assert h.last.action == A.RETURN, h.last
+    assert h.supervisor.handover_undelivered == A.RETURN
+
+
+def test_a_hold_well_after_the_position_came_back_is_a_pilot() -> None:
+    h = Harness()
+    h.run(SETTLE_S)
+    h.vehicle(position_ok=False)
+    h.run(0.2)
+    h.vehicle(position_ok=True)
+    h.run(1.0 + h.config.mode_change_grace_s)
+    h.vehicle(flight_mode="HOLD")
+    assert h.tick().action == A.RELEASE
+
+
 def _gap_then(h: Harness, gap_s: float, mode: str) -> SafetyDecision:
     """Telemetry ``gap_s`` old for a tick (under our 2 s link-loss rule: degraded, a STOP),
     then fresh again with the vehicle in ``mode``: the decision on that tick."""

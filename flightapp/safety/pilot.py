@@ -47,6 +47,13 @@ setpoints that brought the vehicle back are ours: MAVSDK's stream of the last on
 setpoint, sent before every handover) went on through a two-way cut, which hides the
 failsafe's heartbeat from it (``offboard_again``; the supervisor sends the handover again).
 
+PX4's position fallback ends in silence. Without a position estimate PX4 refuses Hold, Return
+and Land, and descends blind (shown as LAND, announced); once the estimate is back it goes to
+the intended mode's fallback, HOLD (``COM_OBL_RC_ACT`` 5) when our setpoints have stopped, with
+no new announcement (PX4 announces escalations only; docs/FACTS.md §7). So a HOLD, RETURN or
+LAND within ``mode_change_grace_s`` of the vehicle's position coming back is the autopilot's
+too (``position_back_t``). A pilot who picks one of them in those 3 s is taken for it.
+
 Checked only while armed: before arming, modes change as part of arming (MAVSDK switches some
 modes itself) and nothing is commanded.
 """
@@ -125,11 +132,13 @@ class PilotOverride:
         link_fault_t: float = -math.inf,
         failsafe_said_t: float = -math.inf,
         handed_over: bool = False,
+        position_back_t: float = -math.inf,
     ) -> None:
         """``expected``: upper-case mode names; ``check``: armed and past the ground phase;
         ``link_fault_t``: the last tick of a link fault (``FAILSAFE_GAP_S``);
         ``failsafe_said_t``: when the autopilot last announced a failsafe (``FAILSAFE_TEXTS``);
-        ``handed_over``: we have given the vehicle to the autopilot."""
+        ``handed_over``: we have given the vehicle to the autopilot; ``position_back_t``: when
+        the vehicle's position estimate last came back after a loss."""
         if expected != self._expected:
             self._previous, self._expected, self._changed_t = self._expected, expected, now
         self.offboard_again = False
@@ -152,7 +161,8 @@ class PilotOverride:
         if mode in MODE_ACTIONS:
             linked = now - link_fault_t <= grace
             said = failsafe_said_t > self._said_used and now - failsafe_said_t <= grace
-            if linked or said:
+            restored = now - position_back_t <= grace  # the position fallback's silent end
+            if linked or said or restored:
                 self.failsafe_mode, self.failsafe_announced = mode, not linked
                 self.failsafe_since_t = now
                 if said:

@@ -135,6 +135,13 @@ class Supervisor:
         """The strongest handover the autopilot's own failsafe has made (pilot.py)."""
         self._failsafe_said_t = -math.inf
         """The autopilot's last announcement of a failsafe (``VehicleSnapshot``)."""
+        self._failsafe_blind = False
+        """``_failsafe`` is HOLD for the blind descent PX4 flies without a position estimate."""
+        self._position_was_ok = True
+        self._shown_mode = ""
+        """The flight mode the vehicle showed on the last tick (upper case)."""
+        self._position_back_t = -math.inf
+        """When the vehicle's position estimate last came back after a loss (``PilotOverride``)."""
         self._failsafe_announced = False
         """``_failsafe`` came from an announcement, not a link fault."""
         self._failsafe_hold_t = -math.inf
@@ -271,21 +278,35 @@ class Supervisor:
             self._link_fault_t = now
         check = snap.armed and self._airborne(phase)
         self._failsafe_said_t = max(self._failsafe_said_t, snap.failsafe_said_t)
+        if snap.position_ok and not self._position_was_ok:
+            self._position_back_t = now
+        self._position_was_ok = snap.position_ok
         said_t, handed_over = self._failsafe_said_t, self._latched is not None
         self._pilot.update(
-            now, snap.flight_mode, expected, check, self._link_fault_t, said_t, handed_over
+            now,
+            snap.flight_mode,
+            expected,
+            check,
+            self._link_fault_t,
+            said_t,
+            handed_over,
+            self._position_back_t,
         )
         found, known = self._pilot.failsafe_action, self._failsafe
+        blind = found == A.LAND and not snap.position_ok
+        if blind:
+            # PX4's blind Descend: its Hold cannot run without a position. Not a choice to land
+            # here; ours on a lost estimate is HOLD (LAND over the deck, ``_hand_over``).
+            found = A.HOLD
         if found is not None and (known is None or found.severity > known.severity):
-            self._failsafe = found
+            self._failsafe, self._failsafe_blind = found, blind
             self._failsafe_announced = self._pilot.failsafe_announced
             # an announced hold: from when it showed, or after the hold PX4 said comes first
             self._failsafe_hold_t = self._hold_start(snap)
         self._shown_hold_t = -math.inf if found is None else self._hold_start(snap)
         latched = self._latched
-        if latched is not None and snap.flight_mode.strip().upper() == HANDOVER_MODES.get(
-            latched.action
-        ):
+        self._shown_mode = snap.flight_mode.strip().upper()
+        if latched is not None and self._shown_mode == HANDOVER_MODES.get(latched.action):
             self._handover_shown = latched.action
         in_cone = inp.offset_frac is None or inp.offset_frac <= self.config.descent_cone_frac
         sp = inp.proposed if phase.landing else None
@@ -398,6 +419,9 @@ class Supervisor:
                 why += "abandoned; returning while commands arrive"
             return Verdict(Rule.LINK, A.RETURN, f"the autopilot's {kind} {why}")
         why = "" if announced else " (a link fault, not a pilot)"
+        if self._failsafe_blind:
+            what = "descends blind (no position estimate: its HOLD cannot run); ours is HOLD"
+            return Verdict(Rule.LINK, action, f"the autopilot's {kind} {what}")
         return Verdict(
             Rule.LINK,
             action,
@@ -411,14 +435,19 @@ class Supervisor:
         vehicle had shown ours, the failsafe came after it and is the autopilot's own choice:
         ours goes again only when that hold has lasted ``give_up_hold_s``, as a HOLD of its own
         would be given up (nothing else would end the hover). A vehicle back in OFFBOARD after
-        our handover never got it (``PilotOverride.offboard_again``): it goes again at once."""
+        our handover never got it (``PilotOverride.offboard_again``): it goes again at once. So
+        does an escalation of ours while the vehicle still shows an earlier handover of ours
+        (the escalation was refused: PX4 refuses Return without a position estimate, and the
+        HOLD it then shows is the one we sent before)."""
         found, latched = self._pilot.failsafe_action, self._latched
         if latched is None or self._link.state != LinkState.OK:
             return None
         if self._pilot.offboard_again:
             return latched.action
         if found is None:
-            return None
+            shown = self._shown_mode
+            earlier = shown in self._handover_modes and shown != HANDOVER_MODES[latched.action]
+            return latched.action if earlier else None
         held_s = self._clock() - max(self._shown_hold_t, self._link_fault_t)
         if self._handover_shown == latched.action and held_s < self.config.give_up_hold_s:
             return None
