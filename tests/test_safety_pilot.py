@@ -198,6 +198,39 @@ def test_px4s_blind_descent_away_from_the_deck_is_not_taken_up_as_a_landing() ->
     assert h.supervisor.handover_undelivered == A.RETURN
 
 
+def _lagging_health(h: Harness) -> None:
+    """As the stub and PX4 report it: the mode (and the announcement) at once, the health
+    (SYS_STATUS, 1 Hz) a tick later, both ways."""
+    h.vehicle(failsafe_said_t=h.clock(), flight_mode="LAND")
+    h.tick()
+    h.vehicle(position_ok=False)
+    h.run(3.5)
+    h.vehicle(flight_mode="HOLD")  # the estimate is back; the report still says lost
+    h.run(0.5)
+    h.vehicle(position_ok=True)
+
+
+def test_px4s_blind_descent_seen_before_the_health_report_lands_over_the_deck() -> None:
+    h = Harness(detection=centred_detection())
+    h.vehicle(position_ned_m=(0.0, 0.0, -0.5), height_m=0.5)
+    h.run(SETTLE_S)
+    _lagging_health(h)
+    h.run(h.config.give_up_hold_s + 0.2)
+    assert all(d.action != A.RELEASE for d in h.decisions)
+    assert h.last.action == A.LAND and h.supervisor.handover_undelivered == A.LAND
+
+
+def test_px4s_blind_descent_seen_before_the_health_report_is_not_resent_off_the_deck() -> None:
+    """Its LAND was taken up before the report said the position was lost: off the deck that
+    LAND does not go again once PX4 holds (it would land on the water); the pilot is needed."""
+    h = Harness()
+    h.run(SETTLE_S)
+    _lagging_health(h)
+    h.run(h.config.give_up_hold_s + 0.2)
+    assert all(d.action != A.RELEASE for d in h.decisions)
+    assert h.supervisor.handover_undelivered is None
+
+
 def test_a_hold_well_after_the_position_came_back_is_a_pilot() -> None:
     h = Harness()
     h.run(SETTLE_S)

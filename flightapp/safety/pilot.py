@@ -52,7 +52,9 @@ and Land, and descends blind (shown as LAND, announced); once the estimate is ba
 the intended mode's fallback, HOLD (``COM_OBL_RC_ACT`` 5) when our setpoints have stopped, with
 no new announcement (PX4 announces escalations only; docs/FACTS.md §7). So a HOLD, RETURN or
 LAND within ``mode_change_grace_s`` of the vehicle's position coming back is the autopilot's
-too (``position_back_t``). A pilot who picks one of them in those 3 s is taken for it.
+too (``position_back_t``), as is one that shows while the position is still reported lost (the
+1 Hz health report lags the mode; a pilot's HOLD would be refused then). A pilot who picks one
+of them in those 3 s is taken for it.
 
 Checked only while armed: before arming, modes change as part of arming (MAVSDK switches some
 modes itself) and nothing is commanded.
@@ -133,12 +135,14 @@ class PilotOverride:
         failsafe_said_t: float = -math.inf,
         handed_over: bool = False,
         position_back_t: float = -math.inf,
+        position_ok: bool = True,
     ) -> None:
         """``expected``: upper-case mode names; ``check``: armed and past the ground phase;
         ``link_fault_t``: the last tick of a link fault (``FAILSAFE_GAP_S``);
         ``failsafe_said_t``: when the autopilot last announced a failsafe (``FAILSAFE_TEXTS``);
         ``handed_over``: we have given the vehicle to the autopilot; ``position_back_t``: when
-        the vehicle's position estimate last came back after a loss."""
+        the vehicle's position estimate last came back after a loss; ``position_ok``: the
+        estimate as last reported (SYS_STATUS, 1 Hz: it may lag the mode)."""
         if expected != self._expected:
             self._previous, self._expected, self._changed_t = self._expected, expected, now
         self.offboard_again = False
@@ -161,7 +165,9 @@ class PilotOverride:
         if mode in MODE_ACTIONS:
             linked = now - link_fault_t <= grace
             said = failsafe_said_t > self._said_used and now - failsafe_said_t <= grace
-            restored = now - position_back_t <= grace  # the position fallback's silent end
+            # the position fallback's silent end; a mode PX4 cannot run without a position, shown
+            # while our report still says lost, is the report lagging that end
+            restored = now - position_back_t <= grace or not position_ok
             if linked or said or restored:
                 self.failsafe_mode, self.failsafe_announced = mode, not linked
                 self.failsafe_since_t = now

@@ -291,6 +291,7 @@ class Supervisor:
             said_t,
             handed_over,
             self._position_back_t,
+            snap.position_ok,
         )
         found, known = self._pilot.failsafe_action, self._failsafe
         blind = found == A.LAND and not snap.position_ok
@@ -304,6 +305,8 @@ class Supervisor:
             # an announced hold: from when it showed, or after the hold PX4 said comes first
             self._failsafe_hold_t = self._hold_start(snap)
         self._shown_hold_t = -math.inf if found is None else self._hold_start(snap)
+        if self._failsafe == A.LAND and not snap.position_ok:
+            self._failsafe_blind = True  # its LAND was taken up before the health report said
         latched = self._latched
         self._shown_mode = snap.flight_mode.strip().upper()
         if latched is not None and self._shown_mode == HANDOVER_MODES.get(latched.action):
@@ -419,7 +422,7 @@ class Supervisor:
                 why += "abandoned; returning while commands arrive"
             return Verdict(Rule.LINK, A.RETURN, f"the autopilot's {kind} {why}")
         why = "" if announced else " (a link fault, not a pilot)"
-        if self._failsafe_blind:
+        if self._failsafe_blind and action == A.HOLD:
             what = "descends blind (no position estimate: its HOLD cannot run); ours is HOLD"
             return Verdict(Rule.LINK, action, f"the autopilot's {kind} {what}")
         return Verdict(
@@ -444,6 +447,8 @@ class Supervisor:
             return None
         if self._pilot.offboard_again:
             return latched.action
+        if latched.action == A.LAND and self._failsafe_blind and not self._target.over_deck:
+            return None  # PX4's blind descent taken up as LAND: not again off the deck (water)
         if found is None:
             shown = self._shown_mode
             earlier = shown in self._handover_modes and shown != HANDOVER_MODES[latched.action]
