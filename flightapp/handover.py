@@ -14,8 +14,10 @@ error. The supervisor decides; this carries it out and remembers what was handed
   is not an error (the vehicle is where the handover wants it).
 - A handover lost in a link fault, replaced by a weaker one of the autopilot's own failsafe
   (our LAND, its HOLD), is sent again once the link is back, every ``RESEND_S`` while the
-  vehicle still shows the failsafe's mode (``Supervisor.handover_undelivered``), at most
-  ``RESEND_MAX`` times.
+  vehicle still shows the failsafe's mode, OFFBOARD (back on MAVSDK's stream of our zero), or an
+  earlier handover of ours (an escalation refused) (``Supervisor.handover_undelivered``), at
+  most ``RESEND_MAX`` times for each handover. A HOLD refused while the vehicle shows the
+  autopilot's own mode, or without a position estimate, is logged, not an error.
 - The shutdown's safe state runs shielded, under a timeout, and waits until the mode shows in
   telemetry: the process must not end (taking MAVSDK with it) while the command is on its way.
 - While the app still commands, a stalled control loop is replaced by a stop on a timer of its
@@ -94,13 +96,19 @@ class Handover:
         if self.action is None:
             self.since_t = now
         self.event("handover", action=action.value, reason=reason)
-        self.action, self.reason, self._sent_t = action, reason, now
+        self.action, self.reason, self._sent_t, self._resent = action, reason, now, 0
         try:
             await self._command(action)
         except FlightappError as e:
-            if self._shown() != HANDOVER_MODES[action]:
+            shown = self._shown()
+            if shown == HANDOVER_MODES[action]:
+                self.event("handover_unanswered", action=action.value, error=str(e))
+            elif shown in MODE_ACTIONS or not self._position_ok():
+                # the autopilot's own failsafe has it, or PX4 cannot run HOLD without a
+                # position (docs/FACTS.md §7): the supervisor sends it again later
+                self.event("handover_refused", action=action.value, error=str(e))
+            else:
                 raise
-            self.event("handover_unanswered", action=action.value, error=str(e))
 
     def link_gone(self, now: float) -> bool:
         """Handed over, and the link lost for ``LINK_GONE_S`` without a break (asked each tick)."""
@@ -109,6 +117,10 @@ class Handover:
             return False
         self._lost_since = min(self._lost_since, now)
         return now - self._lost_since >= LINK_GONE_S
+
+    def _position_ok(self) -> bool:
+        h = self.vehicle.cache.health
+        return h is None or bool(h.value.global_position_ok and h.value.local_position_ok)
 
     def _shown(self) -> str | None:
         mode = self.vehicle.cache.flight_mode

@@ -85,9 +85,10 @@ NEEDS_POSITION = frozenset(
 local position, relaxed for Land; OFFBOARD velocity setpoints need the local velocity). Armed, a
 request for one is refused and the intended mode stays (``UserModeIntention::change`` checks
 ``canRun``): in a position loss PX4 refuses Hold, Return and Land alike (docs/FACTS.md §7)."""
-RESUMABLE_MODES = frozenset({FlightMode.OFFBOARD, FlightMode.AUTO_LOITER})
+RESUMABLE_MODES = frozenset({FlightMode.OFFBOARD, FlightMode.AUTO_LOITER, FlightMode.AUTO_RTL})
 """The user's modes a failsafe remembers and returns to (the app flies OFFBOARD and hands over
-HOLD); any other mode a failsafe interrupts is not resumed (PX4 would; not modelled)."""
+HOLD or RETURN; an RTL resumed starts its phases again from where the vehicle is); any other
+mode a failsafe interrupts is not resumed (PX4 would; not modelled)."""
 LAND_DETECT_S = (1.0, 6.0)
 """Ground contact → PX4's "landed", drawn per world seed in this range. PX4's land detector needs
 its three stages (ground contact, maybe landed, landed) to hold for LNDMC_TRIG_TIME, 1 s by

@@ -428,6 +428,16 @@ def test_in_a_position_loss_hold_return_and_land_are_refused_and_change_nothing(
     assert ap.request_land().ok and ap.mode == FlightMode.AUTO_LAND
 
 
+def test_a_return_interrupted_by_a_position_loss_is_resumed_when_the_estimate_is_back() -> None:
+    ap = airborne(MIS_TAKEOFF_ALT=6.0)
+    assert ap.request_mode(FlightMode.AUTO_RTL).ok
+    ap.lose_position(1.0)
+    run(ap, 0.5)
+    assert ap.mode == FlightMode.AUTO_LAND
+    run(ap, 1.0)
+    assert ap.mode == FlightMode.AUTO_RTL
+
+
 @pytest.mark.parametrize("alt_amsl_offset_m", [-641.0, -1.0])
 def test_takeoff_below_the_vehicle_or_in_the_air_is_refused(alt_amsl_offset_m: float) -> None:
     ap = airborne(MIS_TAKEOFF_ALT=5.0)

@@ -28,7 +28,7 @@ from flightapp.policy.track import TargetTracker
 from flightapp.safety.config import SafetyConfig
 from flightapp.safety.supervisor import Supervisor
 from flightapp.safety.types import SafetyAction, VelocitySetpoint
-from flightapp.telemetry import PositionNed, Stamped, TelemetryCache
+from flightapp.telemetry import Health, PositionNed, Stamped, TelemetryCache
 from sitl_stub.copter_modes import MAVSDK_NAMES, CopterMode
 from sitl_stub.inprocess import InProcessCamera, InProcessVehicle
 from sitl_stub.modes import FlightMode
@@ -277,6 +277,38 @@ def test_a_link_lost_for_good_after_a_handover_ends_the_watch(tmp_path: Path) ->
         assert h.link_gone(t0 + 1.0 + LINK_GONE_S)
         vehicle.cache.connected = Stamped(True, time.monotonic())  # back for a moment
         assert not h.link_gone(t0 + 2.0 + LINK_GONE_S)
+        vehicle.cache.connected = Stamped(False, time.monotonic())  # and lost again
+        assert not h.link_gone(t0 + 3.0 + LINK_GONE_S)
+        assert h.link_gone(t0 + 3.0 + 2 * LINK_GONE_S)
+
+
+class _HoldDenied(_LinkDown):
+    """An autopilot that refuses HOLD (PX4 without a position estimate)."""
+
+    async def stop_offboard(self) -> None:
+        self.calls.append("hold")
+        raise CommandFailed("stop offboard: COMMAND_DENIED")
+
+
+def test_a_hold_refused_in_px4s_blind_descent_does_not_end_the_mission(tmp_path: Path) -> None:
+    """PX4 refuses Hold without a position estimate (docs/FACTS.md §7). Refused while the
+    vehicle shows the autopilot's own LAND, or while the position is reported lost, it is logged
+    and the mission goes on; with neither, the error still ends it."""
+    cases = (("LAND", True, False), ("OFFBOARD", False, False), ("OFFBOARD", True, True))
+    for i, (mode, position_ok, raises) in enumerate(cases):
+        vehicle = _HoldDenied(True, time.monotonic())
+        vehicle.cache.flight_mode = Stamped(mode, time.monotonic())
+        health = Health(True, position_ok, position_ok, True)
+        vehicle.cache.health = Stamped(health, time.monotonic())
+        with _handover_to(vehicle, tmp_path / str(i)) as h:
+            give = h.give(SafetyAction.HOLD, "test", time.monotonic())
+            if raises:
+                with pytest.raises(CommandFailed):
+                    asyncio.run(give)
+            else:
+                asyncio.run(give)
+        kinds = [e["kind"] for e in read_jsonl(tmp_path / str(i) / "events.jsonl")]
+        assert ("handover_refused" in kinds) == (not raises), (mode, kinds)
 
 
 class _Ignoring(_LinkDown):

@@ -231,6 +231,46 @@ def test_px4s_blind_descent_seen_before_the_health_report_is_not_resent_off_the_
     assert h.supervisor.handover_undelivered is None
 
 
+def test_a_pilots_hold_after_our_return_showed_is_not_fought() -> None:
+    """Our HOLD, then the give-up's RETURN, delivered and shown; then the operator clicks Hold.
+    That HOLD is an earlier mode of ours, but our RETURN has shown: nothing is sent again."""
+    h = Harness()
+    h.tick()
+    h.vehicle(failsafe_said_t=h.clock(), flight_mode="HOLD")
+    h.run_until(lambda d: d.action == A.RETURN, timeout_s=h.config.give_up_hold_s + 0.5)
+    h.vehicle(flight_mode="RETURN_TO_LAUNCH")
+    h.run(1.0)
+    h.vehicle(flight_mode="HOLD")
+    h.run(1.0)
+    assert h.supervisor.handover_undelivered is None
+
+
+def test_offboard_after_a_handover_of_ours_has_shown_is_a_pilot() -> None:
+    """PX4 cannot fall back to OFFBOARD once our mode is its intended one; on ArduPilot
+    MAVSDK's OFFBOARD is GUIDED, a pilot's (or a ground station's) to pick."""
+    h = Harness()
+    h.vehicle(telemetry_age_s=3.0)
+    assert h.tick().action == A.HOLD
+    h.expected_mode = "HOLD"  # as the mission expects after its handover
+    h.vehicle(telemetry_age_s=0.05, flight_mode="HOLD")
+    h.run(4.0)
+    h.vehicle(flight_mode="OFFBOARD")
+    assert h.tick().action == A.RELEASE
+
+
+def test_a_hold_just_after_a_position_glitch_without_a_failsafe_is_a_pilot() -> None:
+    """The position-fallback rule needs PX4's announcement of the loss: a pilot's HOLD soon
+    after a glitch that PX4 did not act on is a pilot's."""
+    h = Harness()
+    h.run(SETTLE_S)
+    h.vehicle(position_ok=False)
+    h.run(0.2)
+    h.vehicle(position_ok=True)
+    h.run(0.5)
+    h.vehicle(flight_mode="HOLD")
+    assert h.tick().action == A.RELEASE
+
+
 def test_a_hold_well_after_the_position_came_back_is_a_pilot() -> None:
     h = Harness()
     h.run(SETTLE_S)

@@ -149,7 +149,8 @@ class SafetyConfig:
     estimator_grace_s: float = field(default=0.5, metadata=_NON_NEGATIVE)
     """Estimate unhealthy this long (stopped meanwhile) → hand over, before PX4 blind-lands."""
     estimator_action: SafetyAction = field(default=SafetyAction.HOLD, metadata=_HANDOVER)
-    """HOLD needs only a local estimate (RTL needs global position and home)."""
+    """HOLD: PX4 refuses Hold and Return alike while the estimate is lost (docs/FACTS.md §7),
+    and takes HOLD first once it is back; RETURN would also need home."""
     # ── pilot, touchdown, shutdown ─────────────────────────────────────────────────────────
     mode_change_grace_s: float = field(default=3.0, metadata=_POSITIVE)
     """After we ask for a mode, the old one is still accepted this long: heartbeats come at 1 Hz

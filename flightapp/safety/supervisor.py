@@ -138,6 +138,8 @@ class Supervisor:
         self._failsafe_blind = False
         """``_failsafe`` is HOLD for the blind descent PX4 flies without a position estimate."""
         self._position_was_ok = True
+        self._position_lost_t = math.inf
+        """When the vehicle's position estimate was last seen lost (``_position_back_t``)."""
         self._shown_mode = ""
         """The flight mode the vehicle showed on the last tick (upper case)."""
         self._position_back_t = -math.inf
@@ -280,8 +282,15 @@ class Supervisor:
         self._failsafe_said_t = max(self._failsafe_said_t, snap.failsafe_said_t)
         if snap.position_ok and not self._position_was_ok:
             self._position_back_t = now
+        elif not snap.position_ok and self._position_was_ok:
+            self._position_lost_t = now
         self._position_was_ok = snap.position_ok
-        said_t, handed_over = self._failsafe_said_t, self._latched is not None
+        said_t = self._failsafe_said_t
+        # OFFBOARD again means ours never arrived only until one of ours has shown (PX4 then
+        # has it as the intended mode; on ArduPilot OFFBOARD is GUIDED, a pilot's to pick)
+        undelivered = self._latched is not None and self._handover_shown is None
+        # the position fallback's end counts only where PX4 announced a failsafe for the loss
+        told = said_t >= self._position_lost_t - self.config.mode_change_grace_s
         self._pilot.update(
             now,
             snap.flight_mode,
@@ -289,9 +298,9 @@ class Supervisor:
             check,
             self._link_fault_t,
             said_t,
-            handed_over,
-            self._position_back_t,
-            snap.position_ok,
+            undelivered,
+            self._position_back_t if told else -math.inf,
+            snap.position_ok or not told,
         )
         found, known = self._pilot.failsafe_action, self._failsafe
         blind = found == A.LAND and not snap.position_ok
@@ -449,10 +458,10 @@ class Supervisor:
             return latched.action
         if latched.action == A.LAND and self._failsafe_blind and not self._target.over_deck:
             return None  # PX4's blind descent taken up as LAND: not again off the deck (water)
-        if found is None:
+        if found is None:  # an escalation of ours that has never shown (then a pilot's turn)
             shown = self._shown_mode
             earlier = shown in self._handover_modes and shown != HANDOVER_MODES[latched.action]
-            return latched.action if earlier else None
+            return latched.action if earlier and self._handover_shown != latched.action else None
         held_s = self._clock() - max(self._shown_hold_t, self._link_fault_t)
         if self._handover_shown == latched.action and held_s < self.config.give_up_hold_s:
             return None
