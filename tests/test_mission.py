@@ -184,6 +184,18 @@ def _handover_calls(tmp_path: Path, mode: str, action: SafetyAction) -> list[str
     return vehicle.calls
 
 
+def _give_hold(vehicle: Any, logdir: Path, raises: bool) -> list[str]:
+    """A HOLD handover to ``vehicle`` that raises its command's error or not: the events."""
+    with _handover_to(vehicle, logdir) as h:
+        give = h.give(SafetyAction.HOLD, "test", time.monotonic())
+        if raises:
+            with pytest.raises(CommandFailed):
+                asyncio.run(give)
+        else:
+            asyncio.run(give)
+    return [e["kind"] for e in read_jsonl(logdir / "events.jsonl")]
+
+
 class _HoldUnanswered(_LinkDown):
     """A cut uplink: the HOLD command finds no answer either."""
 
@@ -204,15 +216,8 @@ def test_an_unanswered_hold_the_vehicle_already_shows_does_not_end_the_mission(
     for mode, raises in (("HOLD", False), ("OFFBOARD", True)):
         vehicle = _HoldUnanswered(True, time.monotonic())
         vehicle.cache.flight_mode = Stamped(mode, time.monotonic())
-        with _handover_to(vehicle, tmp_path / mode) as h:
-            give = h.give(SafetyAction.HOLD, "test", time.monotonic())
-            if raises:
-                with pytest.raises(CommandFailed):
-                    asyncio.run(give)
-            else:
-                asyncio.run(give)
+        kinds = _give_hold(vehicle, tmp_path / mode, raises)
         assert vehicle.calls == (["velocity", "hold"] if raises else ["hold"])
-        kinds = [e["kind"] for e in read_jsonl(tmp_path / mode / "events.jsonl")]
         assert ("handover_unanswered" in kinds) == (not raises), kinds
 
 
@@ -300,14 +305,7 @@ def test_a_hold_refused_in_px4s_blind_descent_does_not_end_the_mission(tmp_path:
         vehicle.cache.flight_mode = Stamped(mode, time.monotonic())
         health = Health(True, position_ok, position_ok, True)
         vehicle.cache.health = Stamped(health, time.monotonic())
-        with _handover_to(vehicle, tmp_path / str(i)) as h:
-            give = h.give(SafetyAction.HOLD, "test", time.monotonic())
-            if raises:
-                with pytest.raises(CommandFailed):
-                    asyncio.run(give)
-            else:
-                asyncio.run(give)
-        kinds = [e["kind"] for e in read_jsonl(tmp_path / str(i) / "events.jsonl")]
+        kinds = _give_hold(vehicle, tmp_path / str(i), raises)
         assert ("handover_refused" in kinds) == (not raises), (mode, kinds)
 
 

@@ -136,7 +136,8 @@ class Supervisor:
         self._failsafe_said_t = -math.inf
         """The autopilot's last announcement of a failsafe (``VehicleSnapshot``)."""
         self._failsafe_blind = False
-        """``_failsafe`` is HOLD for the blind descent PX4 flies without a position estimate."""
+        """The autopilot's failsafe is (or turned out to be) the blind descent PX4 flies without a
+        position estimate: taken up as HOLD, or as LAND before the 1 Hz health report said so."""
         self._position_was_ok = True
         self._position_lost_t = math.inf
         """When the vehicle's position estimate was last seen lost (``_position_back_t``)."""
