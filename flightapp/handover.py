@@ -103,7 +103,7 @@ class Handover:
             shown = self._shown()
             if shown == HANDOVER_MODES[action]:
                 self.event("handover_unanswered", action=action.value, error=str(e))
-            elif shown in MODE_ACTIONS or not self._position_ok():
+            elif shown in MODE_ACTIONS or self._position_reported_lost():
                 # the autopilot's own failsafe has it, or PX4 cannot run HOLD without a
                 # position (docs/FACTS.md §7): the supervisor sends it again later
                 self.event("handover_refused", action=action.value, error=str(e))
@@ -118,9 +118,9 @@ class Handover:
         self._lost_since = min(self._lost_since, now)
         return now - self._lost_since >= LINK_GONE_S
 
-    def _position_ok(self) -> bool:
+    def _position_reported_lost(self) -> bool:
         h = self.vehicle.cache.health
-        return h is None or bool(h.value.global_position_ok and h.value.local_position_ok)
+        return h is not None and not h.value.position_ok
 
     def _shown(self) -> str | None:
         mode = self.vehicle.cache.flight_mode

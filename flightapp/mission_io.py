@@ -171,7 +171,7 @@ def snapshot_of(
         landed=landed,
         battery_frac=b.remaining_frac if b else None,
         battery_v=b.voltage_v if b else None,
-        position_ok=bool(h and h.global_position_ok and h.local_position_ok),
+        position_ok=bool(h and h.position_ok),
         home_ok=bool(h and h.home_ok),
         link_ok=bool(cache.connected is None or cache.connected.value),
         telemetry_age_s=math.inf if newest is None else now - newest,

@@ -64,6 +64,11 @@ class Health:
     local_position_ok: bool
     home_ok: bool
 
+    @property
+    def position_ok(self) -> bool:
+        """The position estimate, global and local (what PX4's Hold and Return need)."""
+        return self.global_position_ok and self.local_position_ok
+
 
 @dataclass(frozen=True)
 class Battery:

@@ -123,7 +123,8 @@ class PilotOverride:
         """The announcement that explained a mode change already: a later change (the pilot
         answering the failsafe, say with HOLD) needs an announcement of its own."""
         self.offboard_again = False
-        """The vehicle shows OFFBOARD after a handover of ours: that handover did not arrive."""
+        """The vehicle shows OFFBOARD after a handover of ours that has not shown: it did not
+        arrive."""
 
     def update(
         self,
@@ -140,7 +141,8 @@ class PilotOverride:
         """``expected``: upper-case mode names; ``check``: armed and past the ground phase;
         ``link_fault_t``: the last tick of a link fault (``FAILSAFE_GAP_S``);
         ``failsafe_said_t``: when the autopilot last announced a failsafe (``FAILSAFE_TEXTS``);
-        ``handed_over``: we have given the vehicle to the autopilot; ``position_back_t``: when
+        ``handed_over``: a handover of ours is latched and none of ours has shown yet (the
+        supervisor's; only then can OFFBOARD mean it never arrived); ``position_back_t``: when
         the vehicle's position estimate last came back after a loss; ``position_ok``: the
         estimate as last reported (SYS_STATUS, 1 Hz: it may lag the mode)."""
         if expected != self._expected:
