@@ -11,7 +11,8 @@ Modes (arrows are what moves the autopilot between them by itself)::
                                                  AUTO_LOITER, terminate, disarm)
     any, airborne ──no GCS/companion heartbeat for COM_DL_LOSS_T (NAV_DLL_ACT ≠ 0)──► NAV_DLL_ACT
     OFFBOARD/AUTO_* ──position estimate lost──► AUTO_LAND (blind: no horizontal control)
-    AUTO_RTL: CLIMB ─► RETURN ─► DESCEND ─► LAND (one mode, four phases)
+    AUTO_RTL: CLIMB ─► RETURN ─► DESCEND ─► LAND (one mode, four phases); entered while
+            landed: IDLE on the ground (PX4 does not take off again for a Return)
     armed, landed ──COM_DISARM_LAND (after a flight) / COM_DISARM_PRFLT (before)──► disarmed
 
 "Landed" is the land detector's: ground contact held for ``land_detect_s`` (drawn per world seed
@@ -540,7 +541,7 @@ class Autopilot:
         self.mode = mode
         self._target = pos
         if mode == FlightMode.AUTO_RTL:
-            self.rtl.enter(pos, self.home_ned_m)
+            self.rtl.enter(pos, self.home_ned_m, landed=self.landed())
         if mode == FlightMode.AUTO_PRECLAND:
             self.precland.enter(pos, self.t_s)
         self.revision += 1

@@ -2,6 +2,10 @@
 
     CLIMB (to RTL_RETURN_ALT above home, if lower) ─► RETURN (at MPC_XY_CRUISE) ─►
     DESCEND (to RTL_DESCEND_ALT above home) ─► LAND (PX4's landing profile, at home)
+    entered while landed ─► IDLE: stays on the ground, motors at idle, until disarmed
+
+PX4 does not take off again for a Return entered on the ground ("For safety reasons don't go
+into Return if landed": ``RtlDirect::getActivationState``, docs/FACTS.md §7).
 
 Home is where the vehicle armed. PX4 also loiters RTL_LAND_DELAY before landing; the stub does not.
 """
@@ -28,6 +32,7 @@ class RtlPhase(enum.Enum):
     RETURN = "return"
     DESCEND = "descend"
     LAND = "land"
+    IDLE = "idle"
 
 
 class Rtl:
@@ -40,10 +45,11 @@ class Rtl:
     def descending(self) -> bool:
         return self.phase in (RtlPhase.DESCEND, RtlPhase.LAND)
 
-    def enter(self, pos: FloatArray, home: FloatArray) -> None:
-        """Return at RTL_RETURN_ALT, or higher if the vehicle already is (as PX4 does)."""
+    def enter(self, pos: FloatArray, home: FloatArray, landed: bool = False) -> None:
+        """Return at RTL_RETURN_ALT, or higher if the vehicle already is (as PX4 does); on the
+        ground (PX4's land detector says ``landed``), not at all."""
         self._return_down_m = min(float(pos[2]), float(home[2]) - self.params.get("RTL_RETURN_ALT"))
-        self.phase = RtlPhase.CLIMB
+        self.phase = RtlPhase.IDLE if landed else RtlPhase.CLIMB
 
     def command(
         self,
@@ -56,6 +62,8 @@ class Rtl:
         """Velocity for the current phase; ``height_m`` is the rangefinder's reading."""
         p = self.params
         lim = guidance.limits_from(p)
+        if self.phase == RtlPhase.IDLE:
+            return np.zeros(3)
         if self.phase == RtlPhase.CLIMB:
             target = np.array([pos[0], pos[1], self._return_down_m])
             return guidance.climb_to(pos, target, lim.up_m_s, lim)

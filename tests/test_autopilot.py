@@ -222,6 +222,27 @@ def test_rtl_climbs_returns_home_and_lands() -> None:
     assert np.hypot(*(pos(ap) - ap.home_ned_m)[:2]) < 0.6
 
 
+def test_a_return_entered_on_the_ground_stays_there_and_the_vehicle_disarms() -> None:
+    """PX4's Return activated while landed goes to IDLE ("don't go into Return if landed",
+    ``RtlDirect::getActivationState``, docs/FACTS.md §7): no take-off from where it landed
+    (the deck of a boat), and COM_DISARM_LAND still ends it."""
+    ap = airborne(MIS_TAKEOFF_ALT=3.0, COM_DISARM_LAND=2.0)
+    assert ap.request_mode(FlightMode.AUTO_LOITER).ok
+    ap.lose_position(60.0)  # PX4's blind descent, held on the ground in Hold
+    while not ap.landed():
+        ap.step(DT_S)
+    ap.position_lost_until_s = ap.t_s  # the estimate is back on the ground
+    ap.take_events()
+    assert ap.request_mode(FlightMode.AUTO_RTL).ok and ap.mode == FlightMode.AUTO_RTL
+    ground = pos(ap)
+    run(ap, 1.5)
+    assert ap.armed and ap.landed_state() == LandedState.ON_GROUND
+    assert np.linalg.norm(pos(ap) - ground) < 0.05
+    run(ap, 1.0)
+    assert not ap.armed and ap.mode == FlightMode.AUTO_RTL
+    assert not any(e.kind == "takeoff" for e in ap.take_events())
+
+
 def test_pilot_mode_switch_takes_effect_and_holds() -> None:
     ap = airborne()
     ap.offboard_setpoint(velocity(0, 0, 0))

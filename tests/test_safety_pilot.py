@@ -220,15 +220,76 @@ def test_px4s_blind_descent_seen_before_the_health_report_lands_over_the_deck() 
     assert h.last.action == A.LAND and h.supervisor.handover_undelivered == A.LAND
 
 
-def test_px4s_blind_descent_seen_before_the_health_report_is_not_resent_off_the_deck() -> None:
-    """Its LAND was taken up before the report said the position was lost: off the deck that
-    LAND does not go again once PX4 holds (it would land on the water); the pilot is needed."""
+def test_px4s_blind_descent_seen_before_the_health_report_ends_in_a_return_off_the_deck() -> None:
+    """Its LAND was taken up before the report said the position was lost. Off the deck that
+    LAND never goes again (it would land on the water); once the estimate is back and PX4
+    holds, the hold is the autopilot's like any other, given up for RETURN (fault campaign
+    seed 2604, flights 9 and 14: the LAND stayed latched and the vehicle hovered for the
+    pilot)."""
     h = Harness()
     h.run(SETTLE_S)
-    _lagging_health(h)
+    h.vehicle(failsafe_said_t=h.clock(), flight_mode="LAND")
+    assert h.tick().action == A.LAND
+    # as the mission reports itself once it has handed over (``_airborne``)
+    h.phase, h.expected_mode, h.proposed = Phase.GROUND, "LAND", None
+    h.tick()
+    h.vehicle(position_ok=False)
+    h.run(3.5)
+    h.vehicle(flight_mode="HOLD")  # the estimate is back; the report still says lost
+    h.run(0.5)
+    assert h.last.action == A.LAND
+    h.vehicle(position_ok=True)
+    h.tick()
+    assert h.last.action == A.HOLD and h.last.setpoint is None, h.last
+    assert h.supervisor.handover_undelivered is None  # the vehicle shows it
+    assert all(d.action != A.RELEASE for d in h.decisions)
     h.run(h.config.give_up_hold_s + 0.2)
     assert all(d.action != A.RELEASE for d in h.decisions)
-    assert h.supervisor.handover_undelivered is None
+    assert h.last.action == A.RETURN, h.last
+    assert h.supervisor.handover_undelivered == A.RETURN
+
+
+def test_a_failsafe_hold_on_the_ground_is_not_given_up_for_a_return() -> None:
+    """PX4's blind descent reached the deck before the estimate came back (campaign seed 2604,
+    flight 7, 7 s of loss at 1.5 m): the hold that follows is on the ground. A RETURN there
+    would take off from the deck; the vehicle is left to the autopilot's auto-disarm."""
+    h = Harness()
+    h.run(SETTLE_S)
+    h.vehicle(failsafe_said_t=h.clock(), flight_mode="HOLD", landed=True)
+    assert h.tick().action == A.HOLD
+    h.phase, h.expected_mode, h.proposed = Phase.GROUND, "HOLD", None  # handed over
+    h.run(h.config.give_up_hold_s + 1.0)
+    assert h.last.action == A.HOLD and h.supervisor.handover_undelivered is None, h.last
+    assert all(d.action != A.RETURN for d in h.decisions)
+    h.vehicle(landed=False)  # lifted off (a heave, or the pilot): the give-up goes on
+    assert h.tick().action == A.RETURN
+
+
+def test_a_failsafe_hold_that_ends_disarmed_is_not_given_up_for_a_return() -> None:
+    """The auto-disarm can come between two ticks, before the landed state reaches us."""
+    h = Harness()
+    h.run(SETTLE_S)
+    h.vehicle(failsafe_said_t=h.clock(), flight_mode="HOLD")
+    assert h.tick().action == A.HOLD
+    h.phase, h.expected_mode, h.proposed = Phase.GROUND, "HOLD", None  # handed over
+    h.run(h.config.give_up_hold_s - 0.2)
+    h.vehicle(armed=False)
+    h.run(1.0)
+    assert all(d.action != A.RETURN for d in h.decisions), h.last
+
+
+def test_a_blind_land_of_the_failsafe_does_not_end_while_the_estimate_is_reported_lost() -> None:
+    """The HOLD PX4 shows before the health report says the estimate is back may still be its
+    refused-Hold: nothing is given up until the report says so."""
+    h = Harness()
+    h.run(SETTLE_S)
+    h.vehicle(failsafe_said_t=h.clock(), flight_mode="LAND")
+    h.tick()
+    h.vehicle(position_ok=False)
+    h.run(1.0)
+    h.vehicle(flight_mode="HOLD")
+    h.run(h.config.give_up_hold_s + 0.5)
+    assert h.last.action == A.LAND and h.supervisor.handover_undelivered is None
 
 
 def test_a_pilots_hold_after_our_return_showed_is_not_fought() -> None:

@@ -153,6 +153,10 @@ class Supervisor:
         """The same for the failsafe mode the vehicle shows now (this episode's)."""
         self._handover_shown: SafetyAction | None = None
         """Our latched handover, once the vehicle has shown its mode: it was delivered."""
+        self._failsafe_issued: Verdict | None = None
+        """This tick's verdict of ``_failsafe_verdict`` (to know a latch came from it)."""
+        self._latched_by_failsafe = False
+        """``_latched`` is the autopilot's failsafe taken up, not a rule of ours."""
 
     def start_flight_timer(self, timeout_s: float) -> None:
         """The whole flight must end within ``timeout_s`` from now; then RETURN (a rule like
@@ -314,6 +318,8 @@ class Supervisor:
             self._failsafe_announced = self._pilot.failsafe_announced
             # an announced hold: from when it showed, or after the hold PX4 said comes first
             self._failsafe_hold_t = self._hold_start(snap)
+        elif found == A.HOLD and known == A.LAND and self._failsafe_blind and snap.position_ok:
+            self._blind_descent_over(snap, now)
         self._shown_hold_t = -math.inf if found is None else self._hold_start(snap)
         if self._failsafe == A.LAND and not snap.position_ok:
             self._failsafe_blind = True  # its LAND was taken up before the health report said
@@ -403,6 +409,26 @@ class Supervisor:
             "system id? holding; nothing it reports can be trusted",
         )
 
+    def _blind_descent_over(self, snap: VehicleSnapshot, now: float) -> None:
+        """PX4's blind descent, taken up as LAND before the health report said why, has ended:
+        the estimate is back and the vehicle holds (the offboard loss's fallback, in silence).
+        From here it is the autopilot's HOLD like any other, given up for RETURN after
+        ``give_up_hold_s`` (over the deck, ``_hand_over`` makes it our LAND). Keeping the LAND
+        would leave the vehicle hovering for the pilot: the latch only escalates, and a blind
+        LAND is never sent again off the deck (it would land on the water)."""
+        self._failsafe, self._failsafe_blind = A.HOLD, False
+        self._failsafe_hold_t = self._hold_start(snap)
+        latched = self._latched
+        if latched is None or latched.action != A.LAND or not self._latched_by_failsafe:
+            return  # a LAND of ours (a rule's, or over the deck) stays
+        verdict = self._failsafe_rule(now)
+        assert verdict is not None  # self._failsafe is set
+        # replaced, never cleared: a mission that has handed over reports the ground phase, and
+        # without a latch the vehicle would count as on the ground (``_airborne``)
+        self._latched = None
+        self._failsafe_issued = verdict
+        self._hand_over(verdict)
+
     def _hold_start(self, snap: VehicleSnapshot) -> float:
         """When the failsafe mode the vehicle shows began to hold (its announced delay after)."""
         p = self._pilot
@@ -416,6 +442,10 @@ class Supervisor:
         has been back (or the failsafe announced) ``give_up_hold_s``, as after a link loss of
         ours: the landing was abandoned, and nothing else would end the hover but the pilot or
         the battery."""
+        self._failsafe_issued = verdict = self._failsafe_rule(now)
+        return verdict
+
+    def _failsafe_rule(self, now: float) -> Verdict | None:
         action = self._failsafe
         if action is None:
             return None
@@ -487,10 +517,24 @@ class Supervisor:
                 A.LAND,
                 f"{verdict.reason}; over the deck in the final descent: landing instead",
             )
+        snap = self._last_snapshot
+        if verdict.action == A.RETURN and snap is not None and (snap.landed or not snap.armed):
+            # a give-up's RETURN on the ground would take off from where the vehicle came down
+            # (the deck, after PX4's blind descent); PX4 does not (its Return idles when
+            # landed), and its land detector disarms the vehicle. Again on the next tick,
+            # should it lift off.
+            where = "reports landed" if snap.armed else "is disarmed"
+            verdict = Verdict(
+                verdict.rule,
+                A.HOLD,
+                f"{verdict.reason}; but the vehicle {where}: not returning (it would take off "
+                "again); holding for the autopilot to disarm",
+            )
         latched = self._latched
         if latched is not None and latched.action.severity >= verdict.action.severity:
             return latched
         self._latched = _decision(verdict, None)
+        self._latched_by_failsafe = verdict is self._failsafe_issued
         self._handover_modes |= {HANDOVER_MODES[verdict.action]}
         return self._latched
 
