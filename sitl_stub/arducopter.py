@@ -371,15 +371,22 @@ class ArduCopter:
     def _check_failsafes(self) -> None:
         flying = self.armed and not self.land_complete()
         if not self.position_ok() and flying and self.mode in NEEDS_POSITION:
-            self._emit("failsafe", "EKF Failsafe: no position, LAND", Severity.CRITICAL)
+            # ekf_check.cpp: "EKF variance", then the mode, then what it changed to
+            self._emit("fault", "EKF variance", Severity.CRITICAL)
             self._enter(CopterMode.LAND, "EKF failsafe")
+            self._emit("failsafe", "EKF Failsafe: changed to LAND Mode", Severity.CRITICAL)
         self._check_gcs(flying)
 
     def _check_gcs(self, flying: bool) -> None:
         if not self.gcs.trips(self.t_s):
             return
-        self._emit("failsafe", "GCS Failsafe", Severity.CRITICAL)
         action = self.gcs.action(self.armed, flying, self.mode)
+        # events.cpp announce_failsafe: WARNING, before the action; the action is named only
+        # where the mode does not change
+        said = {"disarm": " - Disarming"}.get(action, "") if isinstance(action, str) else ""
+        if action is None and self.armed:
+            said = " - Continuing Landing"
+        self._emit("failsafe", f"GCS Failsafe{said}", Severity.WARNING)
         if action == "disarm":
             self.request_disarm(force=True, reason="GCS failsafe on the ground")
         elif isinstance(action, CopterMode):

@@ -710,3 +710,46 @@ def test_a_false_jump_in_the_final_descent_is_not_flown(
     else:
         assert not rejected
         assert td.error_m > 0.2, td
+
+
+class _LosesPositionBelow:
+    """The detector, except that the first frame below ``below_m`` (true height) also takes
+    the vehicle's position estimate away for ``for_s`` (the stub's fault)."""
+
+    def __init__(self, inner: Any, vehicle: InProcessVehicle, below_m: float, for_s: float):
+        self.inner, self.vehicle, self.below_m, self.for_s = inner, vehicle, below_m, for_s
+        self.lost_at_s: float | None = None
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self.inner, name)
+
+    def detect(self, image: Any) -> Any:
+        world = self.vehicle.world
+        if self.lost_at_s is None and world.height_above_surface_m() < self.below_m:
+            self.lost_at_s = world.t_s
+            self.vehicle.autopilot.lose_position(self.for_s)
+        return self.inner.detect(image)
+
+
+def test_arducopters_announced_ekf_failsafe_is_the_autopilots_not_a_pilots(
+    tmp_path: Path,
+) -> None:
+    """ArduCopter's EKF failsafe ("EKF Failsafe: changed to LAND Mode", docs/FACTS.md §7) in
+    the descent: taken for the autopilot's handover (before, its LAND was released as a
+    pilot's), and nothing of ours takes the vehicle off the deck it lands on."""
+    wraps: list[_LosesPositionBelow] = []
+
+    def wrap(det: Any, vehicle: InProcessVehicle) -> _LosesPositionBelow:
+        wraps.append(_LosesPositionBelow(det, vehicle, below_m=4.0, for_s=3.0))
+        return wraps[-1]
+
+    result, world, vehicle, logdir = fly(
+        tmp_path, vehicle=ardu_vehicle(), config=ARDUPILOT, detector_wrap=wrap
+    )
+    assert wraps and wraps[0].lost_at_s is not None
+    assert "pilot override" not in result.reason, result.reason
+    events = read_jsonl(logdir / "events.jsonl")
+    handovers = [e for e in events if e.get("kind") == "handover"]
+    assert handovers and "the autopilot's failsafe (announced" in handovers[0]["reason"], events
+    assert classify(world) != "ditched"
+    assert not vehicle.autopilot.armed

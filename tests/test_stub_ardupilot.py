@@ -31,6 +31,7 @@ from pymavlink.dialects.v20 import common as mavlink2
 from flightapp.errors import CommandFailed
 from flightapp.telemetry import TelemetryCache
 from sitl_stub.arducopter import LAND_DETECT_S, ArduCopter
+from sitl_stub.autopilot import Severity
 from sitl_stub.copter_modes import COPTER_PARAMS, CopterMode
 from sitl_stub.flightcontroller import make_params
 from sitl_stub.guidance import OffboardTarget
@@ -274,7 +275,8 @@ def test_gcs_failsafe_with_the_ids_matched_fires_after_fs_gcs_timeout(
     run(ap, 0.3)
     assert ap.mode == mode and ap.gcs_failsafe
     assert ap.t_s - last_s == pytest.approx(5.0, abs=0.25)
-    assert "GCS Failsafe" in texts(ap)
+    said = [(e.text, e.severity) for e in ap.take_events()]
+    assert ("GCS Failsafe", Severity.WARNING) in said, said  # events.cpp announce_failsafe
     run(ap, 40.0)
     assert not ap.armed and ap.mode == mode
     ap.on_heartbeat(255, 6)
@@ -290,6 +292,16 @@ def test_gcs_failsafe_on_the_ground_is_only_announced() -> None:
     run(ap, 6.0)
     assert ap.gcs_failsafe and "GCS Failsafe" in texts(ap)
     assert ap.mode == CopterMode.STABILIZE and not ap.armed
+
+
+def test_gcs_failsafe_armed_on_the_ground_disarms_and_says_so() -> None:
+    """events.cpp: ``should_disarm_on_failsafe`` → disarm, "GCS Failsafe - Disarming"."""
+    ap = make_copter(FS_GCS_ENABLE=1)
+    run(ap, WARMUP_S + 0.01)
+    assert ap.request_mode(CopterMode.GUIDED).ok and ap.request_arm().ok
+    ap.on_heartbeat(255, 6)
+    run(ap, 6.0)
+    assert not ap.armed and "GCS Failsafe - Disarming" in texts(ap)
 
 
 def test_local_ned_is_relative_to_the_ekf_origin_and_home_moves_on_arming() -> None:
@@ -314,9 +326,16 @@ def test_local_ned_is_relative_to_the_ekf_origin_and_home_moves_on_arming() -> N
 def test_position_loss_in_guided_is_a_blind_land() -> None:
     """ArduCopter's EKF failsafe (FS_EKF_ACTION 1, LAND) for a mode that needs a position."""
     ap = hovering_in_guided()
+    ap.take_events()
     ap.lose_position(60.0)
     run(ap, 0.1)
     assert ap.mode == CopterMode.LAND
+    said = [(e.text, e.severity) for e in ap.take_events() if e.kind != "mode"]
+    # ekf_check.cpp's words, in its order: the variance, then the mode it changed to
+    assert said[-2:] == [
+        ("EKF variance", Severity.CRITICAL),
+        ("EKF Failsafe: changed to LAND Mode", Severity.CRITICAL),
+    ], said
     run(ap, 20.0)
     assert not ap.armed
 

@@ -36,8 +36,10 @@ out before it was flown: its stop verdict from this rule would have made precisi
 the vehicle back, and could stick.) This takes every
 announced PX4 failsafe (battery, geofence, data link, offboard loss) for the autopilot's
 handover, which the supervisor latches and may escalate: over the deck in the final descent,
-LAND. A failsafe that is not announced (ArduPilot's, or an announcement lost) is taken for a
-pilot, and released.
+LAND. ArduCopter announces its failsafes too, in words of its own (``ARDUPILOT_FAILSAFE``:
+"GCS Failsafe", "Battery Failsafe", "EKF Failsafe: changed to LAND Mode"); they count the
+same way. A failsafe that is not announced (an announcement lost) is taken for a pilot, and
+released.
 
 OFFBOARD after a handover of ours is not a pilot either. PX4's offboard and position loss are
 mode fallbacks that keep OFFBOARD the intended mode, and the first setpoint that arrives again
@@ -82,6 +84,16 @@ FAILSAFE_TEXTS = ("Failsafe activated",)
 ``notifyUser``: "Failsafe activated" on every action but a warning, "Failsafe activated:
 entering Hold for N seconds" on a delayed one; docs/FACTS.md §7)."""
 
+ARDUPILOT_FAILSAFE = re.compile(
+    r"(?:[A-Za-z0-9+]+ )+Failsafe(?: - .+)?"  # announce_failsafe: "GCS Failsafe - Disarming"
+    r"|EKF Failsafe: changed to .+"  # ekf_check.cpp, after its mode change
+    r"|Failsafe: .+"  # the terrain failsafe: "Failsafe: Terrain data missing"
+)
+"""ArduCopter's failsafe announcements (docs/FACTS.md §7, read in ``ArduCopter/events.cpp`` and
+``ekf_check.cpp``): ``announce_failsafe`` says "<type> Failsafe" (Radio, GCS, Battery, ...),
+or "<type> Failsafe - <what it does instead>", at WARNING before the action; the EKF failsafe
+says "EKF Failsafe: changed to <mode> Mode" after it. "... Failsafe Cleared" is not one."""
+
 
 HOLD_DELAY = re.compile(r"entering Hold for (\d+(?:\.\d+)?) seconds")
 """PX4's delayed failsafe (``COM_FAIL_ACT_T`` > 0): it holds this long, then acts."""
@@ -97,7 +109,10 @@ def announces_failsafe(text: str) -> bool:
     """``text``: a STATUSTEXT as the telemetry cache keeps it (``"CRITICAL: Failsafe activated"``)
     or bare."""
     bodies = (text, text.partition(": ")[2])
-    return any(body.lstrip().startswith(FAILSAFE_TEXTS) for body in bodies)
+    return any(
+        body.lstrip().startswith(FAILSAFE_TEXTS) or ARDUPILOT_FAILSAFE.fullmatch(body.strip())
+        for body in bodies
+    )
 
 
 class PilotState(StrEnum):
