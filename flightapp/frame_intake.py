@@ -7,10 +7,12 @@ import math
 from collections.abc import Awaitable, Callable
 from typing import Any
 
-from flightapp.mission_io import CameraLike, DetectorLike
+from flightapp.errors import CameraError
+from flightapp.mission_io import CameraLike, Clock, DetectorLike
 from flightapp.mission_preflight import EventLog
 from flightapp.vision.detection import Detection
 from flightapp.vision.frames import Frame
+from flightapp.vision.sources import FrameSource
 
 FINGERPRINT_STEP = 8
 """Every 8th pixel each way (4,800 of 640×480) tells a repeated frame from a new one."""
@@ -74,3 +76,21 @@ class FrameIntake:
         if det is not None:
             self.detection, self.detection_t = det, frame.capture_monotonic_s
             self.detection_seq = frame.seq
+
+
+async def next_frame(
+    clock: Clock, camera: FrameSource, last_seq: int, tick_t: float, period: float
+) -> None:
+    """Frame-driven ticks (``mission.tick_on_frame``): the next tick begins when a frame newer
+    than ``last_seq`` (the last one looked at) arrives, but not before half a period has passed
+    since this tick began at ``tick_t`` and not after a whole period (the timer's rate is the
+    floor)."""
+    earliest, deadline = tick_t + period / 2, tick_t + period
+    await clock.sleep(max(0.0, earliest - clock.now()))
+    remaining = deadline - clock.now()
+    if remaining <= 0:
+        return
+    try:
+        await camera.wait_newer(last_seq, remaining)
+    except CameraError:  # no new frame in time (or the camera ended): the timer's tick
+        await clock.sleep(max(0.0, deadline - clock.now()))

@@ -14,8 +14,8 @@ from typing import TYPE_CHECKING
 
 from flightapp.deck_check import DeckAltitude, is_centred
 from flightapp.detection_gate import DetectionGate
-from flightapp.errors import CameraError, FlightappError, WaitTimeout
-from flightapp.frame_intake import FrameIntake, Offload
+from flightapp.errors import FlightappError
+from flightapp.frame_intake import FrameIntake, Offload, next_frame
 from flightapp.handover import LINK_GONE_S
 from flightapp.mission_io import TickInputs, snapshot_of
 from flightapp.mission_precland import DescentGate
@@ -29,6 +29,7 @@ from flightapp.safety.types import (
     VelocitySetpoint,
 )
 from flightapp.steering import Steering
+from flightapp.takeoff_watch import watch_takeoff
 from flightapp.telemetry import TelemetryCache
 from flightapp.ticklog import TickLog
 from flightapp.vision.detection import Detection
@@ -44,13 +45,6 @@ ABORT_WAIT_S = 300.0
 RANGEFINDER_MAX_AGE_S = 0.5
 """A rangefinder reading older than this is not used for the deck's altitude (as telemetry's
 ``height_m``)."""
-
-WATCH_MIN_HEIGHT_M = 3.0
-"""The take-off watch uses detections from this height above home up: lower, the deck (if any)
-overflows the view and the take-off pad looks like one. In the stub the pad under the vehicle
-was detected up to 2.07 m in one climb and up to 4.25 m in another (2026-12-23): this floor
-removes the lowest sightings, not all of them; a datum on the pad gives a search around home,
-as without the watch."""
 
 
 class ControlLoop:
@@ -92,42 +86,9 @@ class ControlLoop:
     async def watch_takeoff(
         self, what: str, done: Callable[[TelemetryCache], bool], timeout_s: float
     ) -> None:
-        """Wait for the take-off (``done``, else ``WaitTimeout``) while the autopilot flies it,
-        feeding the camera's frames, the detector and the estimator at the control rate: a boat
-        under way sails out of the view in the climb (2 m/s: 11 m in a 5.6 s climb to 8 m), and
-        the search then starts from where the estimate says it went. Nothing is sent to the
-        vehicle. A fault here only ends the watching: the take-off is the autopilot's, and the
-        control loop's fault rules apply once it begins."""
-        period = 1.0 / self.cfg.mission.control_rate_hz
-        deadline = self.clock.now() + timeout_s
-        watching, frames, used = True, 0, 0
-        while not done(self.vehicle.cache):
-            if self.clock.now() >= deadline:
-                raise WaitTimeout(f"{what}: not within {timeout_s:g} s")
-            if watching:
-                try:
-                    seq = self.intake.last_seq
-                    await self.intake.update()
-                    frames += self.intake.last_seq != seq
-                    snap = snapshot_of(self.vehicle.cache, self.clock.now(), self.m.home_ned)
-                    high = snap.height_m is not None and snap.height_m >= WATCH_MIN_HEIGHT_M
-                    cache = self.vehicle.cache
-                    used += self.steering.observe(self.intake, cache, snap.height_m, use=high)
-                except (FlightappError, asyncio.CancelledError):
-                    raise
-                except Exception as e:
-                    log.exception("fault while watching the take-off; watching stopped")
-                    self.m.event("fault", error=f"take-off watch: {type(e).__name__}: {e}")
-                    watching = False
-            await self.clock.sleep(period)
-        tracker = self.steering.tracker
-        est = None if tracker is None else tracker.estimate(self.clock.now())
-        self.m.event(
-            "takeoff_watch",
-            frames=frames,
-            detections_used=used,
-            estimate=None if est is None else est.as_dict(),
-        )
+        """The take-off watch (``flightapp/takeoff_watch.py``) on this loop's camera, detector
+        and estimator."""
+        await watch_takeoff(self, what, done, timeout_s)
 
     async def run(self) -> None:
         """Tick until the supervisor says the flight is over (DISARM, RELEASE) or, after a
@@ -171,25 +132,10 @@ class ControlLoop:
                 )
                 return
             if self._waiter is not None:
-                await self._until_a_frame(now, period)
+                await next_frame(self.clock, self._waiter, self.intake.last_seq, now, period)
                 continue
             next_t += period
             await self.clock.sleep(max(0.0, next_t - self.clock.now()))
-
-    async def _until_a_frame(self, tick_t: float, period: float) -> None:
-        """Frame-driven ticks (``mission.tick_on_frame``): the next tick begins when a frame
-        newer than the last one looked at arrives, but not before half a period has passed
-        since this tick began and not after a whole period (the timer's rate is the floor)."""
-        assert self._waiter is not None
-        earliest, deadline = tick_t + period / 2, tick_t + period
-        await self.clock.sleep(max(0.0, earliest - self.clock.now()))
-        remaining = deadline - self.clock.now()
-        if remaining <= 0:
-            return
-        try:
-            await self._waiter.wait_newer(self.intake.last_seq, remaining)
-        except CameraError:  # no new frame in time (or the camera ended): the timer's tick
-            await self.clock.sleep(max(0.0, deadline - self.clock.now()))
 
     async def _tick(self, now: float) -> SafetyDecision:
         intake = self.intake

@@ -23,11 +23,11 @@ from flightapp.flightlog import FlightLog, read_jsonl
 from flightapp.handover import LINK_GONE_S, RESEND_MAX, Handover
 from flightapp.mission import Mission, MissionResult, Outcome
 from flightapp.mission_io import MonotonicClock
-from flightapp.mission_loop import WATCH_MIN_HEIGHT_M
 from flightapp.policy.track import TargetTracker
 from flightapp.safety.config import SafetyConfig
 from flightapp.safety.supervisor import Supervisor
 from flightapp.safety.types import SafetyAction, VelocitySetpoint
+from flightapp.takeoff_watch import WATCH_MIN_HEIGHT_M
 from flightapp.telemetry import Health, PositionNed, Stamped, TelemetryCache
 from sitl_stub.copter_modes import MAVSDK_NAMES, CopterMode
 from sitl_stub.inprocess import InProcessCamera, InProcessVehicle
