@@ -134,7 +134,7 @@ async def _fly(
                 # live line for `land`
                 Operator(vehicle.send_status_text, sys.stdout, live_line=not check_only) as op,
             ):
-                supervisor = Supervisor(safety, clock.now)
+                supervisor = Supervisor(safety, clock.now, cfg.vehicle.autopilot.value)
                 mission = Mission(
                     cfg,
                     vehicle,

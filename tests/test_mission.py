@@ -88,7 +88,7 @@ def fly(
     if detector_wrap is not None:
         detector = detector_wrap(detector, vehicle)
     flog = FlightLog(tmp_path / "flight")
-    supervisor = Supervisor(safety, vehicle.clock.now)
+    supervisor = Supervisor(safety, vehicle.clock.now, cfg.vehicle.autopilot.value)
     mission = Mission(
         cfg,
         vehicle,

@@ -4,6 +4,7 @@ at once, and never again in this flight."""
 from __future__ import annotations
 
 from flightapp.safety.pilot import announced_hold_s, announces_failsafe
+from flightapp.safety.supervisor import Supervisor
 from flightapp.safety.testing import SETTLE_S, Harness, centred_detection
 from flightapp.safety.touchdown import DISARM_CONFIRM_S
 from flightapp.safety.types import Phase, Rule, SafetyAction, SafetyDecision
@@ -261,8 +262,10 @@ def test_a_failsafe_hold_on_the_ground_is_not_given_up_for_a_return() -> None:
     h.run(h.config.give_up_hold_s + 1.0)
     assert h.last.action == A.HOLD and h.supervisor.handover_undelivered is None, h.last
     assert all(d.action != A.RETURN for d in h.decisions)
-    h.vehicle(landed=False)  # lifted off (a heave, or the pilot): the give-up goes on
-    assert h.tick().action == A.RETURN
+    h.vehicle(landed=False)  # lifted off (a heave, or the pilot): the give-up goes on, once
+    off_t = h.clock()  # it has stayed off the ground ``touchdown_confirm_s``
+    h.run_until(lambda d: d.action == A.RETURN, timeout_s=h.config.touchdown_confirm_s + 0.2)
+    assert h.clock() - off_t >= h.config.touchdown_confirm_s - 1e-6
 
 
 def test_a_failsafe_hold_that_ends_disarmed_is_not_given_up_for_a_return() -> None:
@@ -276,6 +279,42 @@ def test_a_failsafe_hold_that_ends_disarmed_is_not_given_up_for_a_return() -> No
     h.vehicle(armed=False)
     h.run(1.0)
     assert all(d.action != A.RETURN for d in h.decisions), h.last
+
+
+def test_px4s_blind_descent_after_a_hold_of_its_own_ends_in_a_return_too() -> None:
+    """A HOLD latched before the blind LAND (here PX4's own, announced) makes HOLD an expected
+    mode, so the silent HOLD after the estimate is back is not reported as the failsafe's; the
+    mode shown is what ends the blind LAND (review of 013ae78)."""
+    h = Harness()
+    h.run(SETTLE_S)
+    h.vehicle(failsafe_said_t=h.clock(), flight_mode="HOLD")
+    assert h.tick().action == A.HOLD
+    h.phase, h.expected_mode, h.proposed = Phase.GROUND, "HOLD", None  # handed over
+    h.run(0.5)
+    h.vehicle(failsafe_said_t=h.clock(), flight_mode="LAND")  # the blind Descend, announced
+    assert h.tick().action == A.LAND
+    h.vehicle(position_ok=False)
+    h.run(3.0)
+    h.vehicle(flight_mode="HOLD")  # the estimate is back; the report still says lost
+    h.run(0.5)
+    assert h.last.action == A.LAND
+    h.vehicle(position_ok=True)
+    assert h.tick().action == A.HOLD
+    h.run(h.config.give_up_hold_s + 0.2)
+    assert h.last.action == A.RETURN and h.supervisor.handover_undelivered == A.RETURN
+    assert all(d.action != A.RELEASE for d in h.decisions)
+
+
+def test_on_ardupilot_a_hold_after_the_estimate_is_back_is_a_pilots() -> None:
+    """ArduCopter's EKF failsafe stays in LAND when the estimate is back (docs/FACTS.md §7):
+    the PX4 rule that takes a HOLD then for the autopilot's is off for it."""
+    for autopilot, released in (("px4", False), ("ardupilot", True)):
+        h = Harness()
+        h.supervisor = Supervisor(h.config, h.clock, autopilot)
+        h.run(SETTLE_S)
+        _lagging_health(h)  # its LAND taken up before the report said the estimate was lost
+        h.run(0.5)
+        assert (h.last.action == A.RELEASE) == released, (autopilot, h.last)
 
 
 def test_a_blind_land_of_the_failsafe_does_not_end_while_the_estimate_is_reported_lost() -> None:

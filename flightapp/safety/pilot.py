@@ -38,8 +38,8 @@ announced PX4 failsafe (battery, geofence, data link, offboard loss) for the aut
 handover, which the supervisor latches and may escalate: over the deck in the final descent,
 LAND. ArduCopter announces its failsafes too, in words of its own (``ARDUPILOT_FAILSAFE``:
 "GCS Failsafe", "Battery Failsafe", "EKF Failsafe: changed to LAND Mode"); they count the
-same way. A failsafe that is not announced (an announcement lost) is taken for a pilot, and
-released.
+same way. A failsafe that is not announced (an announcement lost; ArduCopter's dead-reckoning
+and fence failsafes, whose words are not read) is taken for a pilot, and released.
 
 OFFBOARD after a handover of ours is not a pilot either. PX4's offboard and position loss are
 mode fallbacks that keep OFFBOARD the intended mode, and the first setpoint that arrives again

@@ -53,6 +53,7 @@ from flightapp.safety.target import Steadiness, TargetState, TargetTracker
 from flightapp.safety.touchdown import TouchdownMonitor, TouchdownState
 from flightapp.safety.types import (
     HANDOVER_MODES,
+    MODE_ACTIONS,
     Clock,
     Phase,
     Rule,
@@ -107,9 +108,12 @@ class SupervisorStatus:
 
 
 class Supervisor:
-    def __init__(self, config: SafetyConfig, clock: Clock) -> None:
+    def __init__(self, config: SafetyConfig, clock: Clock, autopilot: str = "px4") -> None:
+        """``autopilot``: ``px4`` or ``ardupilot`` (``vehicle.autopilot``); only PX4 ends its
+        position fallback in a silent Hold (docs/FACTS.md §7), which the rules for it assume."""
         self.config = config
         self._clock = clock
+        self._silent_position_fallback = autopilot == "px4"
         self._pilot = PilotOverride(config)
         self._touchdown = TouchdownMonitor(config)
         self._link = LinkWatchdog(config)
@@ -157,6 +161,10 @@ class Supervisor:
         """This tick's verdict of ``_failsafe_verdict`` (to know a latch came from it)."""
         self._latched_by_failsafe = False
         """``_latched`` is the autopilot's failsafe taken up, not a rule of ours."""
+        self._failsafe_set_t = -math.inf
+        """When ``_failsafe`` was last set."""
+        self._landed_t = -math.inf
+        """The last tick the vehicle reported landed."""
 
     def start_flight_timer(self, timeout_s: float) -> None:
         """The whole flight must end within ``timeout_s`` from now; then RETURN (a rule like
@@ -295,7 +303,10 @@ class Supervisor:
         # has it as the intended mode; on ArduPilot OFFBOARD is GUIDED, a pilot's to pick)
         undelivered = self._latched is not None and self._handover_shown is None
         # the position fallback's end counts only where PX4 announced a failsafe for the loss
-        told = said_t >= self._position_lost_t - self.config.mode_change_grace_s
+        grace = self.config.mode_change_grace_s
+        told = self._silent_position_fallback and said_t >= self._position_lost_t - grace
+        if snap.landed:
+            self._landed_t = now
         self._pilot.update(
             now,
             snap.flight_mode,
@@ -316,12 +327,14 @@ class Supervisor:
         if found is not None and (known is None or found.severity > known.severity):
             self._failsafe, self._failsafe_blind = found, blind
             self._failsafe_announced = self._pilot.failsafe_announced
+            self._failsafe_set_t = now
             # an announced hold: from when it showed, or after the hold PX4 said comes first
             self._failsafe_hold_t = self._hold_start(snap)
-        elif found == A.HOLD and known == A.LAND and self._failsafe_blind and snap.position_ok:
-            self._blind_descent_over(snap, now)
+        elif known == A.LAND and self._blind_descent_ended(snap):
+            self._blind_descent_over(snap, now, found == A.HOLD)
         self._shown_hold_t = -math.inf if found is None else self._hold_start(snap)
-        if self._failsafe == A.LAND and not snap.position_ok:
+        lost_with_it = self._position_lost_t <= self._failsafe_set_t + grace
+        if self._failsafe == A.LAND and not snap.position_ok and lost_with_it:
             self._failsafe_blind = True  # its LAND was taken up before the health report said
         latched = self._latched
         self._shown_mode = snap.flight_mode.strip().upper()
@@ -409,18 +422,31 @@ class Supervisor:
             "system id? holding; nothing it reports can be trusted",
         )
 
-    def _blind_descent_over(self, snap: VehicleSnapshot, now: float) -> None:
+    def _blind_descent_ended(self, snap: VehicleSnapshot) -> bool:
+        """PX4 only: its blind descent is over when the estimate is reported back and the
+        vehicle shows HOLD. The shown mode, not the pilot rule's failsafe mode: a HOLD of ours
+        latched before is an expected mode, which that rule does not report as the failsafe's."""
+        holds = MODE_ACTIONS.get(snap.flight_mode.strip().upper()) == A.HOLD
+        fallback = self._silent_position_fallback and self._failsafe_blind
+        return fallback and snap.position_ok and holds
+
+    def _blind_descent_over(self, snap: VehicleSnapshot, now: float, reported: bool) -> None:
         """PX4's blind descent, taken up as LAND before the health report said why, has ended:
         the estimate is back and the vehicle holds (the offboard loss's fallback, in silence).
         From here it is the autopilot's HOLD like any other, given up for RETURN after
-        ``give_up_hold_s`` (over the deck, ``_hand_over`` makes it our LAND). Keeping the LAND
-        would leave the vehicle hovering for the pilot: the latch only escalates, and a blind
-        LAND is never sent again off the deck (it would land on the water)."""
+        ``give_up_hold_s``. Keeping the LAND would leave the vehicle hovering for the pilot: the
+        latch only escalates, and a blind LAND is never sent again off the deck (it would land
+        on the water). ``reported``: the pilot rule reports the HOLD as the failsafe's (its
+        start is then the rule's; else it begins now). A LAND latched by a rule of ours (not
+        the failsafe taken up) stays. After a handover the mission reports the ground phase
+        and the tracker no longer says "over the deck", so this ends in RETURN there too."""
         self._failsafe, self._failsafe_blind = A.HOLD, False
-        self._failsafe_hold_t = self._hold_start(snap)
+        self._failsafe_announced = self._pilot.failsafe_announced or not reported
+        self._failsafe_set_t = now
+        self._failsafe_hold_t = self._hold_start(snap) if reported else now
         latched = self._latched
         if latched is None or latched.action != A.LAND or not self._latched_by_failsafe:
-            return  # a LAND of ours (a rule's, or over the deck) stays
+            return
         verdict = self._failsafe_rule(now)
         assert verdict is not None  # self._failsafe is set
         # replaced, never cleared: a mission that has handed over reports the ground phase, and
@@ -489,6 +515,8 @@ class Supervisor:
             return latched.action
         if latched.action == A.LAND and self._failsafe_blind and not self._target.over_deck:
             return None  # PX4's blind descent taken up as LAND: not again off the deck (water)
+        if latched.action == A.RETURN and self._on_the_ground() is not None:
+            return None  # it would take off again (``_hand_over``)
         if found is None:  # an escalation of ours that has never shown (then a pilot's turn)
             shown = self._shown_mode
             earlier = shown in self._handover_modes and shown != HANDOVER_MODES[latched.action]
@@ -517,13 +545,12 @@ class Supervisor:
                 A.LAND,
                 f"{verdict.reason}; over the deck in the final descent: landing instead",
             )
-        snap = self._last_snapshot
-        if verdict.action == A.RETURN and snap is not None and (snap.landed or not snap.armed):
-            # a give-up's RETURN on the ground would take off from where the vehicle came down
-            # (the deck, after PX4's blind descent); PX4 does not (its Return idles when
-            # landed), and its land detector disarms the vehicle. Again on the next tick,
-            # should it lift off.
-            where = "reports landed" if snap.armed else "is disarmed"
+        where = self._on_the_ground()
+        if verdict.action == A.RETURN and where is not None:
+            # a RETURN on the ground would take off from where the vehicle came down (the deck,
+            # after PX4's blind descent); PX4 does not (its Return idles when landed), and its
+            # land detector disarms the vehicle. Again once it has been off the ground
+            # ``touchdown_confirm_s`` (a heave flicks the landed state).
             verdict = Verdict(
                 verdict.rule,
                 A.HOLD,
@@ -537,6 +564,17 @@ class Supervisor:
         self._latched_by_failsafe = verdict is self._failsafe_issued
         self._handover_modes |= {HANDOVER_MODES[verdict.action]}
         return self._latched
+
+    def _on_the_ground(self) -> str | None:
+        """Why the vehicle counts as on the ground for a RETURN (None: it does not)."""
+        snap = self._last_snapshot
+        if snap is None:
+            return None
+        if not snap.armed:
+            return "is disarmed"
+        if self._clock() - self._landed_t < self.config.touchdown_confirm_s:
+            return "reports landed"
+        return None
 
     def _yaw(self, inp: TickInputs) -> float | None:
         p = inp.proposed
