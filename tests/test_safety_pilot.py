@@ -221,6 +221,18 @@ def test_px4s_blind_descent_seen_before_the_health_report_lands_over_the_deck() 
     assert h.last.action == A.LAND and h.supervisor.handover_undelivered == A.LAND
 
 
+def _blind_then_holding(h: Harness, lost_s: float) -> SafetyDecision:
+    """The estimate reported lost for ``lost_s`` under the failsafe's LAND; then PX4 holds
+    (the report still says lost for 0.5 s: LAND stays); then the report says it is back."""
+    h.vehicle(position_ok=False)
+    h.run(lost_s)
+    h.vehicle(flight_mode="HOLD")
+    h.run(0.5)
+    assert h.last.action == A.LAND
+    h.vehicle(position_ok=True)
+    return h.tick()
+
+
 def test_px4s_blind_descent_seen_before_the_health_report_ends_in_a_return_off_the_deck() -> None:
     """Its LAND was taken up before the report said the position was lost. Off the deck that
     LAND never goes again (it would land on the water); once the estimate is back and PX4
@@ -234,14 +246,8 @@ def test_px4s_blind_descent_seen_before_the_health_report_ends_in_a_return_off_t
     # as the mission reports itself once it has handed over (``_airborne``)
     h.phase, h.expected_mode, h.proposed = Phase.GROUND, "LAND", None
     h.tick()
-    h.vehicle(position_ok=False)
-    h.run(3.5)
-    h.vehicle(flight_mode="HOLD")  # the estimate is back; the report still says lost
-    h.run(0.5)
-    assert h.last.action == A.LAND
-    h.vehicle(position_ok=True)
-    h.tick()
-    assert h.last.action == A.HOLD and h.last.setpoint is None, h.last
+    d = _blind_then_holding(h, 3.5)
+    assert d.action == A.HOLD and d.setpoint is None, d
     assert h.supervisor.handover_undelivered is None  # the vehicle shows it
     assert all(d.action != A.RELEASE for d in h.decisions)
     h.run(h.config.give_up_hold_s + 0.2)
@@ -293,13 +299,7 @@ def test_px4s_blind_descent_after_a_hold_of_its_own_ends_in_a_return_too() -> No
     h.run(0.5)
     h.vehicle(failsafe_said_t=h.clock(), flight_mode="LAND")  # the blind Descend, announced
     assert h.tick().action == A.LAND
-    h.vehicle(position_ok=False)
-    h.run(3.0)
-    h.vehicle(flight_mode="HOLD")  # the estimate is back; the report still says lost
-    h.run(0.5)
-    assert h.last.action == A.LAND
-    h.vehicle(position_ok=True)
-    assert h.tick().action == A.HOLD
+    assert _blind_then_holding(h, 3.0).action == A.HOLD
     h.run(h.config.give_up_hold_s + 0.2)
     assert h.last.action == A.RETURN and h.supervisor.handover_undelivered == A.RETURN
     assert all(d.action != A.RELEASE for d in h.decisions)
