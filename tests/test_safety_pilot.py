@@ -274,6 +274,22 @@ def test_a_failsafe_hold_on_the_ground_is_not_given_up_for_a_return() -> None:
     assert h.clock() - off_t >= h.config.touchdown_confirm_s - 1e-6
 
 
+def test_a_return_of_ours_is_not_sent_again_to_a_vehicle_on_the_ground() -> None:
+    """Our give-up's RETURN is undelivered while the vehicle shows the failsafe's HOLD; on
+    the ground it is not sent again (it would take off)."""
+    h = Harness()
+    h.run(SETTLE_S)
+    h.vehicle(failsafe_said_t=h.clock(), flight_mode="HOLD")
+    assert h.tick().action == A.HOLD
+    h.phase, h.expected_mode, h.proposed = Phase.GROUND, "HOLD", None
+    h.run_until(lambda d: d.action == A.RETURN, timeout_s=h.config.give_up_hold_s + 0.5)
+    h.run(h.config.give_up_hold_s + 0.2)  # the vehicle still shows HOLD
+    assert h.supervisor.handover_undelivered == A.RETURN
+    h.vehicle(landed=True)
+    h.tick()
+    assert h.supervisor.handover_undelivered is None
+
+
 def test_a_failsafe_hold_that_ends_disarmed_is_not_given_up_for_a_return() -> None:
     """The auto-disarm can come between two ticks, before the landed state reaches us."""
     h = Harness()
