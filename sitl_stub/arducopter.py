@@ -383,8 +383,10 @@ class ArduCopter:
         action = self.gcs.action(self.armed, flying, self.mode)
         # events.cpp announce_failsafe: WARNING, before the action; the action is named only
         # where the mode does not change
-        said = {"disarm": " - Disarming"}.get(action, "") if isinstance(action, str) else ""
-        if action is None and self.armed:
+        said = ""
+        if action == "disarm":
+            said = " - Disarming"
+        elif action is None and self.armed:
             said = " - Continuing Landing"
         self._emit("failsafe", f"GCS Failsafe{said}", Severity.WARNING)
         if action == "disarm":

@@ -117,7 +117,7 @@ def test_silences_are_filled_and_a_far_answer_is_replaced_by_the_followed_deck()
     ]
     assert max(errs[10:30]) < 2.0, errs
     assert errs[30] < 2.0 and det.vetoed == 1 and det.followed == 21
-    assert "followed the deck's features" in det.last_trace.reason or errs[31] < 2.0
+    assert errs[31] < 2.0  # the whole boat on the deck again: passed through (not followed)
     assert got[20] is not None and got[20].area_px > 0.4 * W * H  # it grew with the zoom
 
 
@@ -138,10 +138,10 @@ def test_a_small_boat_far_below_is_not_followed_and_following_ends_in_time() -> 
 
 
 def test_on_a_rendered_descent_the_follower_finds_the_deck_where_the_detector_is_silent() -> None:
-    """One descent of ``benchmarks/bench_close_range.py`` (seed 880004, original look), one of
-    those the benchmark shows the follower holding (docs/DETECTOR.md, "Close range": not all
-    do): below 1.2 m the hybrid detector finds the deck on no frame, the follower within
-    0.15 m on most."""
+    """One descent of ``benchmarks/bench_close_range.py`` (seed 880004, original look): one of
+    the seeds the follower was written on, where it holds (on the held-out seeds of
+    docs/DETECTOR.md, "Close range", about half the frames are found): below 1.2 m the hybrid
+    finds the deck on almost no frame, the follower within 0.15 m on most."""
     sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "benchmarks"))
     from bench_close_range import descent
 

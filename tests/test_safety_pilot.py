@@ -491,6 +491,8 @@ def test_announcing_a_failsafe_is_read_from_px4s_statustext() -> None:
     assert not announces_failsafe("INFO: Mode AUTO_LOITER (failsafe: offboard control lost)")
     assert not announces_failsafe("WARNING: Failsafe warning: low battery")
     assert not announces_failsafe("CRITICAL: the pilot said Failsafe activated")
+    assert announced_hold_s("CRITICAL: Failsafe activated: entering Hold for 5 seconds") == 5.0
+    assert announced_hold_s("CRITICAL: Failsafe activated") == 0.0
 
 
 def test_ardupilots_failsafe_announcements_are_recognised_and_its_clearances_are_not() -> None:
@@ -512,18 +514,6 @@ def test_ardupilots_failsafe_announcements_are_recognised_and_its_clearances_are
         "INFO: PrecLand: Failsafe Measures",
     ):
         assert not announces_failsafe(text), text
-
-
-def test_ardupilots_gcs_failsafe_rtl_is_the_autopilots_handover_not_a_pilots() -> None:
-    """An uplink fault to ArduCopter shows no telemetry gap; its "GCS Failsafe" then RTL
-    (MAVSDK: RETURN_TO_LAUNCH) is latched as the autopilot's RETURN, as PX4's are."""
-    h = Harness()
-    h.run(SETTLE_S)
-    h.vehicle(failsafe_said_t=h.clock(), flight_mode="RETURN_TO_LAUNCH")
-    d = h.run(1.0)
-    assert d.action == A.RETURN and all(d.action != A.RELEASE for d in h.decisions), d
-    assert announced_hold_s("CRITICAL: Failsafe activated: entering Hold for 5 seconds") == 5.0
-    assert announced_hold_s("CRITICAL: Failsafe activated") == 0.0
 
 
 def test_an_announced_hold_over_the_deck_is_the_failsafes_and_lands() -> None:

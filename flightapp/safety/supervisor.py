@@ -319,6 +319,7 @@ class Supervisor:
             snap.position_ok or not told,
         )
         found, known = self._pilot.failsafe_action, self._failsafe
+        self._shown_mode = snap.flight_mode.strip().upper()
         blind = found == A.LAND and not snap.position_ok
         if blind:
             # PX4's blind Descend: its Hold cannot run without a position. Not a choice to land
@@ -337,7 +338,6 @@ class Supervisor:
         if self._failsafe == A.LAND and not snap.position_ok and lost_with_it:
             self._failsafe_blind = True  # its LAND was taken up before the health report said
         latched = self._latched
-        self._shown_mode = snap.flight_mode.strip().upper()
         if latched is not None and self._shown_mode == HANDOVER_MODES.get(latched.action):
             self._handover_shown = latched.action
         in_cone = inp.offset_frac is None or inp.offset_frac <= self.config.descent_cone_frac
@@ -426,7 +426,7 @@ class Supervisor:
         """PX4 only: its blind descent is over when the estimate is reported back and the
         vehicle shows HOLD. The shown mode, not the pilot rule's failsafe mode: a HOLD of ours
         latched before is an expected mode, which that rule does not report as the failsafe's."""
-        holds = MODE_ACTIONS.get(snap.flight_mode.strip().upper()) == A.HOLD
+        holds = MODE_ACTIONS.get(self._shown_mode) == A.HOLD
         fallback = self._silent_position_fallback and self._failsafe_blind
         return fallback and snap.position_ok and holds
 

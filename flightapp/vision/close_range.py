@@ -36,6 +36,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import cast
 
 import cv2
 import numpy as np
@@ -70,6 +71,8 @@ class FollowParams:
     answer: close to the deck the detector reports the centre of what it sees of the hull."""
     pull: float = 0.3
     """How far an agreeing detection moves the followed centre towards itself."""
+    min_correlation: float = 0.9
+    """ECC's correlation below which its alignment is not taken."""
 
 
 class DeckFollower:
@@ -87,8 +90,6 @@ class DeckFollower:
         """Points in the last fit."""
         self.zoom = 1.0
         """The image's scale now against the frame the follower (re)started on."""
-        self.min_correlation = 0.9
-        """ECC's correlation below which its alignment is not taken."""
 
     @property
     def active(self) -> bool:
@@ -169,7 +170,7 @@ class DeckFollower:
                 self.inliers = n_in
                 kept = b[inl.ravel().astype(bool)].reshape(-1, 1, 2).astype(np.float32)
         if m is None:  # too few corners (a flat deck's paint): align the images themselves
-            m = _ecc(prev, grey, self.min_correlation)
+            m = _ecc(prev, grey, p.min_correlation)
             self.inliers = 0
         zoom = math.sqrt(abs(float(np.linalg.det(m[:, :2])))) if m is not None else math.nan
         if m is None or not (1 / MAX_ZOOM_STEP <= zoom <= MAX_ZOOM_STEP):
@@ -193,10 +194,10 @@ class DeckFollower:
 
     def _corners(self, grey: U8) -> F32:
         mask = np.zeros_like(grey)
-        cx, cy = (round(float(v)) for v in self._centre)
         if self._outline is not None:
             cv2.fillPoly(mask, [np.round(self._outline).astype(np.int32)], 255)
         else:
+            cx, cy = (round(float(v)) for v in self._centre)
             cv2.circle(mask, (cx, cy), round(self._radius), 255, -1)
         pts = cv2.goodFeaturesToTrack(grey, MAX_CORNERS, 0.01, 5, mask=mask, blockSize=5)
         return np.zeros((0, 1, 2), np.float32) if pts is None else pts.astype(np.float32)
@@ -231,10 +232,10 @@ class FollowingDetector:
         self._last, self._since = None, 0
 
     def detect(self, image: np.ndarray) -> Detection | None:
-        det = self.inner.detect(image)
-        img = image if image.ndim == 3 else None
+        det = self.inner.detect(image)  # the inner detector has checked the frame
+        img = cast(U8, image)
         fol = self.follower
-        pred = fol.follow(img) if img is not None and fol.active else None
+        pred = fol.follow(img) if fol.active else None
         self._since += 1
         if self._since > self._max_frames:
             fol.stop()
@@ -260,7 +261,7 @@ class FollowingDetector:
                     why = f"the boat cut by the frame, its detection {off:.0f} px off"
                     return self._followed(pred, why)
             share = det.area_px / float(det.image_w_px * det.image_h_px)
-            if img is not None and whole and share >= self.params.min_area_share:
+            if whole and share >= self.params.min_area_share:
                 fol.start(img, centre, math.sqrt(det.area_px / math.pi), det.outline_px)
                 self._since, self._last = 0, det
             else:
@@ -296,8 +297,8 @@ class FollowingDetector:
 
 def _ecc(prev: U8, grey: U8, min_correlation: float) -> np.ndarray | None:
     """The affine motion from ``prev`` to ``grey`` by ECC image alignment (every pixel's
-    gradient, not corners: two edges of a marking in different directions are enough), at a
-    quarter of the working size; None if it does not converge to ``min_correlation``."""
+    gradient, not corners: two edges of a marking in different directions are enough), at half
+    the working resolution; None if it does not converge to ``min_correlation``."""
     small = [
         cv2.resize(g, None, fx=0.5, fy=0.5, interpolation=cv2.INTER_AREA) for g in (prev, grey)
     ]
@@ -331,6 +332,11 @@ def _whole_in_view(det: Detection, margin_px: float = 2.0) -> bool:
 
 
 def _grey(image: U8) -> U8:
-    g = cv2.cvtColor(image, cv2.COLOR_BGR2GRAY) if image.ndim == 3 else image
-    small = cv2.resize(g, None, fx=WORK_SCALE, fy=WORK_SCALE, interpolation=cv2.INTER_AREA)
-    return small.astype(np.uint8)
+    """Grey at the working scale, from grey, BGR or BGRA (as the detectors take them)."""
+    if image.ndim == 2:
+        return cast(
+            U8, cv2.resize(image, None, fx=WORK_SCALE, fy=WORK_SCALE, interpolation=cv2.INTER_AREA)
+        )
+    code = cv2.COLOR_BGRA2GRAY if image.shape[2] == 4 else cv2.COLOR_BGR2GRAY
+    g = cv2.cvtColor(image, code)
+    return cast(U8, cv2.resize(g, None, fx=WORK_SCALE, fy=WORK_SCALE, interpolation=cv2.INTER_AREA))
