@@ -156,6 +156,55 @@ def test_phase_1_places_the_boat_at_one_position_and_phase_2_at_random() -> None
     assert len(starts) == 5 and all(max(map(abs, p)) <= 4.0 for p in starts)
 
 
+def test_descent_and_latency_ranges_are_drawn_per_episode_after_everything_else() -> None:
+    plain = LandingEnv(EnvConfig(boat_speed_m_s=(0.0, 1.0)), error_model=NoisyDetector())
+    cfg = EnvConfig(
+        boat_speed_m_s=(0.0, 1.0), descent_range_m_s=(0.3, 1.0), extra_latency_range_s=(0.0, 0.2)
+    )
+    ranged = LandingEnv(cfg, error_model=NoisyDetector())
+    rates, lags = set(), set()
+    for seed in range(6):
+        plain.reset(seed=seed)
+        ranged.reset(seed=seed)
+        a, b = plain.placement, ranged.placement
+        assert (a.boat_ne_m, a.boat_speed_m_s, a.wind_from_deg) == (
+            b.boat_ne_m,
+            b.boat_speed_m_s,
+            b.wind_from_deg,
+        )
+        assert a.descent_m_s is None and plain.descent_m_s == 0.3 and plain.latency_s == 0.0
+        assert b.descent_m_s is not None and 0.3 <= b.descent_m_s <= 1.0
+        assert ranged.descent_m_s == b.descent_m_s and ranged.latency_s == b.extra_latency_s
+        rates.add(b.descent_m_s)
+        lags.add(ranged.latency_s)
+    assert len(rates) == 6 and len(lags) == 6 and max(lags) <= 0.2
+
+
+def test_a_placements_descent_rate_is_flown() -> None:
+    env = LandingEnv(EnvConfig(), error_model=NoisyDetector())
+    p = Placement((0.0, 0.0), 0.0, 0.0, 1, descent_m_s=0.9)
+    env.reset(seed=0, options={"placement": p})
+    for _ in range(30):
+        _, _, _, _, info = env.step(np.zeros(2, np.float32))
+    assert info["pose"].vd_m_s == pytest.approx(0.9, abs=0.03)
+
+
+@pytest.mark.parametrize(
+    ("key", "value"),
+    [
+        ("descent_range_m_s", (0.0, 1.0)),
+        ("descent_range_m_s", (1.0, 0.5)),
+        ("descent_range_m_s", (0.5, 2.0)),
+        ("extra_latency_range_s", (-0.1, 0.1)),
+        ("extra_latency_range_s", (0.0, float("nan"))),
+        ("extra_latency_range_s", (0.1,)),
+    ],
+)
+def test_a_bad_range_is_refused_by_name(key: str, value: tuple[float, ...]) -> None:
+    with pytest.raises(ValueError, match=f"EnvConfig.{key}"):
+        EnvConfig(**{key: value})  # type: ignore[arg-type]
+
+
 # -- controllers in the environment ----------------------------------------------------------------
 def fly(env: LandingEnv, ctrl: PController, seed: int) -> dict[str, object]:
     ctrl.reset()

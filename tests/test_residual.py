@@ -223,6 +223,44 @@ def test_evaluate_flies_a_residual_model_next_to_track(residual_model, tmp_path)
     assert all(len(r["tests"]) == 2 for r in results.values())
 
 
+def test_a_random_descent_rate_is_the_tracking_laws_too() -> None:
+    cfg = dataclasses.replace(residual_config(0.0), descent_range_m_s=(0.9, 1.0))
+    env = ResidualLandingEnv(cfg)
+    env.reset(seed=4)
+    rate = env.inner.descent_m_s
+    assert 0.9 <= rate <= 1.0
+    assert env.tracker.controller.gains.descent_m_s == rate
+    sinks = []
+    for _ in range(200):
+        _, _, terminated, truncated, info = env.step(np.zeros(2, np.float32))
+        if terminated or truncated:
+            break
+        if info["height_m"] > 3.0 and info["track_command"].down_m_s > 0:
+            sinks.append(info["pose"].vd_m_s)
+    # Above the final approach, in the cone, the vehicle sinks at the episode's rate (0.3 before).
+    assert len(sinks) > 20 and np.median(sinks) == pytest.approx(rate, abs=0.05)
+
+
+def test_the_precise_reward_takes_the_touchdown_error_off_the_landing() -> None:
+    from flightapp.policy.residual_env import LANDING_REWARD, PRECISION_WEIGHT
+
+    cfg = residual_config(0.0)
+    placement = placements(cfg, 1, seed=5)[0]
+    finals = {}
+    for kind in ("residual", "precise"):
+        env = ResidualLandingEnv(cfg, reward=kind)
+        env.reset(seed=3, options={"placement": placement})
+        done = False
+        while not done:
+            _, reward, terminated, truncated, info = env.step(np.zeros(2, np.float32))
+            done = terminated or truncated
+        assert info["is_success"]
+        finals[kind] = (reward, info["touchdown_error_m"])
+    (plain, err), (precise, err2) = finals["residual"], finals["precise"]
+    assert err == err2 and plain == pytest.approx(LANDING_REWARD - 0.01)
+    assert precise == pytest.approx(plain - PRECISION_WEIGHT * err) and err > 0
+
+
 def test_a_residual_training_config_needs_the_v3_layout() -> None:
     from flightapp.policy.train_config import TrainConfig
 
@@ -230,6 +268,8 @@ def test_a_residual_training_config_needs_the_v3_layout() -> None:
         TrainConfig(residual=True)
     with pytest.raises(ValueError, match="set residual: true"):
         TrainConfig(env=residual_config())
+    with pytest.raises(ValueError, match="residual_reward: 'shaped'"):
+        TrainConfig(residual=True, env=residual_config(), residual_reward="shaped")
 
 
 def test_residual_demonstrations_are_track_with_noise_and_cloning_starts_at_zero() -> None:

@@ -90,6 +90,9 @@ class LandingEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         self.observation_space = gym.spaces.Box(low, high, dtype=np.float32)
         self.action_space = gym.spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
         self.latency_s = self.error_model.latency_s + c.extra_latency_s
+        """This episode's command latency (``reset`` sets it from the placement)."""
+        self.descent_m_s = c.descent_m_s
+        """This episode's descent rate (``step``; ``reset`` sets it from the placement)."""
         self.phase = c.phase
         self.world: World | None = None
 
@@ -104,7 +107,7 @@ class LandingEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
             heading = float(rng.uniform(0.0, 2 * math.pi))
             if c.boat_heading_deg is not None:  # drawn all the same: the same draws follow
                 heading = math.radians(c.boat_heading_deg)
-        return Placement(
+        placement = Placement(
             boat_ne_m=ne,
             boat_heading_rad=heading,
             boat_speed_m_s=float(rng.uniform(*c.boat_speed_m_s)),
@@ -113,6 +116,12 @@ class LandingEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
             wind_speed_m_s=float(rng.uniform(*c.wind_speed_m_s)),
             wind_from_deg=float(rng.uniform(0.0, 360.0)),
         )
+        # Drawn last and only when asked for: the draws above stay those of earlier runs.
+        if c.descent_range_m_s is not None:
+            placement.descent_m_s = float(rng.uniform(*c.descent_range_m_s))
+        if c.extra_latency_range_s is not None:
+            placement.extra_latency_s = float(rng.uniform(*c.extra_latency_range_s))
+        return placement
 
     def _build_world(self, p: Placement) -> World:
         c = self.config
@@ -145,6 +154,10 @@ class LandingEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         super().reset(seed=seed)
         placement = (options or {}).get("placement") or self.draw_placement()
         self.placement = placement
+        c, p = self.config, placement
+        self.descent_m_s = c.descent_m_s if p.descent_m_s is None else p.descent_m_s
+        extra = c.extra_latency_s if p.extra_latency_s is None else p.extra_latency_s
+        self.latency_s = self.error_model.latency_s + extra
         self.world = self._build_world(placement)
         self._commands: list[tuple[float, NDArray[np.float64]]] = [(-1.0, np.zeros(3))]
         self._poses: list[PoseSample] = [self.vehicle_pose()]
@@ -180,7 +193,7 @@ class LandingEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         self, action: NDArray[np.float32]
     ) -> tuple[NDArray[np.float32], float, bool, bool, dict[str, Any]]:
         assert self.world is not None, "call reset() first"
-        c, w = self.config, self.world
+        w = self.world
         a = self.scaling.command(action, self.builder.last_action)
         if not self.builder.fresh:  # the observation was held: hold the command (as in flight)
             a = self.builder.held_action()
@@ -192,7 +205,7 @@ class LandingEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         north = cy * v.forward_m_s - sy * v.right_m_s
         east = sy * v.forward_m_s + cy * v.right_m_s
         self._new_step()
-        self._advance(np.array([north, east, c.descent_m_s]))
+        self._advance(np.array([north, east, self.descent_m_s]))
         self.steps += 1
         self.speed_sum += math.hypot(v.forward_m_s, v.right_m_s)
         return self._conclude(change)

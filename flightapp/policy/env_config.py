@@ -95,6 +95,12 @@ class EnvConfig:
     gust_sigma_m_s: float = 0.0
     extra_latency_s: float = 0.0
     """Added to the detector's processing time (frame age, transport) as command delay."""
+    descent_range_m_s: tuple[float, float] | None = None
+    """Domain randomisation in training: each episode's descent rate uniform in this range
+    (drawn by ``LandingEnv.draw_placement``, after every other draw); None: ``descent_m_s``.
+    A test's placement (the evaluation's) keeps ``descent_m_s``."""
+    extra_latency_range_s: tuple[float, float] | None = None
+    """Likewise for ``extra_latency_s`` (s); None: ``extra_latency_s``."""
     image_w_px: int = CAMERA_WIDTH_PX
     image_h_px: int = CAMERA_HEIGHT_PX
     hfov_deg: float = CAMERA_HFOV_DEG
@@ -121,6 +127,8 @@ class EnvConfig:
                 f"EnvConfig.boat_speed_change_s: {self.boat_speed_change_s!r} must be ≥ 0, and "
                 f"> 0 needs boat_accel_m_s2 > 0 (got {self.boat_accel_m_s2!r})"
             )
+        _check_range("descent_range_m_s", self.descent_range_m_s, 0.0, 1.5, low_open=True)
+        _check_range("extra_latency_range_s", self.extra_latency_range_s, 0.0, 2.0)
         if not math.isfinite(self.boat_turn_radius_m):
             raise ValueError(
                 f"EnvConfig.boat_turn_radius_m: {self.boat_turn_radius_m!r} must be finite "
@@ -150,7 +158,29 @@ class Placement:
     boat_speed_profile: tuple[tuple[float, float], ...] = ()
     """``BoatParams.speed_profile`` (empty: the boat holds ``boat_speed_m_s``); its acceleration
     limit is ``EnvConfig.boat_accel_m_s2``."""
+    descent_m_s: float | None = None
+    """This episode's descent rate (None: ``EnvConfig.descent_m_s``)."""
+    extra_latency_s: float | None = None
+    """This episode's extra command latency (None: ``EnvConfig.extra_latency_s``)."""
     extra: dict[str, Any] = field(default_factory=dict)
+
+
+def _check_range(
+    name: str, value: tuple[float, float] | None, lo: float, hi: float, low_open: bool = False
+) -> None:
+    """A (low, high) range within [lo, hi] (or (lo, hi] when ``low_open``), low <= high."""
+    if value is None:
+        return
+    bad = len(value) != 2 or not all(isinstance(v, int | float) and math.isfinite(v) for v in value)
+    if not bad:
+        a, b = value
+        bad = not (a <= b <= hi and (a > lo if low_open else a >= lo))
+    if bad:
+        opening = "(" if low_open else "["
+        raise ValueError(
+            f"EnvConfig.{name}: {value!r}, expected (low, high) with low <= high within "
+            f"{opening}{lo:g}, {hi:g}]"
+        )
 
 
 def default_detector() -> Detector:

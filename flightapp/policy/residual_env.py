@@ -18,6 +18,12 @@ Rewards (``reward``):
   a correction pays), ``-TIME_WEIGHT`` (land sooner: the descent only runs inside the cone);
   ``+LANDING_REWARD`` for a touchdown on the deck, ``FAIL_REWARD`` for any other end (the boat
   lost, a touchdown on the hull or the water). Truncation (``max_steps``) scores 0 on its step.
+- ``"precise"`` (shaped, for touchdown error): ``"residual"``'s, with the landing's reward less
+  ``PRECISION_WEIGHT`` per metre between the feet and the deck centre at touchdown (a landing
+  0.5 m off earns 175 instead of 250).
+
+The episode's descent rate (``LandingEnv.descent_m_s``: ``EnvConfig.descent_range_m_s`` draws
+one per episode) is the tracking law's too: ``reset`` rebuilds the law at it.
 """
 
 from __future__ import annotations
@@ -35,15 +41,16 @@ from flightapp.policy.env import LandingEnv
 from flightapp.policy.env_config import EnvConfig
 from flightapp.policy.observation import LAYOUTS
 from flightapp.policy.residual import Observed, ResidualTracker, feed_tracker
-from flightapp.policy.track import TrackGains
+from flightapp.policy.track import TrackController, TrackGains
 from sitl_stub.boat import BoatParams
 
-REWARDS = ("paper", "residual")
+REWARDS = ("paper", "residual", "precise")
 LANDING_REWARD = 250.0
 FAIL_REWARD = -50.0
 OFFSET_WEIGHT = 0.02
 ACTION_WEIGHT = 0.01
 TIME_WEIGHT = 0.01
+PRECISION_WEIGHT = 150.0
 
 
 def residual_gains(cfg: EnvConfig) -> TrackGains:
@@ -92,6 +99,10 @@ class ResidualLandingEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
     ) -> tuple[NDArray[np.float32], dict[str, Any]]:
         super().reset(seed=seed)
         _, info = self.inner.reset(seed=seed, options=options)
+        gains = self.tracker.controller.gains
+        if gains.descent_m_s != self.inner.descent_m_s:  # this episode's rate (a random one)
+            gains = dataclasses.replace(gains, descent_m_s=self.inner.descent_m_s)
+            self.tracker.controller = TrackController(gains)
         self.tracker.reset()
         return self._observe(info), info
 
@@ -113,8 +124,12 @@ class ResidualLandingEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         if self.reward_kind == "paper":
             return obs, paper_r, terminated, truncated, info
         r = -ACTION_WEIGHT * float(a @ a) - TIME_WEIGHT
-        if terminated:
-            r += LANDING_REWARD if info["is_success"] else FAIL_REWARD
+        if terminated and info["is_success"]:
+            r += LANDING_REWARD
+            if self.reward_kind == "precise":
+                r -= PRECISION_WEIGHT * float(info["touchdown_error_m"])
+        elif terminated:
+            r += FAIL_REWARD
         else:
             r -= OFFSET_WEIGHT * self.true_offset_m()
         return obs, float(r), terminated, truncated, info

@@ -17,6 +17,8 @@ import yaml
 from flightapp.policy.env import EnvConfig
 
 ALGOS = ("ddpg", "td3", "sac")
+RESIDUAL_REWARDS = ("paper", "residual", "precise")
+"""``residual_env.REWARDS`` (not imported from there: this module stays light)."""
 
 
 @dataclass(frozen=True)
@@ -81,7 +83,8 @@ class TrainConfig:
     is the residual's scale (m/s per axis). Demonstrations are then ``track`` itself (action 0)
     with OU noise, and cloning starts the actor at 0, i.e. at ``track``."""
     residual_reward: str = "residual"
-    """With ``residual``: "residual" (shaped, residual_env) or "paper" (equation 5)."""
+    """With ``residual``: "residual" (shaped, residual_env), "precise" (shaped, with the
+    touchdown error taken off the landing's reward) or "paper" (equation 5)."""
     env: EnvConfig = field(default_factory=EnvConfig)
 
     def __post_init__(self) -> None:
@@ -93,6 +96,11 @@ class TrainConfig:
             raise ValueError(f"TrainConfig.residual: env.layout is {self.env.layout!r}, needs v3")
         if not self.residual and self.env.layout == "v3":
             raise ValueError("TrainConfig.env.layout v3 is the residual's: set residual: true")
+        if self.residual_reward not in RESIDUAL_REWARDS:
+            raise ValueError(
+                f"TrainConfig.residual_reward: {self.residual_reward!r}, expected one of "
+                f"{RESIDUAL_REWARDS}"
+            )
         if self.residual and self.select_best:
             raise ValueError("TrainConfig.select_best: not for residual (flightapp evaluate it)")
         for name in ("actor_lr", "critic_lr", "tau", "gamma"):
