@@ -131,3 +131,52 @@ def test_the_split_learning_rates_reach_the_optimizers() -> None:
     model.learn(20)
     assert model.actor.optimizer.param_groups[0]["lr"] == 1e-4  # type: ignore[attr-defined]
     assert model.critic.optimizer.param_groups[0]["lr"] == 1e-3  # type: ignore[attr-defined]
+
+
+def test_runs_are_plotted_against_steps_and_a_bad_run_is_named(tmp_path: Path) -> None:
+    import subprocess
+    import sys
+
+    from flightapp.policy.train import CSV_FIELDS
+
+    for name, length in (("a", 100), ("b", 300)):
+        run = tmp_path / name
+        run.mkdir()
+        with (run / "episodes.csv").open("w", newline="") as f:
+            w = csv.DictWriter(f, fieldnames=CSV_FIELDS)
+            w.writeheader()
+            for i in range(30):
+                w.writerow(
+                    dict.fromkeys(CSV_FIELDS, 0)
+                    | {
+                        "episode": i,
+                        "phase": 2,
+                        "timestep": length * (i + 1),
+                        "reward": i,
+                        "success": i % 2,
+                    }
+                )
+    script = ROOT / "benchmarks" / "plot_training_runs.py"
+    out = tmp_path / "runs.png"
+    done = subprocess.run(
+        [
+            sys.executable,
+            str(script),
+            "--out",
+            str(out),
+            f"a={tmp_path / 'a'}",
+            f"b={tmp_path / 'b'}",
+        ],
+        capture_output=True,
+        text=True,
+        check=False,
+    )
+    assert done.returncode == 0, done.stderr
+    assert out.stat().st_size > 10_000
+    bad = subprocess.run(
+        [sys.executable, str(script), "--out", str(out), f"c={tmp_path / 'missing'}"],
+        capture_output=True,
+        text=True,
+        check=False,
+    )
+    assert bad.returncode == 2 and "'c=" in bad.stderr

@@ -1,4 +1,4 @@
-"""The paper's training figures: moving-average reward (Fig. 4) and speeds (Fig. 5) per episode,
+"""The paper's training figures: moving-average reward (Fig. 4) and speeds (Fig. 5) against steps,
 and learned trajectories from the side and from above (Fig. 6). matplotlib only, no torch."""
 
 from __future__ import annotations
@@ -30,29 +30,45 @@ def _pyplot():  # type: ignore[no-untyped-def]
 
 
 def plot_curves(episodes_csv: Path, out: Path, window: int = 20) -> Path:
-    """Figs. 4-5: moving averages of episode reward, mean speed and success, phase marked."""
-    with episodes_csv.open() as f:
-        rows = list(csv.DictReader(f))
+    """Figs. 4-5: moving averages of episode reward, mean speed and success against environment
+    steps, phase 2's start marked; ``out/training_curves.png``."""
+    return plot_runs({"": episodes_csv}, out / "training_curves.png", window)
+
+
+def plot_runs(runs: dict[str, Path], path: Path, window: int = 20) -> Path:
+    """:func:`plot_curves` for several runs on the same axes (an ablation), one colour per run
+    (``runs``: label -> its ``episodes.csv``). The x axis is the environment step at which each
+    episode ended (the CSV's ``timestep``), so runs whose episodes differ in length compare."""
     plt = _pyplot()
     fig, axes = plt.subplots(1, 3, figsize=(15, 4))
-    phase2 = next((i for i, r in enumerate(rows) if r["phase"] == "2"), None)
-    for ax, key, label in zip(
-        axes,
-        ("reward", "mean_speed_m_s", "success"),
-        ("episode reward", "mean horizontal speed (m/s)", "success rate"),
-        strict=True,
-    ):
-        y = np.array([float(r[key]) for r in rows])
-        ax.plot(y, alpha=0.25, color="C0")
-        ma = moving_average(y, window)
-        ax.plot(np.arange(len(ma)) + len(y) - len(ma), ma, color="C0")
-        if phase2 is not None:
-            ax.axvline(phase2, color="k", ls="--", lw=0.8, label="phase 2")
-            ax.legend()
-        ax.set(xlabel="episode", ylabel=label, title=f"{label} (moving average of {window})")
+    keys = (
+        ("reward", "episode reward"),
+        ("mean_speed_m_s", "mean horizontal speed (m/s)"),
+        ("success", "success rate"),
+    )
+    for i, (label, csv_path) in enumerate(runs.items()):
+        with csv_path.open() as f:
+            rows = list(csv.DictReader(f))
+        steps = np.array([int(r["timestep"]) for r in rows])
+        phase2 = None  # the step phase 2 began at, when the run had a phase 1
+        if any(r["phase"] == "1" for r in rows):
+            phase2 = next((int(r["timestep"]) for r in rows if r["phase"] == "2"), None)
+        for ax, (key, _) in zip(axes, keys, strict=True):
+            y = np.array([float(r[key]) for r in rows])
+            if len(runs) == 1:
+                ax.plot(steps, y, alpha=0.25, color=f"C{i}")
+            ma = moving_average(y, window)
+            ax.plot(steps[len(y) - len(ma) :], ma, color=f"C{i}", label=label or None)
+            if phase2 is not None and len(runs) == 1:
+                ax.axvline(phase2, color="k", ls="--", lw=0.8, label="phase 2")
+    for ax, (_, label) in zip(axes, keys, strict=True):
+        ax.set(xlabel="environment steps", ylabel=label)
+        ax.set_title(f"{label} (moving average of {window} episodes)")
         ax.grid(alpha=0.3)
+        if ax.get_legend_handles_labels()[0]:
+            ax.legend()
     fig.tight_layout()
-    path = out / "training_curves.png"
+    path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=90)
     plt.close(fig)
     return path
