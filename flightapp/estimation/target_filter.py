@@ -192,15 +192,18 @@ def transition(
     turn rate ω ≠ 0, F is the coordinated turn's (the velocity turns at ω, positive from north
     towards east, its speed kept; the position follows the arc) and Q stays the straight
     model's."""
-    i2 = np.eye(2)
-    f = np.block([[i2, dt_s * i2], [np.zeros((2, 2)), i2]])
+    f = np.eye(4)  # built element by element: np.block was a tenth of a training step
+    f[0, 2] = f[1, 3] = dt_s
     w = turn_rate_rad_s
     if w != 0.0:
         sn, cs = math.sin(w * dt_s), math.cos(w * dt_s)
         a, b = sn / w, (1.0 - cs) / w
         f[0, 2], f[0, 3], f[1, 2], f[1, 3] = a, -b, b, a
         f[2:, 2:] = [[cs, -sn], [sn, cs]]
-    qm = q * np.block([[dt_s**3 / 3 * i2, dt_s**2 / 2 * i2], [dt_s**2 / 2 * i2, dt_s * i2]])
+    qm = np.zeros((4, 4))
+    qm[0, 0] = qm[1, 1] = q * (dt_s**3 / 3)
+    qm[0, 2] = qm[2, 0] = qm[1, 3] = qm[3, 1] = q * (dt_s**2 / 2)
+    qm[2, 2] = qm[3, 3] = q * dt_s
     return f, qm
 
 

@@ -95,6 +95,7 @@ class LandingEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         """This episode's descent rate (``step``; ``reset`` sets it from the placement)."""
         self.phase = c.phase
         self.world: World | None = None
+        self._truth: tuple[World, float, GroundTruth] | None = None
 
     # -- episode -------------------------------------------------------------------------------
     def draw_placement(self) -> Placement:
@@ -294,8 +295,16 @@ class LandingEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
                 self._detect_frame()  # the detector sees every frame; the step uses the newest
 
     def truth(self) -> GroundTruth:
-        assert self.world is not None
-        return ground_truth(self.camera, self.world.params.boat, frame_inputs(self.world))
+        """The camera's ground truth now (computed once per world instant: the detection and
+        the reward of a step both ask for it)."""
+        w = self.world
+        assert w is not None
+        cached = self._truth
+        if cached is not None and cached[0] is w and cached[1] == w.t_s:
+            return cached[2]
+        truth = ground_truth(self.camera, w.params.boat, frame_inputs(w))
+        self._truth = (w, w.t_s, truth)
+        return truth
 
     def vehicle_pose(self) -> PoseSample:
         """The vehicle's state now, as the app's telemetry has it (NED, m, m/s, degrees)."""
