@@ -12,7 +12,12 @@ from flightapp.estimation.measurement import CameraGeometry
 from flightapp.policy.baseline import PController, PGains
 from flightapp.policy.interface import Controller
 from flightapp.policy.observation import ActionScaling
-from flightapp.policy.residual import ResidualTracker, actor_policy, recorded_gains
+from flightapp.policy.residual import (
+    ResidualTracker,
+    actor_policy,
+    recorded_floor_m,
+    recorded_gains,
+)
 from flightapp.policy.track import TargetTracker, TrackGains
 
 if TYPE_CHECKING:
@@ -56,6 +61,7 @@ def make_residual(cfg: AppConfig, actor: OnnxActor) -> ResidualTracker:
         actor.scaling.max_speed_m_s,
         gains,
         name=f"{actor.name} on track",
+        residual_above_m=recorded_floor_m(actor.meta.raw),
     )
     tracker.policy_actor = actor
     return tracker

@@ -124,6 +124,20 @@ def test_without_an_estimate_no_residual_is_flown() -> None:
     assert tracker.last_action.tolist() == [0.0, 0.0]
 
 
+def test_below_its_floor_the_residual_tracker_flies_tracks_own_command() -> None:
+    gains = TrackGains(max_speed_m_s=5.0)
+    push = lambda o: np.array([0.5, 0.0])  # noqa: E731 - a constant policy
+    for height, floor, pushed in ((10.0, 1.5, True), (1.2, 1.5, False), (1.2, 0.0, True)):
+        plain = fed(TargetTracker(CAMERA, gains)).command(1.0, height)
+        tracker = fed(ResidualTracker(CAMERA, push, 1.0, gains, residual_above_m=floor))
+        cmd = tracker.command(1.0, height)
+        assert plain.tracking
+        assert cmd.east_m_s == pytest.approx(plain.east_m_s + (0.5 if pushed else 0.0))
+        assert tracker.last_residual_m_s == pytest.approx((0.0, 0.5) if pushed else (0.0, 0.0))
+    with pytest.raises(ValueError, match="residual_above_m"):
+        ResidualTracker(CAMERA, push, 1.0, gains, residual_above_m=-1.0)
+
+
 def test_a_non_finite_residual_is_refused() -> None:
     tracker = fed(ResidualTracker(CAMERA, lambda o: np.array([math.nan, 0.0]), 1.0))
     with pytest.raises(ValueError, match="not finite"):
@@ -175,7 +189,9 @@ def residual_model(tmp_path_factory: pytest.TempPathFactory):
     from flightapp.policy.train import make_model
     from flightapp.policy.train_config import TrainConfig
 
-    cfg = TrainConfig(algo="td3", residual=True, env=residual_config(), hidden=(16, 16))
+    cfg = TrainConfig(
+        algo="td3", residual=True, env=residual_config(), hidden=(16, 16), residual_above_m=1.25
+    )
     model = make_model(cfg, ResidualLandingEnv(cfg.env))
     path = tmp_path_factory.mktemp("residual") / "actor.onnx"
     return export_model(model, cfg, path, train_s=0.0, timesteps=0), cfg
@@ -201,6 +217,11 @@ def test_an_exported_residual_loads_as_one_and_the_app_flies_it_on_the_tracker(
     assert flown.residual_scale_m_s == cfg.env.max_speed_m_s
     assert flown.controller.gains.descent_m_s == app.mission.descent_rate_m_s
     assert flown.policy_actor is not None
+    # the floor it was trained with goes with the model, into flight and evaluation
+    assert actor.meta.raw["residual"]["above_m"] == 1.25 and flown.residual_above_m == 1.25
+    evaluated = ResidualAgent(evaluation_env(cfg.env), actor)
+    assert evaluated.tracker.residual_above_m == 1.25
+    assert ResidualAgent(evaluation_env(cfg.env), None).tracker.residual_above_m == 0.0
 
 
 def test_evaluate_flies_a_residual_model_next_to_track(residual_model, tmp_path) -> None:

@@ -181,6 +181,7 @@ def export_model(
         extra["residual"] = {
             "on": "track",
             "gains": dataclasses.asdict(residual_gains(cfg.env)),
+            "above_m": cfg.residual_above_m,
             "note": "the output is a correction (m/s) added to track's command",
         }
     write_metadata(path, build_metadata(cfg.env, path, training, extra))

@@ -8,10 +8,12 @@ Each control tick::
     v_cmd  = base.horizontal + r (rotated to NED), clipped to the tracker's max_speed_m_s
     down   = base.down                                            (the descent cone's rule)
 
-The residual is applied only while the estimate is usable (``tracking`` 1 in the observation);
-with no estimate, a lost one, or the committed final approach on a lost estimate, the command is
-``track``'s own. So the learned part can never fly without an estimate, and with a policy that
-outputs 0 the controller *is* ``track`` (the starting point training is measured against).
+The residual is applied only while the estimate is usable (``tracking`` 1 in the observation)
+and, for a model trained with a floor (``residual_above_m``), above that height over the deck;
+with no estimate, a lost one, the committed final approach on a lost estimate, or below the
+floor, the command is ``track``'s own. So the learned part can never fly without an estimate,
+and with a policy that outputs 0 the controller *is* ``track`` (the starting point training is
+measured against).
 
 Shared by flight (``controller.kind: actor`` with a v3 model: :class:`ResidualTracker` has the
 ``TargetTracker`` interface the mission already flies) and training (``residual_env``: the same
@@ -50,6 +52,8 @@ class Observed:
     base: TrackCommand
     vehicle: PoseSample | None
     obs: Obs
+    height_m: float | None = None
+    """Height above the deck the observation was built at (None: unknown)."""
 
     @property
     def tracking(self) -> bool:
@@ -72,9 +76,15 @@ class ResidualTracker(TargetTracker):
         noise: MeasurementNoise | None = None,
         deck_down_m: float | None = None,
         name: str | None = None,
+        residual_above_m: float = 0.0,
     ) -> None:
         if not (math.isfinite(residual_scale_m_s) and residual_scale_m_s > 0):
             raise ValueError(f"residual_scale_m_s: {residual_scale_m_s!r} must be > 0")
+        if not (math.isfinite(residual_above_m) and residual_above_m >= 0):
+            raise ValueError(f"residual_above_m: {residual_above_m!r} must be >= 0")
+        self.residual_above_m = residual_above_m
+        """Below this height above the deck the command is ``track``'s own (0: no such floor);
+        an unknown height counts as above."""
         self.policy = policy
         self.policy_actor: OnnxActor | None = None
         """The model behind ``policy`` when there is one (for the flight summary)."""
@@ -96,7 +106,14 @@ class ResidualTracker(TargetTracker):
             return Observed(base, None, obs)
         h = self._height(vehicle, height_above_deck_m)
         obs = estimate_observation(self.filter.predict(vehicle.t_s), vehicle, h, self.last_action)
-        return Observed(base, vehicle, obs)
+        return Observed(base, vehicle, obs, h)
+
+    def applies(self, observed: Observed) -> bool:
+        """Whether a residual is flown on ``observed``: a usable estimate, above the floor."""
+        if observed.vehicle is None or not observed.tracking:
+            return False
+        h = observed.height_m
+        return not (h is not None and h < self.residual_above_m)
 
     def apply(self, observed: Observed, action: NDArray[np.floating]) -> TrackCommand:
         """The command for ``action`` (normalised, [-1, 1]², clipped) on ``observed``."""
@@ -104,7 +121,7 @@ class ResidualTracker(TargetTracker):
         if not np.all(np.isfinite(a)):
             raise ValueError(f"residual action {a.tolist()} is not finite")
         base, vehicle = observed.base, observed.vehicle
-        if vehicle is None or not observed.tracking:
+        if vehicle is None or not self.applies(observed):
             self.last_action = np.zeros(2, np.float32)
             self.last_residual_m_s = (0.0, 0.0)
             return base
@@ -121,7 +138,7 @@ class ResidualTracker(TargetTracker):
 
     def command(self, now_s: float, height_above_deck_m: float | None = None) -> TrackCommand:
         observed = self.observe(now_s, height_above_deck_m)
-        if self.policy is None or observed.vehicle is None or not observed.tracking:
+        if self.policy is None or not self.applies(observed):
             return self.apply(observed, np.zeros(2))
         r = np.asarray(self.policy(observed.obs), np.float64).reshape(2)
         return self.apply(observed, r / self.residual_scale_m_s)
@@ -148,6 +165,12 @@ def recorded_gains(meta: dict[str, Any]) -> TrackGains:
     for name in ("final_descent_m_s", "restart_above_m", "velocity_above_m", "turn_window_s"):
         gains.setdefault(name, 0.0)
     return TrackGains(**gains)
+
+
+def recorded_floor_m(meta: dict[str, Any]) -> float:
+    """The height below which a residual model flies ``track``'s own command, from its metadata
+    (``residual.above_m``; a model exported before the floor existed has none: 0)."""
+    return float(meta["residual"].get("above_m", 0.0))
 
 
 _NOWHERE = PoseSample(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)

@@ -63,7 +63,11 @@ class ResidualLandingEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
     metadata = {"render_modes": []}  # noqa: RUF012 - Gymnasium's convention
 
     def __init__(
-        self, config: EnvConfig, reward: str = "residual", inner: LandingEnv | None = None
+        self,
+        config: EnvConfig,
+        reward: str = "residual",
+        inner: LandingEnv | None = None,
+        residual_above_m: float = 0.0,
     ) -> None:
         if config.layout != "v3":
             raise ValueError(f"ResidualLandingEnv: layout {config.layout!r}, it builds v3")
@@ -79,6 +83,7 @@ class ResidualLandingEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
             config.max_speed_m_s,
             residual_gains(config),
             deck_down_m=-BoatParams().deck_height_m,
+            residual_above_m=residual_above_m,
         )
         low, high = LAYOUTS["v3"].bounds(config.image_w_px, config.image_h_px)
         self.observation_space = gym.spaces.Box(low, high, dtype=np.float32)

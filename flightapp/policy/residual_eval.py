@@ -19,6 +19,7 @@ from flightapp.policy.residual import (
     ResidualTracker,
     actor_policy,
     feed_tracker,
+    recorded_floor_m,
     recorded_gains,
 )
 from flightapp.policy.residual_env import residual_gains
@@ -50,8 +51,14 @@ class ResidualAgent:
                     descent_m_s=gains.descent_m_s,
                     commit_below_m=gains.commit_below_m,
                 )
+        floor = 0.0 if actor is None else recorded_floor_m(actor.meta.raw)
         self.tracker = ResidualTracker(
-            camera, policy, scale, gains, deck_down_m=-BoatParams().deck_height_m
+            camera,
+            policy,
+            scale,
+            gains,
+            deck_down_m=-BoatParams().deck_height_m,
+            residual_above_m=floor,
         )
         self.name = actor.name if actor is not None else f"{self.tracker.controller.name} (r=0)"
         self.last: TrackCommand | None = None

@@ -203,7 +203,9 @@ def train(cfg: TrainConfig) -> dict[str, Any]:
     if cfg.residual:
         from flightapp.policy.residual_env import ResidualLandingEnv
 
-        env = ResidualLandingEnv(cfg.env, cfg.residual_reward)
+        env = ResidualLandingEnv(
+            cfg.env, cfg.residual_reward, residual_above_m=cfg.residual_above_m
+        )
     else:
         env = LandingEnv(cfg.env)
     env.phase = 1 if cfg.phase1_steps > 0 else 2

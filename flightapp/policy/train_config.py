@@ -85,6 +85,9 @@ class TrainConfig:
     residual_reward: str = "residual"
     """With ``residual``: "residual" (shaped, residual_env), "precise" (shaped, with the
     touchdown error taken off the landing's reward) or "paper" (equation 5)."""
+    residual_above_m: float = 0.0
+    """With ``residual``: below this height above the deck the residual is 0 (``track``'s own
+    command), in training and in flight (the model's metadata carries it); 0: no floor."""
     env: EnvConfig = field(default_factory=EnvConfig)
 
     def __post_init__(self) -> None:
@@ -100,6 +103,10 @@ class TrainConfig:
             raise ValueError(
                 f"TrainConfig.residual_reward: {self.residual_reward!r}, expected one of "
                 f"{RESIDUAL_REWARDS}"
+            )
+        if not (math.isfinite(self.residual_above_m) and self.residual_above_m >= 0):
+            raise ValueError(
+                f"TrainConfig.residual_above_m: {self.residual_above_m!r} must be >= 0"
             )
         if self.residual and self.select_best:
             raise ValueError("TrainConfig.select_best: not for residual (flightapp evaluate it)")
