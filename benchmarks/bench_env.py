@@ -9,7 +9,7 @@ slows them alike, and the table gives the median rate over the blocks.
 
 Rows: ``LandingEnv`` fast (observation v1, configs/train.yaml's conditions), the residual
 environment fast (configs/train_residual_dr.yaml: the tracker, v3), and ``LandingEnv`` pixels
-(renderer + the default detector; fewer steps, it is ~100× slower).
+(renderer + the default detector; fewer steps, it is about 30× slower).
 """
 
 from __future__ import annotations

@@ -8,6 +8,8 @@
 #   flightapp train --config configs/train_residual_dr.yaml --set residual_reward=paper
 #   flightapp train --config configs/train_residual_dr.yaml --set residual_reward=residual
 #   flightapp train --config configs/train_residual_dr.yaml --set residual_reward=precise
+# The candidate of docs/EVALUATION.md adds the floor and seed 1 (export a checkpoint with the same
+# --set options): --set residual_reward=precise --set residual_above_m=1.5 --set seed=1
 algo: ddpg
 seed: 0
 residual: true

@@ -19,7 +19,7 @@ from flightapp.policy.observation import (
     VEL_SCALE_M_S,
     estimate_observation,
 )
-from flightapp.policy.residual import ResidualTracker, recorded_gains
+from flightapp.policy.residual import ResidualTracker, recorded_floor_m, recorded_gains
 from flightapp.policy.residual_env import ResidualLandingEnv
 from flightapp.policy.residual_eval import ResidualAgent, evaluation_env
 from flightapp.policy.track import TargetTracker, TrackGains
@@ -127,13 +127,18 @@ def test_without_an_estimate_no_residual_is_flown() -> None:
 def test_below_its_floor_the_residual_tracker_flies_tracks_own_command() -> None:
     gains = TrackGains(max_speed_m_s=5.0)
     push = lambda o: np.array([0.5, 0.0])  # noqa: E731 - a constant policy
-    for height, floor, pushed in ((10.0, 1.5, True), (1.2, 1.5, False), (1.2, 0.0, True)):
+    cases = ((10.0, 1.5, True), (1.2, 1.5, False), (1.2, 0.0, True), (-0.2, 0.0, True))
+    for height, floor, pushed in cases:  # below 0: a heaving deck, no floor
         plain = fed(TargetTracker(CAMERA, gains)).command(1.0, height)
         tracker = fed(ResidualTracker(CAMERA, push, 1.0, gains, residual_above_m=floor))
         cmd = tracker.command(1.0, height)
         assert plain.tracking
         assert cmd.east_m_s == pytest.approx(plain.east_m_s + (0.5 if pushed else 0.0))
         assert tracker.last_residual_m_s == pytest.approx((0.0, 0.5) if pushed else (0.0, 0.0))
+    # with a floor, an unknown height (no rangefinder, no deck height) flies track's own
+    plain = fed(TargetTracker(CAMERA, gains)).command(1.0)
+    blind = fed(ResidualTracker(CAMERA, push, 1.0, gains, residual_above_m=1.5))
+    assert blind.command(1.0) == plain and blind.last_residual_m_s == (0.0, 0.0)
     with pytest.raises(ValueError, match="residual_above_m"):
         ResidualTracker(CAMERA, push, 1.0, gains, residual_above_m=-1.0)
 
@@ -221,7 +226,8 @@ def test_an_exported_residual_loads_as_one_and_the_app_flies_it_on_the_tracker(
     assert actor.meta.raw["residual"]["above_m"] == 1.25 and flown.residual_above_m == 1.25
     evaluated = ResidualAgent(evaluation_env(cfg.env), actor)
     assert evaluated.tracker.residual_above_m == 1.25
-    assert ResidualAgent(evaluation_env(cfg.env), None).tracker.residual_above_m == 0.0
+    older = {k: v for k, v in actor.meta.raw["residual"].items() if k != "above_m"}
+    assert recorded_floor_m({"residual": older}) == 0.0  # exported before the floor existed
 
 
 def test_evaluate_flies_a_residual_model_next_to_track(residual_model, tmp_path) -> None:
@@ -326,3 +332,30 @@ def test_a_model_flies_the_law_it_was_trained_on_not_todays_defaults() -> None:
         {"residual": {"gains": {"kp_per_s": 1.5, "velocity_above_m": 3.0, "turn_window_s": 3.0}}}
     )
     assert (named.kp_per_s, named.velocity_above_m, named.turn_window_s) == (1.5, 3.0, 3.0)
+
+
+def test_export_takes_the_runs_overrides_so_the_floor_reaches_the_metadata(tmp_path) -> None:
+    pytest.importorskip("torch")
+    import argparse
+    import json
+    from pathlib import Path
+
+    from flightapp.policy import cli
+    from flightapp.policy.train import make_model
+    from flightapp.policy.train_config import load_train_config
+
+    root = Path(__file__).resolve().parents[1]
+    config = root / "configs" / "train_residual_dr.yaml"
+    sets = {"algo": "td3", "hidden": [16, 16], "residual_above_m": 1.5}
+    cfg = load_train_config(config, sets)
+    make_model(cfg, ResidualLandingEnv(cfg.env)).save(tmp_path / "ck.zip")
+    parser = argparse.ArgumentParser()
+    cli.add_parsers(parser.add_subparsers(dest="command"))
+    out = tmp_path / "actor.onnx"
+    args = parser.parse_args(
+        ["export", str(tmp_path / "ck.zip"), "--config", str(config), "--out", str(out)]
+        + [a for k, v in sets.items() for a in ("--set", f"{k}={json.dumps(v)}")]
+    )
+    assert cli.run(args) == cli.EXIT_OK
+    meta = json.loads(out.with_suffix(".json").read_text())
+    assert meta["residual"]["above_m"] == 1.5 and meta["training"]["algo"] == "td3"

@@ -180,3 +180,13 @@ def test_runs_are_plotted_against_steps_and_a_bad_run_is_named(tmp_path: Path) -
         check=False,
     )
     assert bad.returncode == 2 and "'c=" in bad.stderr
+
+
+def test_a_curve_is_against_the_step_each_episode_ended_at() -> None:
+    from flightapp.policy.training_plots import curve
+
+    rows = [{"timestep": str(100 * (i + 1) + i * i), "reward": str(i)} for i in range(10)]
+    steps, y, ma_steps, ma = curve(rows, "reward", window=4)
+    assert steps.tolist() == [int(r["timestep"]) for r in rows] and y.tolist() == list(range(10))
+    assert ma_steps.tolist() == steps[3:].tolist()  # a window's average at its last episode
+    assert ma.tolist() == pytest.approx([1.5 + k for k in range(7)])

@@ -75,6 +75,13 @@ def add_parsers(subparsers: Any) -> None:
     ex.add_argument("checkpoint", type=Path)
     ex.add_argument("--config", type=Path, default=Path("configs/train.yaml"))
     ex.add_argument("--out", type=Path, default=DEFAULT_MODEL)
+    ex.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="the overrides the run was trained with (as for train: they go into the metadata)",
+    )
 
     ev = subparsers.add_parser(
         "evaluate", help="the paper's protocol: actor vs P-controller (vs the tracking controller)"
@@ -181,7 +188,8 @@ def _export(args: argparse.Namespace) -> int:
     from flightapp.policy.export import export_checkpoint
     from flightapp.policy.train_config import load_train_config
 
-    path = export_checkpoint(args.checkpoint, load_train_config(args.config), args.out)
+    cfg = load_train_config(args.config, _overrides(args.set))
+    path = export_checkpoint(args.checkpoint, cfg, args.out)
     print(f"wrote {path} and {path.with_suffix('.json')}")
     return EXIT_OK
 

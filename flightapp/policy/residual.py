@@ -83,8 +83,8 @@ class ResidualTracker(TargetTracker):
         if not (math.isfinite(residual_above_m) and residual_above_m >= 0):
             raise ValueError(f"residual_above_m: {residual_above_m!r} must be >= 0")
         self.residual_above_m = residual_above_m
-        """Below this height above the deck the command is ``track``'s own (0: no such floor);
-        an unknown height counts as above."""
+        """Below this height above the deck, or with the height unknown, the command is
+        ``track``'s own (0: no floor, whatever the height)."""
         self.policy = policy
         self.policy_actor: OnnxActor | None = None
         """The model behind ``policy`` when there is one (for the flight summary)."""
@@ -109,11 +109,15 @@ class ResidualTracker(TargetTracker):
         return Observed(base, vehicle, obs, h)
 
     def applies(self, observed: Observed) -> bool:
-        """Whether a residual is flown on ``observed``: a usable estimate, above the floor."""
+        """Whether a residual is flown on ``observed``: a usable estimate and, with a floor, a
+        known height above it (without a floor the height is not looked at: it can read below
+        0 over a heaving deck)."""
         if observed.vehicle is None or not observed.tracking:
             return False
+        if self.residual_above_m <= 0:
+            return True
         h = observed.height_m
-        return not (h is not None and h < self.residual_above_m)
+        return h is not None and h >= self.residual_above_m
 
     def apply(self, observed: Observed, action: NDArray[np.floating]) -> TrackCommand:
         """The command for ``action`` (normalised, [-1, 1]², clipped) on ``observed``."""

@@ -14,8 +14,10 @@ Rewards (``reward``):
 - ``"paper"``: ``LandingEnv``'s, i.e. the paper's equation (5) on the pixel distance
   (``flightapp.policy.reward``), for reference;
 - ``"residual"`` (shaped): per step ``-OFFSET_WEIGHT · e`` with e the true horizontal distance
-  (m) from the camera to the deck centre, ``-ACTION_WEIGHT · |a|²`` (stay with ``track`` unless
-  a correction pays), ``-TIME_WEIGHT`` (land sooner: the descent only runs inside the cone);
+  (m) from the camera to the deck centre, ``-ACTION_WEIGHT · |a|²`` on the residual flown (stay
+  with ``track`` unless a correction pays; since 2026-12-25 an action not flown, with no
+  estimate or below the floor, is not charged), ``-TIME_WEIGHT`` (land sooner: the descent
+  only runs inside the cone);
   ``+LANDING_REWARD`` for a touchdown on the deck, ``FAIL_REWARD`` for any other end (the boat
   lost, a touchdown on the hull or the water). Truncation (``max_steps``) scores 0 on its step.
 - ``"precise"`` (shaped, for touchdown error): ``"residual"``'s, with the landing's reward less
@@ -128,7 +130,8 @@ class ResidualLandingEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         obs = self._observe(info)
         if self.reward_kind == "paper":
             return obs, paper_r, terminated, truncated, info
-        r = -ACTION_WEIGHT * float(a @ a) - TIME_WEIGHT
+        flown = self.tracker.last_action  # 0 where no residual was flown (no estimate, floor)
+        r = -ACTION_WEIGHT * float(flown @ flown) - TIME_WEIGHT
         if terminated and info["is_success"]:
             r += LANDING_REWARD
             if self.reward_kind == "precise":

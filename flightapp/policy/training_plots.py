@@ -35,6 +35,17 @@ def plot_curves(episodes_csv: Path, out: Path, window: int = 20) -> Path:
     return plot_runs({"": episodes_csv}, out / "training_curves.png", window)
 
 
+def curve(
+    rows: list[dict[str, str]], key: str, window: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """One run's ``key`` per episode against the environment step it ended at, and its moving
+    average over ``window`` episodes (each point at the step of the window's last episode)."""
+    steps = np.array([int(r["timestep"]) for r in rows])
+    y = np.array([float(r[key]) for r in rows])
+    ma = moving_average(y, window)
+    return steps, y, steps[len(y) - len(ma) :], ma
+
+
 def plot_runs(runs: dict[str, Path], path: Path, window: int = 20) -> Path:
     """:func:`plot_curves` for several runs on the same axes (an ablation), one colour per run
     (``runs``: label -> its ``episodes.csv``). The x axis is the environment step at which each
@@ -49,16 +60,14 @@ def plot_runs(runs: dict[str, Path], path: Path, window: int = 20) -> Path:
     for i, (label, csv_path) in enumerate(runs.items()):
         with csv_path.open() as f:
             rows = list(csv.DictReader(f))
-        steps = np.array([int(r["timestep"]) for r in rows])
         phase2 = None  # the step phase 2 began at, when the run had a phase 1
         if any(r["phase"] == "1" for r in rows):
             phase2 = next((int(r["timestep"]) for r in rows if r["phase"] == "2"), None)
         for ax, (key, _) in zip(axes, keys, strict=True):
-            y = np.array([float(r[key]) for r in rows])
+            steps, y, ma_steps, ma = curve(rows, key, window)
             if len(runs) == 1:
                 ax.plot(steps, y, alpha=0.25, color=f"C{i}")
-            ma = moving_average(y, window)
-            ax.plot(steps[len(y) - len(ma) :], ma, color=f"C{i}", label=label or None)
+            ax.plot(ma_steps, ma, color=f"C{i}", label=label or None)
             if phase2 is not None and len(runs) == 1:
                 ax.axvline(phase2, color="k", ls="--", lw=0.8, label="phase 2")
     for ax, (_, label) in zip(axes, keys, strict=True):
