@@ -284,7 +284,9 @@ async def test_offboard_loss_when_the_app_dies_lands_per_com_obl_rc_act(stub_fac
 
     await wait_until("the failsafe switch to AUTO_LAND", landing, COM_OF_LOSS_T_S + 3.0)
     t_fs = failsafes(await truth(stub))[0]["t_s"]
-    assert COM_OF_LOSS_T_S <= t_fs - last_alive["sim_time_s"] <= COM_OF_LOSS_T_S + 1.5
+    # both times are the stub's, rounded to 0.01 s: 4.56 - 3.56 is 0.9999999999999996
+    waited_s = round(t_fs - last_alive["sim_time_s"], 2)
+    assert COM_OF_LOSS_T_S <= waited_s <= COM_OF_LOSS_T_S + 1.5
 
     async def down() -> bool:
         rec = await truth(stub)
