@@ -15,10 +15,9 @@ from typing import Any
 import yaml
 
 from flightapp.policy.env import EnvConfig
+from flightapp.policy.residual_env import REWARDS as RESIDUAL_REWARDS
 
 ALGOS = ("ddpg", "td3", "sac")
-RESIDUAL_REWARDS = ("paper", "residual", "precise")
-"""``residual_env.REWARDS`` (not imported from there: this module stays light)."""
 
 
 @dataclass(frozen=True)
