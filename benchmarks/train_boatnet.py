@@ -10,7 +10,8 @@ The network (``BoatNet``): three stride-2 stages of 3×3 convolutions (16, 32, 4
 last with dilations 2 and 4 for context), one skip back up to the 30 × 40 grid, and three 1×1
 heads: the deck centre's heat map, its offset in the cell, and the hull mask. Losses: the
 CenterNet focal loss on the heat map (a Gaussian around the deck centre, as wide as 12 % of the
-hull's size), L1 on the offset at the centre's cell, binary cross-entropy on the mask.
+hull's size, at most 2.5 grid cells), L1 on the offset at the centre's cell, binary cross-entropy
+on the mask.
 Augmentation per sample: flips (labels flipped with them), brightness, contrast, a colour gain
 per channel, grey, noise. AdamW with a cosine schedule; each epoch is scored on the validation
 frames and the best epoch (recall at most 2 % false positives, then centre error) is kept.
@@ -55,6 +56,14 @@ MAX_FP = 0.02
 """The threshold is the lowest at which at most this share of boat-free frames fire."""
 THRESHOLDS = tuple(round(0.3 + 0.05 * k, 2) for k in range(14))
 """The thresholds tried, 0.3 to 0.95."""
+SIGMA_FRACTION = 0.12
+"""The heat map's Gaussian is this share of the hull's size (in grid cells) wide ..."""
+SIGMA_MIN_CELLS = 0.6
+SIGMA_MAX_CELLS = 2.5
+"""... within these. Uncapped (packaged run 2), a hull close below the camera gave a Gaussian up
+to 13 cells wide on the 30 x 40 grid: the target stayed at 0.6-0.9 over most of the frame, so a
+confident answer 100-200 px off the deck centre cost the network little (docs/DETECTOR.md, "A
+learned detector"). ``--sigma-max-cells inf`` trains as run 2 did."""
 
 
 def build_net(width: int = 16) -> Any:
@@ -91,8 +100,12 @@ def build_net(width: int = 16) -> Any:
     return BoatNet()
 
 
-def targets(labels: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Heat map (N × 1 × rows × cols), offset (N × 2), centre cell index (N; −1: none)."""
+def targets(
+    labels: np.ndarray, sigma_max_cells: float = SIGMA_MAX_CELLS
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Heat map (N × 1 × rows × cols), offset (N × 2), centre cell index (N; −1: none). The
+    Gaussian's sigma is ``SIGMA_FRACTION`` of the hull's size in cells, at least
+    ``SIGMA_MIN_CELLS`` and at most ``sigma_max_cells``."""
     n = len(labels)
     heat = np.zeros((n, 1, GRID_H, GRID_W), np.float32)
     offset = np.zeros((n, 2), np.float32)
@@ -103,7 +116,7 @@ def targets(labels: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
             continue
         gx, gy = u / STRIDE_PX, v / STRIDE_PX
         c, r = min(int(gx), GRID_W - 1), min(int(gy), GRID_H - 1)
-        sigma = max(0.6, 0.12 * size / STRIDE_PX)
+        sigma = min(max(SIGMA_MIN_CELLS, SIGMA_FRACTION * size / STRIDE_PX), sigma_max_cells)
         g = np.exp(-((cols + 0.5 - gx) ** 2 + (rows + 0.5 - gy) ** 2) / (2 * sigma * sigma))
         g[r, c] = 1.0
         heat[i, 0] = g
@@ -186,8 +199,11 @@ def score(
 ) -> dict[str, float]:
     """The threshold (the lowest of ``THRESHOLDS`` at which at most ``MAX_FP`` of the boat-free
     frames fire), and at it the recall (hits within ``HIT_PX``) and centre error on the frames
-    with the deck centre in view."""
+    with the deck centre in view, and ``fills_fire``: the share of the frames the deck fills
+    (labelled without a centre, ``load``) on which the network still answers. Those answers are
+    the ones that steered the blind final metre; they are reported, not traded for recall."""
     boat = np.isfinite(labels[:, 0])
+    fills = ~boat & ~free
     thr = THRESHOLDS[-1]
     for t in THRESHOLDS:
         if not free.any() or (probs[free] >= t).mean() <= MAX_FP:
@@ -200,6 +216,7 @@ def score(
         "threshold": thr,
         "recall": float(hit.mean()) if boat.any() else math.nan,
         "false_positive": float((probs[free] >= thr).mean()) if free.any() else math.nan,
+        "fills_fire": float((probs[fills] >= thr).mean()) if fills.any() else math.nan,
         "error_median_px": float(np.median(err[fired])) if fired.any() else math.nan,
         "error_p95_px": float(np.quantile(err[fired], 0.95)) if fired.any() else math.nan,
     }
@@ -253,6 +270,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--batch", type=int, default=64)
     ap.add_argument("--lr", type=float, default=2e-3)
     ap.add_argument("--width", type=int, default=16)
+    ap.add_argument(
+        "--sigma-max-cells",
+        type=float,
+        default=SIGMA_MAX_CELLS,
+        help="cap on the heat map's Gaussian, in grid cells (inf: uncapped, as run 2)",
+    )
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--ship", action="store_true", help="copy the model into the package")
@@ -290,7 +313,7 @@ def main(argv: list[str] | None = None) -> int:
         for k in range(steps_per_epoch):
             idx = np.sort(order[k * args.batch : (k + 1) * args.batch])
             x, lab, m = augment(images[idx], labels[idx], masks[idx], rng)
-            heat_t, off_t, index = targets(lab)
+            heat_t, off_t, index = targets(lab, args.sigma_max_cells)
             out = net(torch.from_numpy(x))
             loss = losses(
                 out,
@@ -322,6 +345,7 @@ def main(argv: list[str] | None = None) -> int:
         bar.write(
             f"epoch {epoch + 1}: loss {row['loss_total']:.3f}, val recall {s['recall']:.3f} "
             f"at FP {s['false_positive']:.3f} (thr {s['threshold']:.2f}), "
+            f"fires on {s['fills_fire']:.3f} of deck-filled frames, "
             f"error {s['error_median_px']:.1f}/{s['error_p95_px']:.1f} px"
         )
         key = (s["recall"], -s["error_median_px"])
@@ -365,6 +389,7 @@ def main(argv: list[str] | None = None) -> int:
             "batch": args.batch,
             "lr": args.lr,
             "width": args.width,
+            "sigma_max_cells": None if math.isinf(args.sigma_max_cells) else args.sigma_max_cells,
             "seed": args.seed,
             "init": None
             if args.init is None
@@ -376,7 +401,13 @@ def main(argv: list[str] | None = None) -> int:
             "machine": f"{platform.processor() or platform.machine()}, torch {torch.__version__}",
             "validation": {
                 k: None if math.isnan(best_row[k]) else round(float(best_row[k]), 4)
-                for k in ("recall", "false_positive", "error_median_px", "error_p95_px")
+                for k in (
+                    "recall",
+                    "false_positive",
+                    "fills_fire",
+                    "error_median_px",
+                    "error_p95_px",
+                )
             },
         },
     }

@@ -228,6 +228,33 @@ def test_training_labels_put_the_deck_centre_on_the_hull_mask_after_any_flip() -
             assert (int(u), int(v)) == (c, r)  # the peak is the cell that holds the centre
 
 
+def test_the_heat_map_target_stays_narrow_for_a_hull_that_fills_the_view() -> None:
+    """A hull 1,000 px across, close below the camera: uncapped, its Gaussian (12 % of the size)
+    would be 7.5 cells wide and a cell 6.5 cells (104 px) from the centre would still be a 0.7
+    target; capped, it is nearly 0 there."""
+    train = bench_module("train_boatnet")
+    labels = np.array([[320.0, 240.0, 1000.0]], np.float32)
+    r, c = 240 // STRIDE_PX, 320 // STRIDE_PX
+    capped, _, _ = train.targets(labels)
+    wide, _, _ = train.targets(labels, sigma_max_cells=float("inf"))
+    assert capped[0, 0, r, c] == wide[0, 0, r, c] == 1.0
+    assert wide[0, 0, r, c + 6] > 0.6
+    assert capped[0, 0, r, c + 6] < 0.05
+    small = np.array([[320.0, 240.0, 40.0]], np.float32)  # a far boat: the cap changes nothing
+    assert np.array_equal(train.targets(small)[0], train.targets(small, float("inf"))[0])
+
+
+def test_validation_counts_answers_on_frames_the_deck_fills() -> None:
+    train = bench_module("train_boatnet")
+    labels = np.array([[100, 100, 50], [np.nan, np.nan, 0], [np.nan, np.nan, 0]], np.float32)
+    free = np.array([False, False, True])  # frame 1: the deck fills it (no centre, not free)
+    centres = np.array([[101.0, 100.0], [300.0, 200.0], [0.0, 0.0]])
+    s = train.score(np.array([0.9, 0.8, 0.1]), centres, labels, free)
+    assert s["recall"] == 1.0 and s["false_positive"] == 0.0 and s["fills_fire"] == 1.0
+    s = train.score(np.array([0.9, 0.2, 0.1]), centres, labels, free)
+    assert s["fills_fire"] == 0.0
+
+
 def test_the_training_script_writes_a_model_the_detector_loads(tmp_path: Path) -> None:
     pytest.importorskip("torch")
     data = bench_module("boatnet_data")
