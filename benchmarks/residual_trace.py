@@ -1,8 +1,9 @@
 """How much correction a residual model flies at each height: a residual and ``track`` (the law it
-rides on, residual 0) on the same placements, fast mode.
+rides on, residual 0) on the same placements, fast mode (or pixels mode: the rendered camera
+and the real detector, about 15 s a run).
 
     .venv/bin/python benchmarks/residual_trace.py MODEL.onnx [--scenario paper] [--tests 6]
-        [--seed 777]
+        [--seed 777] [--mode fast|pixels]
 
 For each placement and each of the two: the outcome, the touchdown error and the mean magnitude
 of the residual (m/s) in height bands above the deck. A residual still correcting in the blind
@@ -34,9 +35,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--scenario", default="paper")
     ap.add_argument("--tests", type=int, default=6)
     ap.add_argument("--seed", type=int, default=777)
+    ap.add_argument("--mode", choices=("fast", "pixels"), default="fast")
     args = ap.parse_args(argv)
     base = load_train_config(ROOT / "configs" / "train_residual_dr.yaml").env
-    cfg = evaluation_env(scenario_env(base, args.scenario, "fast"))
+    cfg = evaluation_env(scenario_env(base, args.scenario, args.mode))
     actor = OnnxActor.load(args.model)
     residual = ResidualAgent(cfg, actor)
     track = ResidualAgent(cfg, None, gains=residual.tracker.controller.gains)

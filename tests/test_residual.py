@@ -288,6 +288,36 @@ def test_the_precise_reward_takes_the_touchdown_error_off_the_landing() -> None:
     assert precise == pytest.approx(plain - PRECISION_WEIGHT * err) and err > 0
 
 
+def test_the_action_weight_is_the_cost_of_the_residual_flown_per_step() -> None:
+    """The same episode, a constant residual, under two weights: each step's reward differs by
+    the weight times |a|^2 of the residual the tracker flew (0 where it flew none)."""
+    from flightapp.policy.train_config import TrainConfig
+
+    cfg = residual_config(0.0)
+    placement = placements(cfg, 1, seed=5)[0]
+    action = np.array([0.5, -0.25], np.float32)
+    rewards, flown = {}, []
+    for weight in (0.0, 2.0):
+        env = ResidualLandingEnv(cfg, reward="residual", action_weight=weight)
+        env.reset(seed=3, options={"placement": placement})
+        rewards[weight] = []
+        for _ in range(40):
+            _, reward, terminated, truncated, _ = env.step(action)
+            rewards[weight].append(reward)
+            if weight:
+                flown.append(float(env.tracker.last_action @ env.tracker.last_action))
+            if terminated or truncated:
+                break
+    assert len(rewards[0.0]) == len(rewards[2.0]) == 40
+    assert max(flown) == pytest.approx(0.3125)  # 0.5^2 + 0.25^2, once the residual flies
+    diff = np.subtract(rewards[0.0], rewards[2.0])
+    assert diff == pytest.approx(2.0 * np.asarray(flown))
+    with pytest.raises(ValueError, match="action_weight"):
+        ResidualLandingEnv(cfg, action_weight=-1.0)
+    with pytest.raises(ValueError, match="residual_action_weight"):
+        TrainConfig(residual=True, env=cfg, residual_action_weight=float("nan"))
+
+
 def test_a_residual_training_config_needs_the_v3_layout() -> None:
     from flightapp.policy.train_config import TrainConfig
 

@@ -14,9 +14,10 @@ Rewards (``reward``):
 - ``"paper"``: ``LandingEnv``'s, i.e. the paper's equation (5) on the pixel distance
   (``flightapp.policy.reward``), for reference;
 - ``"residual"`` (shaped): per step ``-OFFSET_WEIGHT · e`` with e the true horizontal distance
-  (m) from the camera to the deck centre, ``-ACTION_WEIGHT · |a|²`` on the residual flown (stay
-  with ``track`` unless a correction pays; since 2026-12-25 an action not flown, with no
-  estimate or below the floor, is not charged), ``-TIME_WEIGHT`` (land sooner: the descent
+  (m) from the camera to the deck centre, ``-ACTION_WEIGHT · |a|²`` on the residual flown
+  (``action_weight``, ``TrainConfig.residual_action_weight``; stay with ``track`` unless a
+  correction pays; since 2026-12-25 an action not flown, with no estimate or below the floor,
+  is not charged), ``-TIME_WEIGHT`` (land sooner: the descent
   only runs inside the cone);
   ``+LANDING_REWARD`` for a touchdown on the deck, ``FAIL_REWARD`` for any other end (the boat
   lost, a touchdown on the hull or the water). Truncation (``max_steps``) scores 0 on its step.
@@ -70,12 +71,15 @@ class ResidualLandingEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         reward: str = "residual",
         inner: LandingEnv | None = None,
         residual_above_m: float = 0.0,
+        action_weight: float = ACTION_WEIGHT,
     ) -> None:
         if config.layout != "v3":
             raise ValueError(f"ResidualLandingEnv: layout {config.layout!r}, it builds v3")
         if reward not in REWARDS:
             raise ValueError(f"ResidualLandingEnv: reward {reward!r}, expected one of {REWARDS}")
-        self.config, self.reward_kind = config, reward
+        if not (math.isfinite(action_weight) and action_weight >= 0):
+            raise ValueError(f"ResidualLandingEnv: action_weight {action_weight!r} must be >= 0")
+        self.config, self.reward_kind, self.action_weight = config, reward, action_weight
         # The inner environment's own observation is not used; it still judges "lost".
         self.inner = inner or LandingEnv(dataclasses.replace(config, layout="v1"))
         camera = CameraGeometry(config.image_w_px, config.image_h_px, config.hfov_deg)
@@ -131,7 +135,7 @@ class ResidualLandingEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         if self.reward_kind == "paper":
             return obs, paper_r, terminated, truncated, info
         flown = self.tracker.last_action  # 0 where no residual was flown (no estimate, floor)
-        r = -ACTION_WEIGHT * float(flown @ flown) - TIME_WEIGHT
+        r = -self.action_weight * float(flown @ flown) - TIME_WEIGHT
         if terminated and info["is_success"]:
             r += LANDING_REWARD
             if self.reward_kind == "precise":

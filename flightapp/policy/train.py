@@ -204,7 +204,10 @@ def train(cfg: TrainConfig) -> dict[str, Any]:
         from flightapp.policy.residual_env import ResidualLandingEnv
 
         env = ResidualLandingEnv(
-            cfg.env, cfg.residual_reward, residual_above_m=cfg.residual_above_m
+            cfg.env,
+            cfg.residual_reward,
+            residual_above_m=cfg.residual_above_m,
+            action_weight=cfg.residual_action_weight,
         )
     else:
         env = LandingEnv(cfg.env)

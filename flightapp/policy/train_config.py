@@ -15,6 +15,7 @@ from typing import Any
 import yaml
 
 from flightapp.policy.env import EnvConfig
+from flightapp.policy.residual_env import ACTION_WEIGHT as RESIDUAL_ACTION_WEIGHT
 from flightapp.policy.residual_env import REWARDS as RESIDUAL_REWARDS
 
 ALGOS = ("ddpg", "td3", "sac")
@@ -87,6 +88,9 @@ class TrainConfig:
     residual_above_m: float = 0.0
     """With ``residual``: below this height above the deck the residual is 0 (``track``'s own
     command), in training and in flight (the model's metadata carries it); 0: no floor."""
+    residual_action_weight: float = RESIDUAL_ACTION_WEIGHT
+    """With ``residual`` and a shaped reward: the cost per step of the residual flown,
+    ``weight · |a|²`` (a in units of the residual's scale; residual_env ``ACTION_WEIGHT``)."""
     env: EnvConfig = field(default_factory=EnvConfig)
 
     def __post_init__(self) -> None:
@@ -107,6 +111,9 @@ class TrainConfig:
             raise ValueError(
                 f"TrainConfig.residual_above_m: {self.residual_above_m!r} must be >= 0"
             )
+        w = self.residual_action_weight
+        if not (isinstance(w, (int, float)) and math.isfinite(w) and w >= 0):
+            raise ValueError(f"TrainConfig.residual_action_weight: {w!r} must be >= 0")
         if self.residual and self.select_best:
             raise ValueError("TrainConfig.select_best: not for residual (flightapp evaluate it)")
         for name in ("actor_lr", "critic_lr", "tau", "gamma"):
