@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 import math
 
 import numpy as np
@@ -389,3 +390,8 @@ def test_export_takes_the_runs_overrides_so_the_floor_reaches_the_metadata(tmp_p
     assert cli.run(args) == cli.EXIT_OK
     meta = json.loads(out.with_suffix(".json").read_text())
     assert meta["residual"]["above_m"] == 1.5 and meta["training"]["algo"] == "td3"
+    # a fast-mode model says which error model it learned on (the packaged file's sha256)
+    from flightapp.vision.error_model import DEFAULT_PATH
+
+    packaged = hashlib.sha256(DEFAULT_PATH.read_bytes()).hexdigest()
+    assert meta["training"]["error_model_sha256"] == packaged

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import dataclasses
 import datetime
+import hashlib
 import json
 import platform
 import warnings
@@ -33,6 +34,7 @@ from flightapp.policy.actor import (
 from flightapp.policy.env import EnvConfig
 from flightapp.policy.observation import get_layout
 from flightapp.policy.train_config import TrainConfig
+from flightapp.vision.error_model import DEFAULT_PATH as ERROR_MODEL_PATH
 
 OPSET = 17
 
@@ -166,6 +168,11 @@ def export_model(
         "train_s": round(train_s, 1),
         "config": cfg.to_dict(),
     }
+    if cfg.env.mode == "fast":
+        # Fast mode trains on the packaged detector error model; which one matters (the
+        # 2026-12-25 refit changed what a residual learns). The file as it is at export: the
+        # end of training for ``flightapp train``.
+        training["error_model_sha256"] = hashlib.sha256(ERROR_MODEL_PATH.read_bytes()).hexdigest()
     extra = {
         "parity_max_abs_diff": diff,
         "created_utc": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
