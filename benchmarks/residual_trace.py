@@ -5,8 +5,10 @@ and the real detector, about 15 s a run).
     .venv/bin/python benchmarks/residual_trace.py MODEL.onnx [--scenario paper] [--tests 6]
         [--seed 777] [--mode fast|pixels]
 
-For each placement and each of the two: the outcome, the touchdown error and the mean magnitude
-of the residual (m/s) in height bands above the deck. A residual still correcting in the blind
+For each placement and each of the two: the outcome, the touchdown error, the mean magnitude
+of the residual (m/s) in height bands above the deck, and its mean north and east components
+above ``blind_below_m`` (a residual that is one constant push, fought by ``track``, shows there
+as a mean close to its magnitude). A residual still correcting in the blind
 final approach (below ``blind_below_m``, 1.5 m) moves the touchdown away from where ``track``
 puts it.
 """
@@ -43,8 +45,11 @@ def main(argv: list[str] | None = None) -> int:
     residual = ResidualAgent(cfg, actor)
     track = ResidualAgent(cfg, None, gains=residual.tracker.controller.gains)
     bands = " | ".join(f"{a:g}-{b:g} m" for a, b in BANDS_M)
-    print(f"| test | controller | outcome | error m | mean residual m/s: {bands} |")
-    print("|---:|---|---|---:|---|")
+    print(
+        f"| test | controller | outcome | error m | mean residual m/s: {bands} "
+        f"| mean N / E above {cfg.blind_below_m:g} m |"
+    )
+    print("|---:|---|---|---:|---|---|")
     for i, placement in enumerate(placements(cfg, args.tests, seed=args.seed)):
         for name, agent in (("residual", residual), ("track", track)):
             landing = LandingEnv(cfg)  # a fresh environment for each run
@@ -56,15 +61,19 @@ def main(argv: list[str] | None = None) -> int:
                 _, _, terminated, truncated, info = landing.step_velocity(ned)
                 done = terminated or truncated
                 rn, re = agent.tracker.last_residual_m_s
-                rows.append((info["height_m"], math.hypot(rn, re)))
-            h, r = np.array(rows).T
+                rows.append((info["height_m"], math.hypot(rn, re), rn, re))
+            h, r, rn_all, re_all = np.array(rows).T
             means = []
             for a, b in BANDS_M:
                 inside = (h >= a) & (h < b)
                 means.append(f"{r[inside].mean():.3f}" if inside.any() else "–")
             err = info.get("touchdown_error_m")
             err_s = "–" if err is None else f"{err:.2f}"
-            print(f"| {i} | {name} | {info['outcome']} | {err_s} | {' / '.join(means)} |")
+            above = h >= cfg.blind_below_m
+            ne = (
+                f"{rn_all[above].mean():+.3f} / {re_all[above].mean():+.3f}" if above.any() else "–"
+            )
+            print(f"| {i} | {name} | {info['outcome']} | {err_s} | {' / '.join(means)} | {ne} |")
     return 0
 
 
