@@ -195,15 +195,21 @@ def predict(net: Any, images: np.ndarray, batch: int = 256) -> tuple[np.ndarray,
 
 
 def score(
-    probs: np.ndarray, centres: np.ndarray, labels: np.ndarray, free: np.ndarray
+    probs: np.ndarray,
+    centres: np.ndarray,
+    labels: np.ndarray,
+    free: np.ndarray,
+    fills: np.ndarray | None = None,
 ) -> dict[str, float]:
     """The threshold (the lowest of ``THRESHOLDS`` at which at most ``MAX_FP`` of the boat-free
     frames fire), and at it the recall (hits within ``HIT_PX``) and centre error on the frames
-    with the deck centre in view, and ``fills_fire``: the share of the frames the deck fills
-    (labelled without a centre, ``load``) on which the network still answers. Those answers are
-    the ones that steered the blind final metre; they are reported, not traded for recall."""
+    with the deck centre in view, and ``fills_fire``: the share of the frames the hull fills
+    (``fills``, from ``deck_fills``; labelled without a centre by ``load``) on which the network
+    still answers. Those answers are the ones that steered the blind final metre; they are
+    reported, not traded for recall."""
     boat = np.isfinite(labels[:, 0])
-    fills = ~boat & ~free
+    if fills is None:
+        fills = np.zeros(len(labels), bool)
     thr = THRESHOLDS[-1]
     for t in THRESHOLDS:
         if not free.any() or (probs[free] >= t).mean() <= MAX_FP:
@@ -232,8 +238,14 @@ def load(paths: list[Path]) -> dict[str, np.ndarray]:
     }
     data["ranges"] = np.asarray([[d["seeds"].min(), d["seeds"].max()] for d in parts])
     data["labels"] = data["labels"].copy()
-    data["labels"][data["masks"].reshape(len(data["masks"]), -1).min(axis=1) > 0] = np.nan
+    data["labels"][deck_fills(data["masks"])] = np.nan
     return data
+
+
+def deck_fills(masks: np.ndarray) -> np.ndarray:
+    """Frames where the target hull covers every cell of the grid (``load``'s "no centre" rule;
+    a hull whose centre is only outside the image is not one of them)."""
+    return masks.reshape(len(masks), -1).min(axis=1) > 0
 
 
 def boat_free(masks: np.ndarray) -> np.ndarray:
@@ -280,6 +292,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--ship", action="store_true", help="copy the model into the package")
     args = ap.parse_args(argv)
+    cap = args.sigma_max_cells
+    if math.isnan(cap) or cap < SIGMA_MIN_CELLS:
+        ap.error(f"--sigma-max-cells: {cap} must be at least {SIGMA_MIN_CELLS} (or inf)")
 
     import torch
     from torch.utils.tensorboard import SummaryWriter
@@ -291,6 +306,7 @@ def main(argv: list[str] | None = None) -> int:
     train, val = load(args.train), load(args.val)
     images, labels, masks = train["images"], train["labels"], train["masks"]
     v_images, v_labels, v_free = val["images"], val["labels"], boat_free(val["masks"])
+    v_fills = deck_fills(val["masks"])
     net = build_net(args.width)
     if args.init is not None:
         net.load_state_dict(torch.load(args.init))
@@ -331,7 +347,7 @@ def main(argv: list[str] | None = None) -> int:
                 sums[key] = sums.get(key, 0.0) + float(value.detach())
             bar.update()
         probs, centres = predict(net, v_images)
-        s = score(probs, centres, v_labels, v_free)
+        s = score(probs, centres, v_labels, v_free, v_fills)
         row = {
             "epoch": epoch + 1,
             "steps": step,

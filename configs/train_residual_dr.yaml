@@ -10,9 +10,10 @@
 #   flightapp train --config configs/train_residual_dr.yaml --set residual_reward=precise
 # The candidate of docs/EVALUATION.md adds the floor and seed 1 (export a checkpoint with the same
 # --set options): --set residual_reward=precise --set residual_above_m=1.5 --set seed=1
-# On the refit error model (2026-12-25, later) that candidate learned one constant push at the
+# On the refit error model (2026-12-25, later) that candidate learned one constant push near the
 # residual's limit; --set residual_action_weight=0.3 (the residual's cost per step, default 0.01)
-# removes it (docs/EVALUATION.md, "The residual on the refit error model").
+# removes it (docs/EVALUATION.md, "The residual on the refit error model"); that model is still
+# not better than track in pixels mode, and is not shipped.
 algo: ddpg
 seed: 0
 residual: true

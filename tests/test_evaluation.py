@@ -98,12 +98,13 @@ def test_descent_1_m_s_sets_the_descent_of_every_controller() -> None:
 
 
 def test_at_1_m_s_the_p_controller_lands_in_about_a_third_of_the_time() -> None:
-    """The scenario's descent rate reaches the P-controller: each landing takes about 9.2 s
-    (9.2 m at 1 m/s, plus the acquisition). Few land at this rate under the 2026-12-25 error
-    model (1 of 10 first attempts on these placements, 4 of 10 under the previous one), so the
-    time is checked on every one that does."""
+    """The scenario's descent rate reaches the P-controller: each landing takes about 9.5 s
+    (9.2 m at 1 m/s, plus the acquisition), not the 31 s of 0.3 m/s. Few land at this rate
+    under the 2026-12-25 error model (1 of 10 first attempts on the first ten placements of
+    seed 1000, 4 of 10 under the previous one), so 20 placements are flown and the time is
+    checked on every landing."""
     cfg = scenario_env(BASE, "descent 1 m/s", "fast")
-    rs = run_protocol(make_baseline(cfg, PGains(2.5)), cfg, tests=10, attempts=1, seed=1000)
+    rs = run_protocol(make_baseline(cfg, PGains(2.5)), cfg, tests=20, attempts=1, seed=1000)
     times = [r["time_s"] for r in rs if r["attempts"] == 1]
     assert times, rs
     assert all(8.0 < t < 12.0 for t in times), times

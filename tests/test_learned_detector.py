@@ -245,14 +245,23 @@ def test_the_heat_map_target_stays_narrow_for_a_hull_that_fills_the_view() -> No
 
 
 def test_validation_counts_answers_on_frames_the_deck_fills() -> None:
+    """Frame 1: the hull covers the whole grid; frame 3: part of a hull in view, its centre
+    outside the image (no centre either, but not a filled frame); frame 2: open water."""
     train = bench_module("train_boatnet")
-    labels = np.array([[100, 100, 50], [np.nan, np.nan, 0], [np.nan, np.nan, 0]], np.float32)
-    free = np.array([False, False, True])  # frame 1: the deck fills it (no centre, not free)
-    centres = np.array([[101.0, 100.0], [300.0, 200.0], [0.0, 0.0]])
-    s = train.score(np.array([0.9, 0.8, 0.1]), centres, labels, free)
+    grid = (480 // STRIDE_PX, 640 // STRIDE_PX)
+    masks = np.zeros((4, *grid), np.uint8)
+    masks[0, 5:10, 5:10] = 1
+    masks[1] = 1
+    masks[3, :, :4] = 1
+    labels = np.array([[100, 100, 50], [np.nan] * 3, [np.nan] * 3, [np.nan] * 3], np.float32)
+    free, fills = train.boat_free(masks), train.deck_fills(masks)
+    assert free.tolist() == [False, False, True, False]
+    assert fills.tolist() == [False, True, False, False]
+    centres = np.array([[101.0, 100.0], [300.0, 200.0], [0.0, 0.0], [10.0, 240.0]])
+    s = train.score(np.array([0.9, 0.8, 0.1, 0.2]), centres, labels, free, fills)
     assert s["recall"] == 1.0 and s["false_positive"] == 0.0 and s["fills_fire"] == 1.0
-    s = train.score(np.array([0.9, 0.2, 0.1]), centres, labels, free)
-    assert s["fills_fire"] == 0.0
+    s = train.score(np.array([0.9, 0.2, 0.1, 0.9]), centres, labels, free, fills)
+    assert s["fills_fire"] == 0.0  # the answer on the cut-off hull is not counted
 
 
 def test_the_training_script_writes_a_model_the_detector_loads(tmp_path: Path) -> None:

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import dataclasses
-import hashlib
 import math
 
 import numpy as np
@@ -291,7 +290,7 @@ def test_the_precise_reward_takes_the_touchdown_error_off_the_landing() -> None:
 
 def test_the_action_weight_is_the_cost_of_the_residual_flown_per_step() -> None:
     """The same episode, a constant residual, under two weights: each step's reward differs by
-    the weight times |a|^2 of the residual the tracker flew (0 where it flew none)."""
+    the weight times |a|^2 of the residual the tracker flew."""
     from flightapp.policy.train_config import TrainConfig
 
     cfg = residual_config(0.0)
@@ -313,10 +312,11 @@ def test_the_action_weight_is_the_cost_of_the_residual_flown_per_step() -> None:
     assert max(flown) == pytest.approx(0.3125)  # 0.5^2 + 0.25^2, once the residual flies
     diff = np.subtract(rewards[0.0], rewards[2.0])
     assert diff == pytest.approx(2.0 * np.asarray(flown))
-    with pytest.raises(ValueError, match="action_weight"):
-        ResidualLandingEnv(cfg, action_weight=-1.0)
-    with pytest.raises(ValueError, match="residual_action_weight"):
-        TrainConfig(residual=True, env=cfg, residual_action_weight=float("nan"))
+    for bad in (-1.0, float("inf"), True, "0.3"):
+        with pytest.raises(ValueError, match="action_weight"):
+            ResidualLandingEnv(cfg, action_weight=bad)  # type: ignore[arg-type]
+        with pytest.raises(ValueError, match="residual_action_weight"):
+            TrainConfig(residual=True, env=cfg, residual_action_weight=bad)  # type: ignore[arg-type]
 
 
 def test_a_residual_training_config_needs_the_v3_layout() -> None:
@@ -390,8 +390,5 @@ def test_export_takes_the_runs_overrides_so_the_floor_reaches_the_metadata(tmp_p
     assert cli.run(args) == cli.EXIT_OK
     meta = json.loads(out.with_suffix(".json").read_text())
     assert meta["residual"]["above_m"] == 1.5 and meta["training"]["algo"] == "td3"
-    # a fast-mode model says which error model it learned on (the packaged file's sha256)
-    from flightapp.vision.error_model import DEFAULT_PATH
-
-    packaged = hashlib.sha256(DEFAULT_PATH.read_bytes()).hexdigest()
-    assert meta["training"]["error_model_sha256"] == packaged
+    # a checkpoint exported after its run cannot know which error model it learned on
+    assert meta["training"]["error_model_sha256"] is None

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import csv
 import dataclasses
+import hashlib
+import json
 from pathlib import Path
 
 import numpy as np
@@ -99,6 +101,12 @@ def test_a_short_seeded_training_run_beats_a_random_policy(
     assert rows and set(rows[0]) >= {"episode", "reward", "outcome", "mean_speed_m_s"}
     for name in ("actor.onnx", "actor.json", "training_curves.png", "trajectories.png"):
         assert (tmp_path / name).stat().st_size > 0, name
+    # the model names the error model its environment loaded (the frozen one, not the packaged)
+    meta = json.loads((tmp_path / "actor.json").read_text())
+    frozen = hashlib.sha256(FROZEN_ERROR_MODEL.read_bytes()).hexdigest()
+    assert meta["training"]["error_model_sha256"] == frozen
+    packaged = Path(error_model.__file__).parent / "data" / "detector_error_model.json"
+    assert frozen != hashlib.sha256(packaged.read_bytes()).hexdigest()  # the test can tell
     events = list((tmp_path / "tensorboard").glob("events.out.tfevents.*"))
     assert events and events[0].stat().st_size > 100, "TensorBoard logs"
 

@@ -34,7 +34,7 @@ from flightapp.policy.actor import (
 from flightapp.policy.env import EnvConfig
 from flightapp.policy.observation import get_layout
 from flightapp.policy.train_config import TrainConfig
-from flightapp.vision.error_model import DEFAULT_PATH as ERROR_MODEL_PATH
+from flightapp.vision import error_model as error_model_module
 
 OPSET = 17
 
@@ -150,10 +150,23 @@ def update_evaluation(model_path: Path, figures: dict[str, Any]) -> None:
     write_metadata(model_path, meta)
 
 
+def error_model_digest() -> str:
+    """sha256 of the detector error model file that ``LandingEnv`` loads by default, read now:
+    call it when the training environment is built."""
+    return hashlib.sha256(error_model_module.DEFAULT_PATH.read_bytes()).hexdigest()
+
+
 def export_model(
-    model: BaseAlgorithm, cfg: TrainConfig, path: Path, train_s: float, timesteps: int
+    model: BaseAlgorithm,
+    cfg: TrainConfig,
+    path: Path,
+    train_s: float,
+    timesteps: int,
+    error_model_sha256: str | None = None,
 ) -> Path:
-    """Write ``path`` (ONNX) and its metadata; fail if torch and onnxruntime disagree."""
+    """Write ``path`` (ONNX) and its metadata; fail if torch and onnxruntime disagree.
+    ``error_model_sha256``: of the detector error model file the training environment loaded
+    (``error_model_digest`` when it was built), or None if not known."""
     module = scaled_actor(model, cfg.env)
     layout = get_layout(cfg.env.layout)
     export_onnx(module, layout.dim, path)
@@ -168,11 +181,10 @@ def export_model(
         "train_s": round(train_s, 1),
         "config": cfg.to_dict(),
     }
-    if cfg.env.mode == "fast":
-        # Fast mode trains on the packaged detector error model; which one matters (the
-        # 2026-12-25 refit changed what a residual learns). The file as it is at export: the
-        # end of training for ``flightapp train``.
-        training["error_model_sha256"] = hashlib.sha256(ERROR_MODEL_PATH.read_bytes()).hexdigest()
+    # The detector error model the environment loaded (fast mode's detector, and in both modes
+    # its latency in the command delay); the 2026-12-25 refit changed what a residual learns.
+    # None: not known (a checkpoint exported after its run).
+    training["error_model_sha256"] = error_model_sha256
     extra = {
         "parity_max_abs_diff": diff,
         "created_utc": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
@@ -195,8 +207,11 @@ def export_model(
     return path
 
 
-def export_checkpoint(checkpoint: Path, cfg: TrainConfig, path: Path) -> Path:
-    """``flightapp export``: an SB3 checkpoint (.zip) of ``cfg.algo`` to ONNX + metadata."""
+def export_checkpoint(
+    checkpoint: Path, cfg: TrainConfig, path: Path, error_model_sha256: str | None = None
+) -> Path:
+    """``flightapp export``: an SB3 checkpoint (.zip) of ``cfg.algo`` to ONNX + metadata (the
+    error model's digest only when the caller knows it: the run that wrote the checkpoint)."""
     from flightapp.policy.train import _with_actor_lr
 
     algo = {"ddpg": "DDPG", "td3": "TD3", "sac": "SAC"}[cfg.algo]
@@ -204,4 +219,6 @@ def export_checkpoint(checkpoint: Path, cfg: TrainConfig, path: Path) -> Path:
 
     cls = _with_actor_lr(getattr(stable_baselines3, algo))
     model = cls.load(str(checkpoint), device="cpu")
-    return export_model(model, cfg, path, train_s=0.0, timesteps=int(model.num_timesteps))
+    return export_model(
+        model, cfg, path, 0.0, int(model.num_timesteps), error_model_sha256=error_model_sha256
+    )

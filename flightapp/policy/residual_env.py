@@ -77,7 +77,8 @@ class ResidualLandingEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
             raise ValueError(f"ResidualLandingEnv: layout {config.layout!r}, it builds v3")
         if reward not in REWARDS:
             raise ValueError(f"ResidualLandingEnv: reward {reward!r}, expected one of {REWARDS}")
-        if not (math.isfinite(action_weight) and action_weight >= 0):
+        w = action_weight
+        if isinstance(w, bool) or not (isinstance(w, (int, float)) and math.isfinite(w) and w >= 0):
             raise ValueError(f"ResidualLandingEnv: action_weight {action_weight!r} must be >= 0")
         self.config, self.reward_kind, self.action_weight = config, reward, action_weight
         # The inner environment's own observation is not used; it still judges "lost".

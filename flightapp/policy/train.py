@@ -166,7 +166,9 @@ class TrainingLog(BaseCallback):
         self._file.close()
 
 
-def select_best(cfg: TrainConfig, out: Path, final: Path) -> Path:
+def select_best(
+    cfg: TrainConfig, out: Path, final: Path, error_model_sha256: str | None = None
+) -> Path:
     """Model selection (a deviation: the paper keeps the last actor). Every checkpoint and the
     final actor fly the fast protocol (static and 1 m/s, ``cfg.eval_tests`` tests, 3 attempts,
     seeds disjoint from ``flightapp evaluate``'s); the best is copied to ``out/actor.onnx``."""
@@ -178,7 +180,7 @@ def select_best(cfg: TrainConfig, out: Path, final: Path) -> Path:
     candidates = {"final": final}
     for ckpt in sorted((out / "checkpoints").glob("step_*.zip")):
         path = out / "candidates" / ckpt.stem / "actor.onnx"
-        candidates[ckpt.stem] = export_checkpoint(ckpt, cfg, path)
+        candidates[ckpt.stem] = export_checkpoint(ckpt, cfg, path, error_model_sha256)
     scores = {}
     for name, path in candidates.items():
         figures = quick_evaluation(path, cfg.env, cfg.eval_tests, seed=4242 + cfg.seed)
@@ -199,6 +201,9 @@ def train(cfg: TrainConfig) -> dict[str, Any]:
     (out / "config.json").write_text(json.dumps(cfg.to_dict(), indent=1))
     torch.set_num_threads(cfg.torch_threads)
     torch.manual_seed(cfg.seed)
+    from flightapp.policy.export import error_model_digest
+
+    error_model_sha256 = error_model_digest()  # the file the environment is about to load
     env: Any
     if cfg.residual:
         from flightapp.policy.residual_env import ResidualLandingEnv
@@ -240,9 +245,11 @@ def train(cfg: TrainConfig) -> dict[str, Any]:
     from flightapp.policy.export import export_model, update_evaluation
     from flightapp.policy.training_plots import plot_training
 
-    onnx_path = export_model(model, cfg, out / "actor.onnx", train_s, log.num_timesteps)
+    onnx_path = export_model(
+        model, cfg, out / "actor.onnx", train_s, log.num_timesteps, error_model_sha256
+    )
     if cfg.select_best:
-        onnx_path = select_best(cfg, out, onnx_path)
+        onnx_path = select_best(cfg, out, onnx_path, error_model_sha256)
     if cfg.residual:
         from flightapp.policy.residual_eval import quick_residual_evaluation
         from flightapp.policy.training_plots import plot_curves

@@ -112,7 +112,7 @@ class TrainConfig:
                 f"TrainConfig.residual_above_m: {self.residual_above_m!r} must be >= 0"
             )
         w = self.residual_action_weight
-        if not (isinstance(w, (int, float)) and math.isfinite(w) and w >= 0):
+        if isinstance(w, bool) or not (isinstance(w, (int, float)) and math.isfinite(w) and w >= 0):
             raise ValueError(f"TrainConfig.residual_action_weight: {w!r} must be >= 0")
         if self.residual and self.select_best:
             raise ValueError("TrainConfig.select_best: not for residual (flightapp evaluate it)")
