@@ -244,6 +244,17 @@ def test_the_heat_map_target_stays_narrow_for_a_hull_that_fills_the_view() -> No
     assert np.array_equal(train.targets(small)[0], train.targets(small, float("inf"))[0])
 
 
+@pytest.mark.parametrize("cap", ["0.1", "nan", "-1"])
+def test_a_cap_below_the_minimum_width_is_refused_before_any_data_is_read(
+    cap: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    train = bench_module("train_boatnet")
+    argv = ["--train", str(tmp_path / "none.npz"), "--val", str(tmp_path / "none.npz")]
+    with pytest.raises(SystemExit) as e:
+        train.main([*argv, "--out", str(tmp_path / "o"), "--sigma-max-cells", cap])
+    assert e.value.code == 2 and "--sigma-max-cells" in capsys.readouterr().err
+
+
 def test_validation_counts_answers_on_frames_the_deck_fills() -> None:
     """Frame 1: the hull covers the whole grid; frame 3: part of a hull in view, its centre
     outside the image (no centre either, but not a filled frame); frame 2: open water."""
