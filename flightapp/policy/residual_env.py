@@ -17,8 +17,7 @@ Rewards (``reward``):
   (m) from the camera to the deck centre, ``-ACTION_WEIGHT · |a|²`` on the residual flown
   (``action_weight``, ``TrainConfig.residual_action_weight``; stay with ``track`` unless a
   correction pays; since 2026-12-25 an action not flown, with no estimate or below the floor,
-  is not charged), ``-TIME_WEIGHT`` (land sooner: the descent
-  only runs inside the cone);
+  is not charged), ``-TIME_WEIGHT`` (land sooner: the descent only runs inside the cone);
   ``+LANDING_REWARD`` for a touchdown on the deck, ``FAIL_REWARD`` for any other end (the boat
   lost, a touchdown on the hull or the water). Truncation (``max_steps``) scores 0 on its step.
 - ``"precise"`` (shaped, for touchdown error): ``"residual"``'s, with the landing's reward less
@@ -56,6 +55,13 @@ TIME_WEIGHT = 0.01
 PRECISION_WEIGHT = 150.0
 
 
+def check_action_weight(w: object, name: str) -> None:
+    """The residual's cost per step: a finite number >= 0 (not a bool), else ValueError naming
+    ``name`` (the environment's argument or the training config's key)."""
+    if isinstance(w, bool) or not (isinstance(w, (int, float)) and math.isfinite(w) and w >= 0):
+        raise ValueError(f"{name}: {w!r} must be a number >= 0")
+
+
 def residual_gains(cfg: EnvConfig) -> TrackGains:
     """The tracking controller the residual is trained on (and flown on: the metadata says so):
     ``track``'s defaults at the task's descent rate, committing below ``blind_below_m``."""
@@ -77,9 +83,7 @@ class ResidualLandingEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
             raise ValueError(f"ResidualLandingEnv: layout {config.layout!r}, it builds v3")
         if reward not in REWARDS:
             raise ValueError(f"ResidualLandingEnv: reward {reward!r}, expected one of {REWARDS}")
-        w = action_weight
-        if isinstance(w, bool) or not (isinstance(w, (int, float)) and math.isfinite(w) and w >= 0):
-            raise ValueError(f"ResidualLandingEnv: action_weight {action_weight!r} must be >= 0")
+        check_action_weight(action_weight, "ResidualLandingEnv: action_weight")
         self.config, self.reward_kind, self.action_weight = config, reward, action_weight
         # The inner environment's own observation is not used; it still judges "lost".
         self.inner = inner or LandingEnv(dataclasses.replace(config, layout="v1"))

@@ -17,6 +17,7 @@ import yaml
 from flightapp.policy.env import EnvConfig
 from flightapp.policy.residual_env import ACTION_WEIGHT as RESIDUAL_ACTION_WEIGHT
 from flightapp.policy.residual_env import REWARDS as RESIDUAL_REWARDS
+from flightapp.policy.residual_env import check_action_weight
 
 ALGOS = ("ddpg", "td3", "sac")
 
@@ -111,9 +112,7 @@ class TrainConfig:
             raise ValueError(
                 f"TrainConfig.residual_above_m: {self.residual_above_m!r} must be >= 0"
             )
-        w = self.residual_action_weight
-        if isinstance(w, bool) or not (isinstance(w, (int, float)) and math.isfinite(w) and w >= 0):
-            raise ValueError(f"TrainConfig.residual_action_weight: {w!r} must be >= 0")
+        check_action_weight(self.residual_action_weight, "TrainConfig.residual_action_weight")
         if self.residual and self.select_best:
             raise ValueError("TrainConfig.select_best: not for residual (flightapp evaluate it)")
         for name in ("actor_lr", "critic_lr", "tau", "gamma"):
